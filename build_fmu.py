@@ -8,9 +8,9 @@ Usage::
 
 Writes ``HinfController.fmu``, ``FlexibleAircraft.fmu`` (the plant for ``--model``, unless
 ``--plant-fmu`` gives an existing one) and ``ClosedLoop.ssp``.  Without ``--controller`` the
-H-infinity controller is designed for the model at its trim (:func:`flexase.hinf.design_controller_file`)
+H-infinity controller is designed for the model at its trim (:func:`flexase.synthesis.hinf.design_controller_file`)
 and written to ``OUT/controller.npz`` first.  Rebuilding from the same inputs gives byte-identical files.
-The work is done by :mod:`flexase.fmu.build`.
+The work is done by :mod:`flexase.fmi.build`.
 """
 
 from __future__ import annotations
@@ -25,20 +25,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--model", default="models/flying_wing.toml",
                         help="aircraft model file for the plant FMU (default: %(default)s)")
     parser.add_argument("--controller", default=None,
-                        help="controller .npz (flexase.fmu.controller_file format); "
+                        help="controller .npz (flexase.fmi.controller_file format); "
                              "default: design one for --model")
     parser.add_argument("--out", default="dist", help="output folder (default: %(default)s)")
     parser.add_argument("--plant-fmu", default=None,
                         help="use this existing plant FMU instead of building one")
     args = parser.parse_args(argv)
 
-    from flexase.fmu.build import build_all
-    from flexase.fmu.controller_file import ControllerFileError
+    from flexase.fmi.build import build_all
+    from flexase.fmi.controller_file import ControllerFileError
 
     try:
         controller = args.controller
         if controller is None:
-            from flexase.hinf import design_controller_file
+            from flexase.synthesis.hinf import design_controller_file
             from flexase.model import ModelError
 
             Path(args.out).mkdir(parents=True, exist_ok=True)

@@ -33,8 +33,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from flexase.aero.gust import darpa_intensity
-    from flexase.gust_boundary import GustCaseRunner
-    from flexase.hinf import design_controller_file
+    from flexase.analyses.gust_boundary import GustCaseRunner
+    from flexase.synthesis.hinf import design_controller_file
 
     controller = Path(tempfile.mkdtemp(prefix="flexase-bench-")) / "controller.npz"
     design_controller_file(MODEL, controller, n_modes=args.modes)

@@ -3,7 +3,7 @@
 Builds the plant and controller FMUs of the flying wing (the controller
 designed by the build), co-simulates them with fmpy through a DARPA gust at
 several communication steps, and compares each run with the in-process
-closed loop (:class:`flexase.closed_loop.ClosedLoop`, same modes, same
+closed loop (:class:`flexase.synthesis.closed_loop.ClosedLoop`, same modes, same
 controller, fine time step).  The co-simulation holds inputs over a step
 (zero-order hold, Gauss-Seidel), so the difference should fall like h.
 
@@ -35,15 +35,15 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from flexase.aero.gust import GustShape, darpa_intensity
-    from flexase.closed_loop import ClosedLoop
-    from flexase.cosim import cosimulate
+    from flexase.synthesis.closed_loop import ClosedLoop
+    from flexase.fmi.cosim import cosimulate
     from flexase.dynamics.system import AeroelasticSystem
-    from flexase.fmu.build import build_all
-    from flexase.fmu.controller_file import load_controller
-    from flexase.hinf import design_controller_file
+    from flexase.fmi.build import build_all
+    from flexase.fmi.controller_file import load_controller
+    from flexase.synthesis.hinf import design_controller_file
     from flexase.model import load_model
     from flexase.structure import build_structure
-    from flexase.trim import trim
+    from flexase.solvers.trim import trim
 
     model_path = REPO / "models" / "flying_wing.toml"
     work = Path(tempfile.mkdtemp(prefix="flexase-cosim-"))

@@ -1,6 +1,6 @@
 """FlexibleAircraft -- pythonfmu co-simulation slave of the nonlinear flexible aircraft.
 
-A thin FMI wrapper of :class:`flexase.plant.AircraftPlant` (geometrically-nonlinear modal
+A thin FMI wrapper of :class:`flexase.fmi.plant.AircraftPlant` (geometrically-nonlinear modal
 aeroelastic model, paper eq. 34, integrated with TR-BDF2 at an internal step of at most
 ``max_step_s``).  The FMU bundles the ``flexase`` package and the aircraft model file.
 
@@ -10,7 +10,7 @@ Where the model file is found
    ``resources`` folder.  At build time pythonfmu 0.7 instantiates the class once to write
    modelDescription.xml with ``resources`` = its staging folder, which already holds the
    project files -- so building with the model file passed as a project file named
-   ``model.toml`` (``flexase.fmu.build.build_plant_fmu`` does this) gives the variable
+   ``model.toml`` (``flexase.fmi.build.build_plant_fmu`` does this) gives the variable
    names of that model.
 2. Otherwise the file named by the environment variable ``FLEXASE_PLANT_MODEL`` (a
    fallback for instantiating the class directly; a bundled file always wins).
@@ -64,9 +64,9 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real
 
-from flexase.measurements import QUANTITY_UNITS
+from flexase.dynamics.measurements import QUANTITY_UNITS
 from flexase.model import ModelError, load_model
-from flexase.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS, AircraftPlant,
+from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS, AircraftPlant,
                            PlantError, PlantState, default_n_modes, input_names)
 
 MODEL_FILE_NAME = "model.toml"
@@ -110,7 +110,7 @@ def locate_model_file(resources: str | None) -> Path:
         searched.append(f"${MODEL_FILE_ENV} (not set)")
     raise FileNotFoundError(
         f"FlexibleAircraft: no model file; searched {', '.join(searched)}. Build the FMU with "
-        f"the model bundled as '{MODEL_FILE_NAME}' (flexase.fmu.build.build_plant_fmu) or set "
+        f"the model bundled as '{MODEL_FILE_NAME}' (flexase.fmi.build.build_plant_fmu) or set "
         f"${MODEL_FILE_ENV}.")
 
 

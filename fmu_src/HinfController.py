@@ -1,6 +1,6 @@
 """HinfController -- pythonfmu co-simulation slave for a linear state-space controller.
 
-The controller is read from ``controller.npz`` (layout: ``flexase.fmu.controller_file``)
+The controller is read from ``controller.npz`` (layout: ``flexase.fmi.controller_file``)
 and works on deviations from an operating point while exchanging absolute signals::
 
     dz/dt = A z + B (y - y0)            y : plant measurements  (FMU inputs)
@@ -19,7 +19,7 @@ Where the controller file is found
    ``resources`` folder.  At build time pythonfmu 0.7 instantiates the class once to write
    modelDescription.xml, with ``resources`` = its staging folder that already holds the
    project files passed to the builder -- so building with the controller file passed as
-   a project file named ``controller.npz`` needs nothing else (``flexase.fmu.build`` does
+   a project file named ``controller.npz`` needs nothing else (``flexase.fmi.build`` does
    this).
 2. Otherwise the file named by the environment variable ``FLEXASE_CONTROLLER_NPZ`` (only
    a fallback, for builders that do not stage project files or for instantiating the
@@ -175,7 +175,7 @@ def locate_controller_file(resources: str | None) -> Path:
     raise FileNotFoundError(
         f"HinfController: no controller file; searched {', '.join(searched)}. Build the FMU "
         f"with the controller file bundled as '{CONTROLLER_FILE_NAME}' "
-        f"(flexase.fmu.build.build_controller_fmu) or set ${CONTROLLER_FILE_ENV}."
+        f"(flexase.fmi.build.build_controller_fmu) or set ${CONTROLLER_FILE_ENV}."
     )
 
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from flexase.cli import main
-from flexase.contributions import energy_contributions, nonlinear_contributions
+from flexase.analyses.contributions import energy_contributions, nonlinear_contributions
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.tensor_form import TensorSystem
 from flexase.model import load_model
 from flexase.structure import build_structure
-from flexase.trim import trim
+from flexase.solvers.trim import trim
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.validation import validate_fmu
 
-from flexase.fmu.build import build_controller_fmu
-from flexase.fmu.controller_file import (ControllerFileError, load_controller, save_controller,
+from flexase.fmi.build import build_controller_fmu
+from flexase.fmi.controller_file import (ControllerFileError, load_controller, save_controller,
                                          validate_controller)
 
 REPO = Path(__file__).resolve().parents[1]

@@ -20,9 +20,10 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from flexase.cosim import connect_by_name, cosimulate, read_csv, write_csv
-from flexase.fmu.build import build_controller_fmu, build_pythonfmu, build_ssp
-from flexase.fmu.controller_file import save_controller
+from flexase.fmi.cosim import connect_by_name, cosimulate, read_csv, write_csv
+from flexase.fmi.build import build_controller_fmu, build_pythonfmu
+from flexase.fmi.ssp import build_ssp
+from flexase.fmi.controller_file import save_controller
 
 REPO = Path(__file__).resolve().parents[1]
 PLANT_SCRIPT = REPO / "tests" / "fixtures" / "LinearPlant.py"
@@ -394,7 +395,7 @@ def test_build_fmu_script(plant_fmu, ctrl_npz, tmp_path):
 
 
 def test_csv_writer_on_empty_and_units(tmp_path):
-    from flexase.cosim import CosimResult
+    from flexase.fmi.cosim import CosimResult
 
     data = np.zeros(0, dtype=[("time", float), ("a", float)])
     res = CosimResult(data=data, units={"time": "s", "a": ""}, origin={"time": "time", "a": "flag"},

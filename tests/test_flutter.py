@@ -7,7 +7,7 @@ import pytest
 from flexase.cli import main
 from flexase.dynamics.simulate import simulate, structural_energy
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.flutter import flutter_sweep
+from flexase.analyses.flutter import flutter_sweep
 
 PAPER_SPEED = 139.0  # m/s, rho = 1.02 kg/m^3, 11 bending/torsion + 1 more mode
 PAPER_FREQUENCY = 70.0  # rad/s

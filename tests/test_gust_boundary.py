@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from flexase.cli import main
-from flexase.gust_boundary import GustCaseRunner, attitude_change_deg, settle_ratio, sweep
-from flexase.hinf import design_controller_file
+from flexase.analyses.gust_boundary import GustCaseRunner, attitude_change_deg, settle_ratio, sweep
+from flexase.synthesis.hinf import design_controller_file
 
 MODES = 16
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from flexase.cli import main
-from flexase.gust_boundary import GustCaseRunner
-from flexase.gust_response import gust_responses
-from flexase.hinf import design_controller_file
+from flexase.analyses.gust_boundary import GustCaseRunner
+from flexase.analyses.gust_response import gust_responses
+from flexase.synthesis.hinf import design_controller_file
 
 MODES = 16
 

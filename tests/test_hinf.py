@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 
 from flexase.aero.gust import GustShape, darpa_intensity
-from flexase.closed_loop import ClosedLoop
+from flexase.synthesis.closed_loop import ClosedLoop
 from flexase.dynamics.simulate import simulate
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.fmu.controller_file import load_controller
-from flexase.hinf import design_controller_file
-from flexase.reduction import stable_hankel_singular_values
-from flexase.trim import trim
+from flexase.fmi.controller_file import load_controller
+from flexase.synthesis.hinf import design_controller_file
+from flexase.synthesis.reduction import stable_hankel_singular_values
+from flexase.solvers.trim import trim
 
 N_MODES = 30  # the plant FMU's default basis (6 rigid + 24 symmetric)
 
@@ -56,7 +56,7 @@ def test_controller_file_carries_the_operating_point(designed, plant):
 def test_hankel_singular_values_of_the_stable_part(plant):
     import control
 
-    from flexase.linear import linearise
+    from flexase.solvers.linear import linearise
 
     system, result = plant
     linear = linearise(system, result.state, result.inputs)

@@ -11,13 +11,13 @@ import pytest
 from flexase.aero.gust import darpa_intensity
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.linear import linearise
-from flexase.measurements import (QUANTITY_UNITS, MeasurementError, MeasurementSet, alpha_deg,
+from flexase.solvers.linear import linearise
+from flexase.dynamics.measurements import (QUANTITY_UNITS, MeasurementError, MeasurementSet, alpha_deg,
                                   attitude_deg, measure, nodal_resultant_operator, output_matrix,
                                   reference_position, rotation_vector)
 from flexase.model import Measurement, NodeRef
-from flexase.plant import AircraftPlant, PlantError, default_n_modes, input_names
-from flexase.trim import trim
+from flexase.fmi.plant import AircraftPlant, PlantError, default_n_modes, input_names
+from flexase.solvers.trim import trim
 
 ALL_QUANTITIES = tuple(QUANTITY_UNITS)
 

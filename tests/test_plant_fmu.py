@@ -17,8 +17,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.validation import validate_fmu
 
-from flexase.fmu.build import build_plant_fmu
-from flexase.fmu.controller_file import save_controller
+from flexase.fmi.build import build_plant_fmu
+from flexase.fmi.controller_file import save_controller
 
 REPO = Path(__file__).resolve().parents[1]
 MODELS = REPO / "models"
@@ -142,7 +142,7 @@ def test_plant_fmu_bundles_flexase_and_the_model(wing_fmu):
     with zipfile.ZipFile(wing_fmu) as zf:
         names = zf.namelist()
         assert zf.read("resources/model.toml") == (MODELS / "flying_wing.toml").read_bytes()
-    assert "resources/flexase/plant.py" in names and "resources/FlexibleAircraft.py" in names
+    assert "resources/flexase/fmi/plant.py" in names and "resources/FlexibleAircraft.py" in names
     assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
 
 
@@ -184,7 +184,7 @@ def test_build_fmu_script_builds_plant_controller_and_ssp(dist):
 
 
 def test_closed_loop_cosimulation_from_trim(dist):
-    from flexase.cosim import cosimulate
+    from flexase.fmi.cosim import cosimulate
 
     res = cosimulate(dist / "FlexibleAircraft.fmu", dist / "HinfController.fmu", step=0.02,
                      t_end=0.06, gust={"n_modes": 8}, start_at_trim=True)

@@ -7,7 +7,7 @@ import pytest
 from scipy import optimize, special
 
 from flexase.model import StaticLoad, load_model
-from flexase.statics import model_loads, solve_static
+from flexase.solvers.statics import model_loads, solve_static
 from flexase.structure import build_structure
 
 # Mattiasson (1981), Table 1: cantilever under a dead tip load P normal to the

@@ -90,7 +90,7 @@ def test_linear_static_response_matches_fe(elastica):
     the O(h^2) error of integrating element-mean curvatures, eq. 5)."""
     import scipy.sparse.linalg as spla
 
-    from flexase.statics import model_loads, solve_static
+    from flexase.solvers.statics import model_loads, solve_static
 
     im = elastica.intrinsic()
     load = 1e-6

@@ -138,7 +138,7 @@ def test_structural_energy_is_conserved(elastica):
     shape), no aerodynamics, no gravity: 1/2|q1|^2 + 1/2|q2|^2 over 10 periods.
     Measured drift: 1e-14 (trapezoidal), 0.17% (TR-BDF2, numerical damping of
     the highest modes at 400 steps per period)."""
-    from flexase.statics import model_loads, solve_static
+    from flexase.solvers.statics import model_loads, solve_static
 
     modes = elastica.intrinsic(20)
     system = AeroelasticSystem(elastica, modes, aerodynamics=False, gravity=0.0)

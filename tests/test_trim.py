@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 from scipy.signal import lsim
 
-from flexase import analysis
+from flexase.analyses import payload as analysis
 from flexase.cli import main
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.linear import linearise
+from flexase.solvers.linear import linearise
 from flexase.model import load_model, with_payload
-from flexase.response import FlapPulse, open_loop_response
-from flexase.stability import stability
+from flexase.analyses.response import FlapPulse, open_loop_response
+from flexase.analyses.stability import stability
 from flexase.structure import build_structure
-from flexase.trim import TrimProblem, trim
+from flexase.solvers.trim import TrimProblem, trim
 
 FLEX_MODES = 150  # the CLI default: alpha within 0.005 deg of 300 modes
 
@@ -73,7 +73,7 @@ def test_trim_flap(trims):
 @pytest.mark.parametrize("payload_lb", [100.0, 200.0, 300.0, 400.0])
 def test_flexible_trim_follows_the_published_curve(models_dir, payload_lb):
     """Between the end points the trim follows Patil & Hodges' curve
-    (digitised, :data:`flexase.analysis.PATIL_CURVES`): angle of
+    (digitised, :data:`flexase.analyses.payload.PATIL_CURVES`): angle of
     attack within 0.2 deg, flap within 0.5 deg (measured: alpha within 0.02 deg,
     flap 0.29-0.36 deg below, the same offset as at zero payload)."""
     payload = payload_lb * analysis.POUND_KG
@@ -186,7 +186,7 @@ def test_linear_model_as_named_statespace(trims):
     import control
 
     from flexase.aero.gust import GustShape
-    from flexase.linear import aircraft_statespace
+    from flexase.solvers.linear import aircraft_statespace
 
     system, result = trims[227.0, 6]
     gusty = AeroelasticSystem(system.structure, system.modes,
@@ -231,7 +231,7 @@ def test_asymmetric_engines_are_not_trimmed_silently(models_dir):
     result = trim(AeroelasticSystem(structure, structure.intrinsic(16, symmetric_only=True)))
     assert not result.converged and "not symmetric" in result.message
     # The analyses that start from a trim stop with it, naming the model.
-    from flexase.trim import TrimFailed, trimmed_aircraft
+    from flexase.solvers.trim import TrimFailed, trimmed_aircraft
 
     with pytest.raises(TrimFailed, match="flying_wing: trim did not converge .*not symmetric"):
         trimmed_aircraft(structure, 16)

@@ -5,7 +5,8 @@ modes, coupled with 2-D unsteady strip aerodynamics, gravity, thrust and gusts
 (Wang, Wynn & Palacios).  SI units throughout; user-facing angles in degrees.
 """
 
-from flexase.model import ModelError, load_model
+from flexase.errors import ModelError
+from flexase.model import load_model
 
 __all__ = ["ModelError", "load_model"]
 __version__ = "0.1.0"

@@ -240,7 +240,7 @@ class AeroelasticSystem:
 
     def state_index(self, name: str) -> int:
         """Index in the state vector of a modal amplitude named as the linear
-        model names it (:func:`flexase.linear.linearise`): ``"q1_j"`` or
+        model names it (:func:`flexase.solvers.linear.linearise`): ``"q1_j"`` or
         ``"q2_j"``, j the 1-based mode number (rigid-body modes first).
 
         Raises

@@ -26,7 +26,8 @@ import numpy as np
 
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.newton import newton
+from flexase.errors import TrimFailed
+from flexase.solvers.newton import newton
 from flexase.structure.recovery import integrate_strains, traversal
 
 EY = np.array([0.0, 1.0, 0.0])
@@ -331,10 +332,6 @@ def _result(problem: TrimProblem, z, converged, message, iterations) -> TrimResu
                       pitch_deg=float(np.degrees(z[-3])), thrust_per_engine_N=float(thrust),
                       thrust_N=float(thrust * engine_gains), flap_deg=float(np.degrees(u[problem.flap_index])),
                       tip_deflection_m=tip)
-
-
-class TrimFailed(ValueError):
-    """The trim of an aircraft that an analysis starts from did not converge."""
 
 
 def trimmed_aircraft(structure, n_modes: int, gust_shapes=()) -> tuple[AeroelasticSystem, TrimResult]:

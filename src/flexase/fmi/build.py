@@ -6,9 +6,8 @@ Products (in ``out_dir``):
   with the controller file bundled as ``resources/controller.npz``;
 * ``FlexibleAircraft.fmu`` -- :func:`build_plant_fmu`: ``fmu_src/FlexibleAircraft.py`` with the
   ``flexase`` package and the model file (as ``resources/model.toml``) bundled;
-* ``ClosedLoop.ssp`` -- :func:`build_ssp`: SSP 1.0 archive with ``SystemStructure.ssd`` and
-  ``resources/*.fmu``; plant outputs feed the controller inputs of the same name and
-  controller outputs feed the plant inputs of the same name.
+* ``ClosedLoop.ssp`` -- :func:`flexase.fmi.ssp.build_ssp` (called by :func:`build_all`): SSP 1.0
+  archive with ``SystemStructure.ssd`` and ``resources/*.fmu``, signals connected by name.
 
 Reproducibility
 ---------------
@@ -48,9 +47,10 @@ from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
 from typing import Iterable, Mapping
-from xml.etree.ElementTree import Element, SubElement, tostring
 
-from flexase.fmu.controller_file import CONTROLLER_FILE_NAME, load_controller
+from flexase.fmi.archive import write_deterministic_zip
+from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
+from flexase.fmi.ssp import SSP_NAME, build_ssp
 
 __all__ = [
     "BuildReport",
@@ -62,18 +62,14 @@ __all__ = [
     "build_controller_fmu",
     "build_plant_fmu",
     "build_pythonfmu",
-    "build_ssp",
     "flexase_package_dir",
     "fmu_src_dir",
     "normalise_fmu",
-    "write_deterministic_zip",
 ]
 
 CONTROLLER_FMU_NAME = "HinfController.fmu"
 PLANT_FMU_NAME = "FlexibleAircraft.fmu"
-SSP_NAME = "ClosedLoop.ssp"
 _FMU_SRC_ENV = "FLEXASE_FMU_SRC"
-_DOS_EPOCH = (1980, 1, 1, 0, 0, 0)
 _GUID_NAMESPACE = uuid.UUID("6f1c3b2e-5d0a-4c1e-9a57-0f1e2d3c4b5a")  # flexase FMU namespace
 
 
@@ -99,49 +95,8 @@ class BuildReport:
 
 
 # --------------------------------------------------------------------------------------
-# deterministic archives
+# reproducible FMUs
 # --------------------------------------------------------------------------------------
-def _zip_date_time() -> tuple[int, int, int, int, int, int]:
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if not epoch:
-        return _DOS_EPOCH
-    t = time.gmtime(max(int(epoch), 315532800))  # zip cannot store dates before 1980
-    return (t.tm_year, t.tm_mon, t.tm_mday, t.tm_hour, t.tm_min, t.tm_sec)
-
-
-def write_deterministic_zip(path: str | PathLike, entries: Mapping[str, bytes], first: Iterable[str] = ()) -> Path:
-    """Write ``entries`` (archive name -> content) to a zip that depends on content only.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Output file (overwritten).
-    entries : mapping of str to bytes
-        Archive member names (``/``-separated) and their content.
-    first : iterable of str, optional
-        Names written first, in this order; the others follow sorted by name.
-
-    Returns
-    -------
-    pathlib.Path
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    first = [n for n in first if n in entries]
-    order = first + sorted(n for n in entries if n not in first)
-    date_time = _zip_date_time()
-    tmp = path.with_name(path.name + ".part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name in order:
-            info = zipfile.ZipInfo(name, date_time=date_time)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.create_system = 3
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, entries[name], compresslevel=9)
-    os.replace(tmp, path)
-    return path
-
-
 def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike) -> Path:
     """Rewrite a pythonfmu-built FMU so that it depends on its content only.
 
@@ -269,7 +224,7 @@ def build_controller_fmu(controller_file: str | PathLike, out_dir: str | PathLik
     Parameters
     ----------
     controller_file : str or path-like
-        Controller ``.npz`` (:mod:`flexase.fmu.controller_file`); validated first, then
+        Controller ``.npz`` (:mod:`flexase.fmi.controller_file`); validated first, then
         bundled as ``resources/controller.npz``.
     out_dir : str or path-like
         Destination folder.
@@ -353,172 +308,6 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike) -> Path
 # --------------------------------------------------------------------------------------
 # SSP
 # --------------------------------------------------------------------------------------
-# SI exponents (kg, m, s, A, K, mol, cd, rad) and factor of the unit symbols understood.
-_SI = {
-    "1": ((0, 0, 0, 0, 0, 0, 0, 0), 1.0), "kg": ((1, 0, 0, 0, 0, 0, 0, 0), 1.0),
-    "g": ((1, 0, 0, 0, 0, 0, 0, 0), 1e-3), "m": ((0, 1, 0, 0, 0, 0, 0, 0), 1.0),
-    "mm": ((0, 1, 0, 0, 0, 0, 0, 0), 1e-3), "km": ((0, 1, 0, 0, 0, 0, 0, 0), 1e3),
-    "s": ((0, 0, 1, 0, 0, 0, 0, 0), 1.0), "A": ((0, 0, 0, 1, 0, 0, 0, 0), 1.0),
-    "K": ((0, 0, 0, 0, 1, 0, 0, 0), 1.0), "mol": ((0, 0, 0, 0, 0, 1, 0, 0), 1.0),
-    "cd": ((0, 0, 0, 0, 0, 0, 1, 0), 1.0), "rad": ((0, 0, 0, 0, 0, 0, 0, 1), 1.0),
-    "deg": ((0, 0, 0, 0, 0, 0, 0, 1), 0.017453292519943295),
-    "N": ((1, 1, -2, 0, 0, 0, 0, 0), 1.0), "Pa": ((1, -1, -2, 0, 0, 0, 0, 0), 1.0),
-    "J": ((1, 2, -2, 0, 0, 0, 0, 0), 1.0), "W": ((1, 2, -3, 0, 0, 0, 0, 0), 1.0),
-    "Hz": ((0, 0, -1, 0, 0, 0, 0, 0), 1.0),
-}
-_SI_NAMES = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-
-
-def _si_unit(unit: str) -> tuple[tuple[int, ...], float] | None:
-    """Parse ``"N.m"``, ``"m/s2"``, ``"rad/s"``, ``"kg*m^2"`` ... into SI exponents."""
-    m = re.fullmatch(r"\s*([^/]*?)\s*(?:/\s*(.+?)\s*)?", unit)
-    if not m or not unit.strip():
-        return None
-    exps = [0] * 8
-    factor = 1.0
-    for part, sign in ((m.group(1), 1), (m.group(2) or "", -1)):
-        if part == "" or (part == "1" and sign == 1):
-            continue
-        for token in re.split(r"[.*\s]+|/", part.strip("()")):
-            t = re.fullmatch(r"([A-Za-z]+)\^?(-?\d+)?", token)
-            if not t or t.group(1) not in _SI:
-                return None
-            power = sign * int(t.group(2) or 1)
-            base, f = _SI[t.group(1)]
-            exps = [e + power * b for e, b in zip(exps, base)]
-            factor *= f ** power
-    return tuple(exps), factor
-
-
-def build_ssp(
-    plant_fmu: str | PathLike,
-    controller_fmu: str | PathLike,
-    out_path: str | PathLike,
-    *,
-    name: str = "ClosedLoop",
-) -> Path:
-    """Write an SSP 1.0 archive connecting plant and controller by signal name.
-
-    Parameters
-    ----------
-    plant_fmu, controller_fmu : str or path-like
-        The two co-simulation FMUs (copied into ``resources/``).
-    out_path : str or path-like
-        The ``.ssp`` file.
-    name : str, optional
-        System name.
-
-    Returns
-    -------
-    pathlib.Path
-
-    Raises
-    ------
-    ValueError
-        If a controller input has no plant output of that name, a controller output no
-        plant input of that name, or connected signals disagree in type or unit
-        (see :func:`flexase.cosim.connect_by_name`).
-
-    Notes
-    -----
-    Components are listed plant first.  Each component declares its connected
-    connectors; the plant also declares its other Real outputs and its Boolean
-    ``diverged`` output (if any) as unconnected outputs, so SSP tools record them.
-    Unconnected plant inputs are not declared (they keep their start values).  Units are
-    declared in ``ssd:Units`` when their SI form can be parsed, otherwise the connector
-    carries no unit.
-    """
-    from fmpy import read_model_description
-
-    from flexase.cosim import connect_by_name
-
-    plant_fmu, controller_fmu = Path(plant_fmu), Path(controller_fmu)
-    pmd = read_model_description(str(plant_fmu))
-    cmd = read_model_description(str(controller_fmu))
-    links = connect_by_name(pmd, cmd)
-    pname = pmd.coSimulation.modelIdentifier
-    cname = cmd.coSimulation.modelIdentifier
-    if pname == cname:
-        cname += "_controller"
-
-    ns_ssd = "http://ssp-standard.org/SSP1/SystemStructureDescription"
-    ns_ssc = "http://ssp-standard.org/SSP1/SystemStructureCommon"
-    from flexase import __version__ as flexase_version  # noqa: PLC0415
-
-    root = Element("ssd:SystemStructureDescription", {
-        "xmlns:ssd": ns_ssd, "xmlns:ssc": ns_ssc, "version": "1.0", "name": name,
-        "generationTool": f"flexase {flexase_version}",
-    })
-    system = SubElement(root, "ssd:System", {
-        "name": name,
-        "description": f"{pname} and {cname} in closed loop, signals connected by name",
-    })
-    elements = SubElement(system, "ssd:Elements")
-    used_units: dict[str, tuple[tuple[int, ...], float]] = {}
-
-    def connector(parent: Element, cname_: str, kind: str, vtype: str, unit: str | None) -> None:
-        c = SubElement(parent, "ssd:Connector", {"name": cname_, "kind": kind})
-        attrs = {}
-        if vtype == "Real" and unit:
-            si = _si_unit(unit)
-            if si is not None:
-                used_units[unit] = si
-                attrs["unit"] = unit
-        SubElement(c, f"ssc:{vtype}", attrs)
-
-    for comp_name, fmu, role in ((pname, plant_fmu, "plant"), (cname, controller_fmu, "controller")):
-        comp = SubElement(elements, "ssd:Component", {
-            "name": comp_name, "type": "application/x-fmu-sharedlibrary",
-            "source": f"resources/{fmu.name}",
-        })
-        conns = SubElement(comp, "ssd:Connectors")
-        for link in links:
-            if role == "plant":
-                kind = "output" if link.source == "plant" else "input"
-            else:
-                kind = "input" if link.source == "plant" else "output"
-            connector(conns, link.name, kind, "Real", link.unit)
-        if role == "plant":  # unconnected plant outputs too, so that SSP runs record them
-            linked = {lk.name for lk in links}
-            for v in pmd.modelVariables:
-                if v.causality == "output" and v.name not in linked and (
-                        v.type == "Real" or (v.type == "Boolean" and v.name == "diverged")):
-                    connector(conns, v.name, "output", v.type, v.unit if v.type == "Real" else None)
-
-    connections = SubElement(system, "ssd:Connections")
-    for link in links:
-        start, end = (pname, cname) if link.source == "plant" else (cname, pname)
-        SubElement(connections, "ssd:Connection", {
-            "startElement": start, "startConnector": link.name,
-            "endElement": end, "endConnector": link.name,
-        })
-    if used_units:
-        units = SubElement(root, "ssd:Units")
-        for unit in sorted(used_units):
-            exps, factor = used_units[unit]
-            u = SubElement(units, "ssc:Unit", {"name": unit})
-            base = {n: str(e) for n, e in zip(_SI_NAMES, exps) if e}
-            if factor != 1.0:
-                base["factor"] = repr(factor)
-            SubElement(u, "ssc:BaseUnit", base)
-    de = pmd.defaultExperiment
-    if de is not None and (de.startTime is not None or de.stopTime is not None):
-        attrs = {k: str(float(v)) for k, v in (("startTime", de.startTime), ("stopTime", de.stopTime))
-                 if v is not None}
-        SubElement(root, "ssd:DefaultExperiment", attrs)
-
-    from xml.dom.minidom import parseString
-
-    ssd = parseString(tostring(root, encoding="unicode")).toprettyxml(indent="  ", encoding="UTF-8")
-    entries = {
-        "SystemStructure.ssd": ssd,
-        f"resources/{plant_fmu.name}": plant_fmu.read_bytes(),
-        f"resources/{controller_fmu.name}": controller_fmu.read_bytes(),
-    }
-    if plant_fmu.name == controller_fmu.name:
-        raise ValueError(f"plant and controller FMUs have the same file name {plant_fmu.name}")
-    return write_deterministic_zip(out_path, entries, first=["SystemStructure.ssd"])
-
 
 # --------------------------------------------------------------------------------------
 # everything

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.linear import linearise
-from flexase.measurements import output_matrix
-from flexase.reduction import balanced_reduction, symmetric_states
-from flexase.trim import TrimResult
+from flexase.solvers.linear import linearise
+from flexase.dynamics.measurements import output_matrix
+from flexase.synthesis.reduction import balanced_reduction, symmetric_states
+from flexase.solvers.trim import TrimResult
 
 
 @dataclass(frozen=True)
@@ -190,7 +190,7 @@ class DesignModel:
 
 def design_model(system: AeroelasticSystem, trim_result: TrimResult) -> DesignModel:
     """Linearise about the trim (with the reference-node rotations) and keep
-    the states of the symmetric motion (:func:`flexase.reduction.symmetric_states`)."""
+    the states of the symmetric motion (:func:`flexase.synthesis.reduction.symmetric_states`)."""
     if not trim_result.converged:
         raise ValueError(f"design: the trim did not converge ({trim_result.message})")
     linear = linearise(system, trim_result.state, trim_result.inputs, rotations=True)
@@ -254,7 +254,7 @@ def save_design(path, design_result: HinfDesign, system: AeroelasticSystem, trim
                 y0: dict) -> None:
     """Write the controller file of the controller FMU: absolute measurements
     in, absolute commands out (flaps in degrees, thrust in newtons)."""
-    from flexase.fmu.controller_file import save_controller
+    from flexase.fmi.controller_file import save_controller
 
     nc = len(system.control_names)
     scale = np.ones(len(design_result.output_names))
@@ -280,7 +280,7 @@ def design_for_structure(structure, n_modes: int, order: int = 20):
     (system, trim_result, HinfDesign)
     """
     from flexase.aero.gust import GustShape
-    from flexase.trim import trimmed_aircraft
+    from flexase.solvers.trim import trimmed_aircraft
 
     system, result = trimmed_aircraft(structure, n_modes, [GustShape.one_minus_cos(), GustShape.uniform()])
     return system, result, design(system, result, order=order)
@@ -289,10 +289,10 @@ def design_for_structure(structure, n_modes: int, order: int = 20):
 def design_for_model(model_path, *, payload_kg: float | None = None, n_modes: int | None = None,
                      order: int = 20):
     """:func:`design_for_structure` of a model file, on the plant FMU's
-    default modal basis (:mod:`flexase.plant`) unless ``n_modes`` is given,
+    default modal basis (:mod:`flexase.fmi.plant`) unless ``n_modes`` is given,
     so that the controller is designed on the model the FMU simulates."""
     from flexase.model import load_model, with_payload
-    from flexase.plant import DEFAULT_ELASTIC_MODES_FREE
+    from flexase.fmi.plant import DEFAULT_ELASTIC_MODES_FREE
     from flexase.structure import build_structure
 
     model = load_model(model_path)
@@ -308,7 +308,7 @@ def design_controller_file(model_path, out_path, *, payload_kg: float | None = N
                            n_modes: int | None = None, order: int = 20) -> HinfDesign:
     """Design the H-infinity controller of a model file at its trim
     (:func:`design_for_model`) and write the controller FMU's file."""
-    from flexase.measurements import measure
+    from flexase.dynamics.measurements import measure
 
     system, result, design_result = design_for_model(model_path, payload_kg=payload_kg, n_modes=n_modes,
                                                      order=order)

@@ -126,7 +126,7 @@ def aircraft_statespace(system: AeroelasticSystem, x0: np.ndarray, u0=None):
     measurements (e.g. ``v2_mid, v3_mid, M2_mid, Psi1_mid``), deviations from
     the equilibrium in SI units.
     """
-    from flexase.measurements import output_matrix
+    from flexase.dynamics.measurements import output_matrix
 
     linear = linearise(system, x0, u0, rotations=True)
     c, names = output_matrix(system, linear)

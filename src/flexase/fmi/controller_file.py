@@ -48,6 +48,8 @@ from typing import Sequence
 
 import numpy as np
 
+from flexase.errors import ControllerFileError
+
 __all__ = [
     "CONTROLLER_FILE_NAME",
     "FORMAT_VERSION",
@@ -70,10 +72,6 @@ _REQUIRED_KEYS = _MATRIX_KEYS + _VECTOR_KEYS + _NAME_KEYS
 # FMI 2.0 "structured" naming, restricted to dotted identifiers (no array indices).
 _NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-
-
-class ControllerFileError(ValueError):
-    """A controller file or its arrays are malformed (message says what and where)."""
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,9 @@
 strength (paper Fig. 14-17 and 20), against the linearised closed loop.
 
 Each strength ``u_g`` is a nonlinear closed-loop simulation
-(:class:`flexase.closed_loop.ClosedLoop`) from the trim; its deviations from
+(:class:`flexase.synthesis.closed_loop.ClosedLoop`) from the trim; its deviations from
 the trim are divided by ``u_g``.  The linearised loop
-(:meth:`~flexase.closed_loop.ClosedLoop.linearised`) gives the limit of
+(:meth:`~flexase.synthesis.closed_loop.ClosedLoop.linearised`) gives the limit of
 vanishing strength, so the spread of the normalised curves and their distance
 from the linear one show the nonlinearity; :attr:`GustResponse.nonlinearity`
 measures it.

@@ -160,7 +160,7 @@ def mesh_chains(mesh) -> list:
 def plot_gust_boundary(path, cases, title: str = ""):
     """Outcome of closed-loop DARPA gust cases over duration and strength
     (Fig. 19): circles returned to trim, crosses diverged, triangles
-    undecided.  ``cases``: :class:`flexase.gust_boundary.GustCase` list."""
+    undecided.  ``cases``: :class:`flexase.analyses.gust_boundary.GustCase` list."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for outcome, marker, colour in (("returned", "o", "tab:green"), ("diverged", "x", "tab:red"),

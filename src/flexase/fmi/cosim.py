@@ -6,7 +6,7 @@
 Connections (by name)
 ---------------------
 Every controller input is fed by the plant output of the same name, every controller
-output feeds the plant input of the same name (:func:`connect_by_name`; a missing partner
+output feeds the plant input of the same name (:func:`flexase.fmi.connect.connect_by_name`; a missing partner
 is an error listing the unmatched names).  Other plant inputs are *exogenous*: they keep
 their start values or are driven by ``gust`` / ``input_csv``.  A plant Boolean output
 ``diverged`` (optional) stops the run when it turns true.
@@ -50,9 +50,11 @@ import shutil
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
-from typing import Callable, Literal, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
+
+from flexase.fmi.connect import Link, connect_by_name, variable_unit
 
 __all__ = [
     "CosimResult",
@@ -67,87 +69,6 @@ __all__ = [
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _GROUPS = (("plant output", "plant_outputs"), ("controller output", "controller_outputs"),
            ("exogenous input", "exogenous_inputs"), ("flag", "flags"))
-
-
-# --------------------------------------------------------------------------------------
-# connections
-# --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Link:
-    """One connection between plant and controller.
-
-    Attributes
-    ----------
-    name : str
-        Variable name, identical on both sides.
-    unit : str
-        Unit (empty if neither side declares one).
-    source : {"plant", "controller"}
-        ``"plant"``: plant output -> controller input; ``"controller"``: controller
-        output -> plant input.
-    """
-
-    name: str
-    unit: str
-    source: Literal["plant", "controller"]
-
-
-def _unit(variable) -> str:
-    unit = getattr(variable, "unit", None)
-    if unit is None and getattr(variable, "declaredType", None) is not None:
-        unit = variable.declaredType.unit
-    return unit or ""
-
-
-def connect_by_name(plant_md, controller_md) -> list[Link]:
-    """Match plant and controller variables by name.
-
-    Parameters
-    ----------
-    plant_md, controller_md : fmpy.model_description.ModelDescription
-
-    Returns
-    -------
-    list of Link
-        Controller inputs (in controller order, ``source="plant"``), then controller
-        outputs (``source="controller"``).
-
-    Raises
-    ------
-    ValueError
-        Listing every controller input without a plant output of that name, every
-        controller output without a plant input of that name, and every pair whose types
-        are not both Real or whose (declared) units differ.
-    """
-    pvars = {v.name: v for v in plant_md.modelVariables}
-    problems: list[str] = []
-    links: list[Link] = []
-    for direction, want_c, want_p in (("plant", "input", "output"), ("controller", "output", "input")):
-        unmatched = []
-        for cv in controller_md.modelVariables:
-            if cv.causality != want_c:
-                continue
-            pv = pvars.get(cv.name)
-            if pv is None or pv.causality != want_p:
-                unmatched.append(cv.name)
-                continue
-            if cv.type != "Real" or pv.type != "Real":
-                problems.append(f"{cv.name}: plant {pv.type} / controller {cv.type}, both must be Real")
-                continue
-            pu, cu = _unit(pv), _unit(cv)
-            if pu and cu and pu != cu:
-                problems.append(f"{cv.name}: unit {pu!r} in the plant but {cu!r} in the controller")
-                continue
-            links.append(Link(cv.name, pu or cu, direction))  # type: ignore[arg-type]
-        if unmatched:
-            available = sorted(v.name for v in plant_md.modelVariables if v.causality == want_p)
-            problems.append(
-                f"controller {want_c}s without a plant {want_p} of the same name: {unmatched} "
-                f"(plant {want_p}s: {available})"
-            )
-    if problems:
-        raise ValueError("plant and controller do not connect by name:\n  " + "\n  ".join(problems))
-    return links
 
 
 # --------------------------------------------------------------------------------------
@@ -550,8 +471,8 @@ def cosimulate(
         origin = {"time": "time", **{n: "plant output" for n in plant_out},
                   **{n: "controller output" for n in ctrl_out},
                   **{n: "exogenous input" for n in exo}}
-        units = {"time": "s", **{n: _unit(plant.vars[n]) for n in plant_out + exo},
-                 **{n: _unit(ctrl.vars[n]) or _unit(plant.vars[n]) for n in ctrl_out}}
+        units = {"time": "s", **{n: variable_unit(plant.vars[n]) for n in plant_out + exo},
+                 **{n: variable_unit(ctrl.vars[n]) or variable_unit(plant.vars[n]) for n in ctrl_out}}
         if has_flag:
             origin["diverged"], units["diverged"] = "flag", ""
         col = {n: j for j, n in enumerate(columns)}

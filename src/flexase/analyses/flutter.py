@@ -15,7 +15,7 @@ import numpy as np
 from scipy import optimize
 
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.linear import linearise
+from flexase.solvers.linear import linearise
 from flexase.structure import Structure
 
 NEUTRAL = 1e-8

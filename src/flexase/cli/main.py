@@ -82,7 +82,7 @@ def cmd_modes(args) -> int:
 
 
 def cmd_static(args) -> int:
-    from flexase.statics import model_loads, solve_static
+    from flexase.solvers.statics import model_loads, solve_static
 
     model, structure = _structure(args)
     if structure.fe.free:
@@ -116,7 +116,7 @@ def cmd_static(args) -> int:
 
 
 def cmd_flutter(args) -> int:
-    from flexase.flutter import flutter_sweep, plot_vg
+    from flexase.analyses.flutter import flutter_sweep, plot_vg
 
     model, structure = _structure(args)
     available = structure.modes.n_modes
@@ -180,7 +180,7 @@ def _trim_dict(model, result, n):
 
 
 def cmd_trim(args) -> int:
-    from flexase.trim import trim
+    from flexase.solvers.trim import trim
 
     model, structure = _structure(args)
     system, n = _aircraft_system(args, structure)
@@ -197,8 +197,8 @@ def cmd_trim(args) -> int:
 
 
 def cmd_stability(args) -> int:
-    from flexase.stability import stability
-    from flexase.trim import trim
+    from flexase.analyses.stability import stability
+    from flexase.solvers.trim import trim
 
     model, structure = _structure(args)
     system, n = _aircraft_system(args, structure)
@@ -231,7 +231,8 @@ def cmd_stability(args) -> int:
 def cmd_figures(args) -> int:
     from pathlib import Path
 
-    from flexase import analysis, plots
+    from flexase.analyses import payload as analysis
+    from flexase.io import plots
 
     model = load_model(args.model)
     if model.boundary != "free" or model.payload is None:
@@ -268,9 +269,9 @@ def cmd_figures(args) -> int:
 def cmd_response(args) -> int:
     from pathlib import Path
 
-    from flexase import plots
-    from flexase.response import FlapPulse, open_loop_response
-    from flexase.trim import trim
+    from flexase.io import plots
+    from flexase.analyses.response import FlapPulse, open_loop_response
+    from flexase.solvers.trim import trim
 
     model, structure = _structure(args)
     system, n = _aircraft_system(args, structure)
@@ -302,7 +303,7 @@ def cmd_response(args) -> int:
 def cmd_cosim(args) -> int:
     from pathlib import Path
 
-    from flexase.cosim import cosimulate
+    from flexase.fmi.cosim import cosimulate
 
     for label, path in (("--plant", args.plant), ("--controller", args.controller)):
         if not Path(path).is_file():
@@ -354,10 +355,10 @@ def _write_rows_csv(path, rows: list[dict]) -> None:
 def cmd_contributions(args) -> int:
     from pathlib import Path
 
-    from flexase import plots
+    from flexase.io import plots
     from flexase.aero.gust import darpa_intensity
-    from flexase.closed_loop import darpa_closed_loop
-    from flexase.contributions import energy_contributions, nonlinear_contributions
+    from flexase.synthesis.closed_loop import darpa_closed_loop
+    from flexase.analyses.contributions import energy_contributions, nonlinear_contributions
     from flexase.dynamics.tensor_form import TensorSystem
 
     if args.t_end <= 0 or args.step <= 0 or args.gust_tg <= 0:
@@ -413,8 +414,8 @@ def _controller_for(args, n: int, out):
     into ``out``/controller.npz."""
     from pathlib import Path
 
-    from flexase.fmu.controller_file import load_controller
-    from flexase.hinf import design_controller_file
+    from flexase.fmi.controller_file import load_controller
+    from flexase.synthesis.hinf import design_controller_file
 
     if args.controller is not None:
         path = Path(args.controller)
@@ -433,7 +434,7 @@ def _controller_for(args, n: int, out):
 
 
 def _closed_loop_modes(args, structure) -> int:
-    from flexase.plant import DEFAULT_ELASTIC_MODES_FREE
+    from flexase.fmi.plant import DEFAULT_ELASTIC_MODES_FREE
 
     if not structure.fe.free:
         raise UsageError(f"{args.model}: '{args.command}' needs a free-flying model (boundary = \"free\")")
@@ -447,9 +448,9 @@ def _closed_loop_modes(args, structure) -> int:
 def cmd_gust_boundary(args) -> int:
     from pathlib import Path
 
-    from flexase import plots
-    from flexase.closed_loop import darpa_closed_loop
-    from flexase.gust_boundary import OUTCOMES, SETTLE_WINDOW, GustCaseRunner, sweep
+    from flexase.io import plots
+    from flexase.synthesis.closed_loop import darpa_closed_loop
+    from flexase.analyses.gust_boundary import OUTCOMES, SETTLE_WINDOW, GustCaseRunner, sweep
 
     if args.t_end <= 0 or args.step <= 0 or min(args.tg) <= 0:
         raise UsageError("--t-end, --step and every --tg must be positive")
@@ -501,10 +502,10 @@ def _response(sys, omega, output: int, inp: int) -> np.ndarray:
 def cmd_design(args) -> int:
     from pathlib import Path
 
-    from flexase import plots
-    from flexase.hinf import design_for_structure, save_design
-    from flexase.measurements import measure
-    from flexase.reduction import balanced_reduction, stable_hankel_singular_values
+    from flexase.io import plots
+    from flexase.synthesis.hinf import design_for_structure, save_design
+    from flexase.dynamics.measurements import measure
+    from flexase.synthesis.reduction import balanced_reduction, stable_hankel_singular_values
 
     model, structure = _structure(args)
     n = _closed_loop_modes(args, structure)
@@ -570,9 +571,9 @@ def cmd_design(args) -> int:
 def cmd_gust_response(args) -> int:
     from pathlib import Path
 
-    from flexase import plots
-    from flexase.closed_loop import darpa_closed_loop
-    from flexase.gust_response import gust_responses, write_csv
+    from flexase.io import plots
+    from flexase.synthesis.closed_loop import darpa_closed_loop
+    from flexase.analyses.gust_response import gust_responses, write_csv
 
     if args.t_end <= 0 or args.step <= 0 or args.gust_tg <= 0:
         raise UsageError("--t-end, --step and --gust-tg must be positive")
@@ -757,7 +758,7 @@ def main(argv=None) -> int:
         print(f"flexase: error: {err}", file=sys.stderr)
         return 2
     except ValueError as err:
-        from flexase.trim import TrimFailed
+        from flexase.solvers.trim import TrimFailed
 
         print(f"flexase: error: {err}", file=sys.stderr)
         return 1 if isinstance(err, TrimFailed) else 2  # a solver that did not converge: 1

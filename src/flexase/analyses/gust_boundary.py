@@ -1,6 +1,6 @@
 """Stability boundary of the closed loop in DARPA gusts (paper Fig. 19).
 
-Each case is a nonlinear closed-loop simulation (:class:`flexase.closed_loop.
+Each case is a nonlinear closed-loop simulation (:class:`flexase.synthesis.closed_loop.
 ClosedLoop`) from the trim through a DARPA gust of strength ``u_g`` [m/s]
 and duration ``t_g`` [s] (eq. 45), classified as
 
@@ -93,7 +93,7 @@ class GustCaseRunner:
     ----------
     loop : ClosedLoop
         The trimmed plant with its controller, with one gust shape (the DARPA
-        spanwise shape, :func:`flexase.closed_loop.darpa_closed_loop`).
+        spanwise shape, :func:`flexase.synthesis.closed_loop.darpa_closed_loop`).
     """
 
     def __init__(self, loop):
@@ -107,8 +107,8 @@ class GustCaseRunner:
                    payload_kg: float | None = None) -> "GustCaseRunner":
         """Build, trim and close the loop of a model file (6 rigid + symmetric
         elastic ``n_modes`` modes) with a controller file."""
-        from flexase.closed_loop import darpa_closed_loop
-        from flexase.fmu.controller_file import load_controller
+        from flexase.synthesis.closed_loop import darpa_closed_loop
+        from flexase.fmi.controller_file import load_controller
         from flexase.model import load_model, with_payload
         from flexase.structure import build_structure
 

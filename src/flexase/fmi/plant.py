@@ -26,7 +26,7 @@ Inputs (absolute values, held constant over a ``do_step``):
   blows up (the shapes are upward per unit intensity).
 
 Outputs (:meth:`AircraftPlant.outputs`): the model's measurements
-(:mod:`flexase.measurements`, Psi relative to the initial state), the reference node's
+(:mod:`flexase.dynamics.measurements`, Psi relative to the initial state), the reference node's
 position ``x_ref_m``, ``y_ref_m``, ``z_ref_m`` [m], attitude ``pitch_deg``, ``roll_deg``,
 ``yaw_deg`` [deg] relative to its undeformed frame, local angle of attack
 ``alpha_ref_deg`` [deg], and ``diverged`` (bool).
@@ -47,13 +47,14 @@ import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
 from flexase.dynamics.integrate import integrate
+from flexase.errors import PlantError
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.measurements import MeasurementSet, alpha_deg, attitude_deg, reference_position
+from flexase.dynamics.measurements import MeasurementSet, alpha_deg, attitude_deg, reference_position
 from flexase.model import Model, flight_override, load_model, with_payload
 from flexase.structure import build_structure
 
 try:  # imported eagerly: inside an FMU the bundled package may vanish once the FMU is freed
-    from flexase.trim import trim as _trim
+    from flexase.solvers.trim import trim as _trim
     _TRIM_IMPORT_ERROR = None
 except ImportError as _exc:  # pragma: no cover - trim ships with flexase
     _trim = None
@@ -92,10 +93,6 @@ MODAL_BOUND = 1e6
 """Default divergence bound on |q1|, |q2|, |qa|."""
 POSITION_BOUND = 1e5
 """Divergence bound on nodal positions [m]."""
-
-
-class PlantError(ValueError):
-    """A plant parameter is out of range, or initialisation (trim) failed."""
 
 
 @dataclass
@@ -319,7 +316,7 @@ class AircraftPlant:
     def initialize(self, start_at_trim: bool = False) -> None:
         """Set the initial state (time 0).
 
-        ``start_at_trim``: trim the aircraft (:func:`flexase.trim.trim`), start from the
+        ``start_at_trim``: trim the aircraft (:func:`flexase.solvers.trim.trim`), start from the
         trimmed state and set the control/engine inputs to the trim values (inputs set
         later override them).  Otherwise: the undeformed state, flying forward at the
         airspeed for a free-flying model, with the inputs as they are set.  The initial
@@ -337,7 +334,7 @@ class AircraftPlant:
                 raise PlantError("start_at_trim: trim needs a free-flying model; "
                                  f"{self.model.name} is clamped")
             if _trim is None:
-                raise PlantError(f"start_at_trim: flexase.trim is not available "
+                raise PlantError(f"start_at_trim: flexase.solvers.trim is not available "
                                  f"({_TRIM_IMPORT_ERROR})")
             try:
                 result = _trim(self.system)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase.modal.couplings import evaluate_field, gamma2_nodal, l2_by_strain, l2_matrix
-from flexase.newton import newton
+from flexase.solvers.newton import newton
 from flexase.structure import Structure
 from flexase.structure.fem import skew
 from flexase.structure.modes import IntrinsicModes

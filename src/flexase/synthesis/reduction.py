@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.linear import LinearModel
+from flexase.solvers.linear import LinearModel
 
 
 def symmetric_states(system: AeroelasticSystem, linear: LinearModel) -> np.ndarray:

@@ -10,9 +10,9 @@ import numpy as np
 
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.model import Model, with_payload
-from flexase.stability import StabilityResult, stability
+from flexase.analyses.stability import StabilityResult, stability
 from flexase.structure import build_structure
-from flexase.trim import TrimResult, trim
+from flexase.solvers.trim import TrimResult, trim
 
 # Patil & Hodges (2006) as read off their figure (DESIGN.md): payload [kg] ->
 # (alpha [deg], flap [deg]); thrust about 37 N per propeller throughout.

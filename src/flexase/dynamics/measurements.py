@@ -27,7 +27,7 @@ Quantity definitions (``Measurement.quantity``), all at a structural node, local
   (:meth:`AeroelasticSystem.shape`: the reference node's pose and the strains of q2).
   Linearised, ``Psi_n = S_n^T dPsi + dpsi_n/dq2 dq2`` with ``S_n = T_ref^T T_n`` at the
   linearisation point and dPsi the rotation states of the linear model
-  (:mod:`flexase.linear`, ``dp = 1/2 p (x) [0, dPsi]`` at the reference node).
+  (:mod:`flexase.solvers.linear`, ``dp = 1/2 p (x) [0, dPsi]`` at the reference node).
 
 A measurement on a node set of several nodes is the *average* of the quantity over
 the set's nodes.
@@ -353,7 +353,7 @@ def measure(system: AeroelasticSystem, x: np.ndarray, x_ref: np.ndarray | None =
 
 
 def output_matrix(system: AeroelasticSystem, linear_model) -> tuple[np.ndarray, list[str]]:
-    """The measurements as outputs of the linear model (:class:`flexase.linear.LinearModel`).
+    """The measurements as outputs of the linear model (:class:`flexase.solvers.linear.LinearModel`).
 
     Returns
     -------

@@ -5,7 +5,7 @@ file of the controller FMU) integrated together:
 
     x' = f(x, u, w),   z' = A_K z + B_K (y(x) - y0),   u = u0 + C_K z + D_K (y(x) - y0)
 
-with y(x) the nonlinear measurements (:mod:`flexase.measurements`, rotations
+with y(x) the nonlinear measurements (:mod:`flexase.dynamics.measurements`, rotations
 from the trim) and the controller's commands converted from degrees to
 radians.  The same loop as the co-simulation of the two FMUs, without the
 communication step: the co-simulation converges to it as the step shrinks.
@@ -20,7 +20,7 @@ import numpy as np
 
 from flexase.dynamics.integrate import IntegrationResult, integrate
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.measurements import MeasurementSet
+from flexase.dynamics.measurements import MeasurementSet
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class ClosedLoopResult:
 
 class ClosedLoop:
     """The plant ``system`` trimmed at ``x_trim`` with a controller from a
-    controller file (:func:`flexase.fmu.controller_file.load_controller`).
+    controller file (:func:`flexase.fmi.controller_file.load_controller`).
 
     ``u_trim`` (n_inputs,) are the plant inputs at the trim [rad, N]: the
     inputs the controller does not command stay there.  With
@@ -143,8 +143,8 @@ class ClosedLoop:
         """
         import control
 
-        from flexase.linear import linearise
-        from flexase.measurements import output_matrix
+        from flexase.solvers.linear import linearise
+        from flexase.dynamics.measurements import output_matrix
 
         k = self.controller
         held_u = self._held + self._map @ k.u0
@@ -197,16 +197,16 @@ class ClosedLoop:
 
 def darpa_closed_loop(structure, controller, n_modes: int) -> ClosedLoop:
     """The trimmed free-flying aircraft of ``structure`` (``n_modes`` modes,
-    :func:`flexase.trim.trimmed_aircraft`) with the DARPA spanwise gust shape
+    :func:`flexase.solvers.trim.trimmed_aircraft`) with the DARPA spanwise gust shape
     (eq. 45), closed by ``controller`` (a loaded controller file).
 
     Raises
     ------
-    flexase.trim.TrimFailed
+    flexase.solvers.trim.TrimFailed
         If the trim does not converge.
     """
     from flexase.aero.gust import GustShape
-    from flexase.trim import trimmed_aircraft
+    from flexase.solvers.trim import trimmed_aircraft
 
     system, result = trimmed_aircraft(structure, n_modes, [GustShape.cosine()])
     return ClosedLoop(system, result.state, result.inputs, controller)

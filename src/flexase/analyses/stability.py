@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.linear import LinearModel, linearise
-from flexase.trim import TrimResult
+from flexase.solvers.linear import LinearModel, linearise
+from flexase.solvers.trim import TrimResult
 
 UNSTABLE = 1e-6
 """Real parts above this [1/s] count as unstable (the integrator-like zero

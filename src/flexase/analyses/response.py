@@ -13,7 +13,7 @@ from flexase.dynamics import kinematics as kin
 from flexase.dynamics.integrate import IntegrationResult
 from flexase.dynamics.simulate import simulate
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.trim import TrimResult, body_alpha_deg
+from flexase.solvers.trim import TrimResult, body_alpha_deg
 
 
 @dataclass(frozen=True)

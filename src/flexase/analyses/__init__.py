@@ -1,0 +1,2 @@
+"""Analyses of the paper's Section IV: flutter, stability, responses, payload sweeps,
+modal contributions, gust responses and the gust stability boundary."""

@@ -1,0 +1,5 @@
+import sys
+
+from flexase.cli.main import main
+
+sys.exit(main())

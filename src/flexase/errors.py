@@ -1,0 +1,73 @@
+"""The errors flexase raises: one hierarchy.
+
+* :class:`FlexaseError` -- the base of every error below;
+* :class:`InputError` -- bad input (a model file, a parameter, a design or campaign
+  file, a controller file, an option): the command-line interface exits with status 2;
+
+  * :class:`ModelError` -- a model file is malformed or non-physical (file, table path, reason);
+  * :class:`PlantError` -- a plant parameter out of range;
+  * :class:`ControllerFileError` -- a controller file is malformed;
+
+* :class:`SolverError` -- a solver that did not converge or failed on valid input (a trim,
+  an H-infinity design that does not stabilise): exit status 1;
+
+  * :class:`TrimFailed` -- the trim an analysis starts from did not converge;
+  * :class:`DesignFailed` -- the H-infinity design failed.
+
+Every class also derives from ``ValueError`` (what these errors were before the hierarchy
+existed), so ``except ValueError`` keeps catching them.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ControllerFileError", "DesignFailed", "FlexaseError", "InputError", "ModelError", "PlantError",
+           "SolverError", "TrimFailed"]
+
+
+class FlexaseError(ValueError):
+    """Base of every error flexase raises on purpose."""
+
+
+class InputError(FlexaseError):
+    """Bad input: a file, a parameter or an option (CLI exit status 2)."""
+
+
+class SolverError(FlexaseError):
+    """A solver failed on valid input: no convergence, no stabilising design (CLI exit status 1)."""
+
+
+class ModelError(InputError):
+    """A model file is malformed or non-physical.
+
+    Parameters
+    ----------
+    path : str
+        The model file.
+    where : str
+        The table path inside the file, e.g. ``"section.wing.EI2"`` or
+        ``"beam[0].segment[1].length"``.
+    reason : str
+        What is wrong.
+    """
+
+    def __init__(self, path: str, where: str, reason: str):
+        self.path = str(path)
+        self.where = where
+        self.reason = reason
+        super().__init__(f"{self.path}: {where}: {reason}")
+
+
+class PlantError(InputError):
+    """A plant parameter is out of range, or the plant cannot be initialised (its trim failed)."""
+
+
+class ControllerFileError(InputError):
+    """A controller file is malformed (the message names the file and the key)."""
+
+
+class TrimFailed(SolverError):
+    """The trim of an aircraft that an analysis starts from did not converge."""
+
+
+class DesignFailed(SolverError):
+    """The H-infinity design failed (e.g. the controller does not stabilise the full-order model)."""

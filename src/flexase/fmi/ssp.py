@@ -1,0 +1,184 @@
+"""The closed-loop SSP 1.0 archive of a plant FMU and a controller FMU, connected by signal name.
+
+``ClosedLoop.ssp`` holds ``SystemStructure.ssd`` and ``resources/*.fmu``: plant outputs feed
+the controller inputs of the same name and controller outputs feed the plant inputs of the
+same name (:func:`flexase.fmi.connect.connect_by_name`).
+"""
+
+from __future__ import annotations
+
+import re
+from os import PathLike
+from pathlib import Path
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+from flexase.fmi.archive import write_deterministic_zip
+from flexase.fmi.connect import connect_by_name
+
+__all__ = ["SSP_NAME", "build_ssp"]
+
+SSP_NAME = "ClosedLoop.ssp"
+# SI exponents (kg, m, s, A, K, mol, cd, rad) and factor of the unit symbols understood.
+_SI = {
+    "1": ((0, 0, 0, 0, 0, 0, 0, 0), 1.0), "kg": ((1, 0, 0, 0, 0, 0, 0, 0), 1.0),
+    "g": ((1, 0, 0, 0, 0, 0, 0, 0), 1e-3), "m": ((0, 1, 0, 0, 0, 0, 0, 0), 1.0),
+    "mm": ((0, 1, 0, 0, 0, 0, 0, 0), 1e-3), "km": ((0, 1, 0, 0, 0, 0, 0, 0), 1e3),
+    "s": ((0, 0, 1, 0, 0, 0, 0, 0), 1.0), "A": ((0, 0, 0, 1, 0, 0, 0, 0), 1.0),
+    "K": ((0, 0, 0, 0, 1, 0, 0, 0), 1.0), "mol": ((0, 0, 0, 0, 0, 1, 0, 0), 1.0),
+    "cd": ((0, 0, 0, 0, 0, 0, 1, 0), 1.0), "rad": ((0, 0, 0, 0, 0, 0, 0, 1), 1.0),
+    "deg": ((0, 0, 0, 0, 0, 0, 0, 1), 0.017453292519943295),
+    "N": ((1, 1, -2, 0, 0, 0, 0, 0), 1.0), "Pa": ((1, -1, -2, 0, 0, 0, 0, 0), 1.0),
+    "J": ((1, 2, -2, 0, 0, 0, 0, 0), 1.0), "W": ((1, 2, -3, 0, 0, 0, 0, 0), 1.0),
+    "Hz": ((0, 0, -1, 0, 0, 0, 0, 0), 1.0),
+}
+_SI_NAMES = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _si_unit(unit: str) -> tuple[tuple[int, ...], float] | None:
+    """Parse ``"N.m"``, ``"m/s2"``, ``"rad/s"``, ``"kg*m^2"`` ... into SI exponents."""
+    m = re.fullmatch(r"\s*([^/]*?)\s*(?:/\s*(.+?)\s*)?", unit)
+    if not m or not unit.strip():
+        return None
+    exps = [0] * 8
+    factor = 1.0
+    for part, sign in ((m.group(1), 1), (m.group(2) or "", -1)):
+        if part == "" or (part == "1" and sign == 1):
+            continue
+        for token in re.split(r"[.*\s]+|/", part.strip("()")):
+            t = re.fullmatch(r"([A-Za-z]+)\^?(-?\d+)?", token)
+            if not t or t.group(1) not in _SI:
+                return None
+            power = sign * int(t.group(2) or 1)
+            base, f = _SI[t.group(1)]
+            exps = [e + power * b for e, b in zip(exps, base)]
+            factor *= f ** power
+    return tuple(exps), factor
+
+
+def build_ssp(
+    plant_fmu: str | PathLike,
+    controller_fmu: str | PathLike,
+    out_path: str | PathLike,
+    *,
+    name: str = "ClosedLoop",
+) -> Path:
+    """Write an SSP 1.0 archive connecting plant and controller by signal name.
+
+    Parameters
+    ----------
+    plant_fmu, controller_fmu : str or path-like
+        The two co-simulation FMUs (copied into ``resources/``).
+    out_path : str or path-like
+        The ``.ssp`` file.
+    name : str, optional
+        System name.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        If a controller input has no plant output of that name, a controller output no
+        plant input of that name, or connected signals disagree in type or unit
+        (see :func:`flexase.fmi.connect.connect_by_name`).
+
+    Notes
+    -----
+    Components are listed plant first.  Each component declares its connected
+    connectors; the plant also declares its other Real outputs and its Boolean
+    ``diverged`` output (if any) as unconnected outputs, so SSP tools record them.
+    Unconnected plant inputs are not declared (they keep their start values).  Units are
+    declared in ``ssd:Units`` when their SI form can be parsed, otherwise the connector
+    carries no unit.
+    """
+    from fmpy import read_model_description
+
+    plant_fmu, controller_fmu = Path(plant_fmu), Path(controller_fmu)
+    pmd = read_model_description(str(plant_fmu))
+    cmd = read_model_description(str(controller_fmu))
+    links = connect_by_name(pmd, cmd)
+    pname = pmd.coSimulation.modelIdentifier
+    cname = cmd.coSimulation.modelIdentifier
+    if pname == cname:
+        cname += "_controller"
+
+    ns_ssd = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+    ns_ssc = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+    from flexase import __version__ as flexase_version  # noqa: PLC0415
+
+    root = Element("ssd:SystemStructureDescription", {
+        "xmlns:ssd": ns_ssd, "xmlns:ssc": ns_ssc, "version": "1.0", "name": name,
+        "generationTool": f"flexase {flexase_version}",
+    })
+    system = SubElement(root, "ssd:System", {
+        "name": name,
+        "description": f"{pname} and {cname} in closed loop, signals connected by name",
+    })
+    elements = SubElement(system, "ssd:Elements")
+    used_units: dict[str, tuple[tuple[int, ...], float]] = {}
+
+    def connector(parent: Element, cname_: str, kind: str, vtype: str, unit: str | None) -> None:
+        c = SubElement(parent, "ssd:Connector", {"name": cname_, "kind": kind})
+        attrs = {}
+        if vtype == "Real" and unit:
+            si = _si_unit(unit)
+            if si is not None:
+                used_units[unit] = si
+                attrs["unit"] = unit
+        SubElement(c, f"ssc:{vtype}", attrs)
+
+    for comp_name, fmu, role in ((pname, plant_fmu, "plant"), (cname, controller_fmu, "controller")):
+        comp = SubElement(elements, "ssd:Component", {
+            "name": comp_name, "type": "application/x-fmu-sharedlibrary",
+            "source": f"resources/{fmu.name}",
+        })
+        conns = SubElement(comp, "ssd:Connectors")
+        for link in links:
+            if role == "plant":
+                kind = "output" if link.source == "plant" else "input"
+            else:
+                kind = "input" if link.source == "plant" else "output"
+            connector(conns, link.name, kind, "Real", link.unit)
+        if role == "plant":  # unconnected plant outputs too, so that SSP runs record them
+            linked = {lk.name for lk in links}
+            for v in pmd.modelVariables:
+                if v.causality == "output" and v.name not in linked and (
+                        v.type == "Real" or (v.type == "Boolean" and v.name == "diverged")):
+                    connector(conns, v.name, "output", v.type, v.unit if v.type == "Real" else None)
+
+    connections = SubElement(system, "ssd:Connections")
+    for link in links:
+        start, end = (pname, cname) if link.source == "plant" else (cname, pname)
+        SubElement(connections, "ssd:Connection", {
+            "startElement": start, "startConnector": link.name,
+            "endElement": end, "endConnector": link.name,
+        })
+    if used_units:
+        units = SubElement(root, "ssd:Units")
+        for unit in sorted(used_units):
+            exps, factor = used_units[unit]
+            u = SubElement(units, "ssc:Unit", {"name": unit})
+            base = {n: str(e) for n, e in zip(_SI_NAMES, exps) if e}
+            if factor != 1.0:
+                base["factor"] = repr(factor)
+            SubElement(u, "ssc:BaseUnit", base)
+    de = pmd.defaultExperiment
+    if de is not None and (de.startTime is not None or de.stopTime is not None):
+        attrs = {k: str(float(v)) for k, v in (("startTime", de.startTime), ("stopTime", de.stopTime))
+                 if v is not None}
+        SubElement(root, "ssd:DefaultExperiment", attrs)
+
+    from xml.dom.minidom import parseString
+
+    ssd = parseString(tostring(root, encoding="unicode")).toprettyxml(indent="  ", encoding="UTF-8")
+    entries = {
+        "SystemStructure.ssd": ssd,
+        f"resources/{plant_fmu.name}": plant_fmu.read_bytes(),
+        f"resources/{controller_fmu.name}": controller_fmu.read_bytes(),
+    }
+    if plant_fmu.name == controller_fmu.name:
+        raise ValueError(f"plant and controller FMUs have the same file name {plant_fmu.name}")
+    return write_deterministic_zip(out_path, entries, first=["SystemStructure.ssd"])
+

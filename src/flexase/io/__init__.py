@@ -1,0 +1,1 @@
+"""Output: figures (:mod:`flexase.io.plots`) and CSV tables."""

@@ -1,0 +1,678 @@
+"""Model files: the validating loader of ``models/*.toml``.
+
+A model file describes a beam assembly (beams as chains of straight segments),
+its cross-sections, rigid elements, point masses, boundary conditions, named
+node sets, aerodynamic surfaces with control-surface groups, engines, the
+flight condition, a variable payload, static loads and measurements.  All
+quantities are SI; angles in the file are in degrees with ``_deg`` in the key.
+
+Global frame: x forward (flight direction), y to port (left), z up.  Every beam
+element carries a local frame B: b1 along the beam, b2 the projection of the
+segment's ``forward`` vector (default global x) normal to b1 (for a lifting
+surface: towards the leading edge, the zero-lift direction), b3 = b1 x b2.
+
+Loading gives a :class:`flexase.model.schema.Model` of frozen dataclasses; any
+problem raises one :class:`flexase.errors.ModelError` naming the file, the table
+path and the reason.
+
+The file format is documented key by key in docs/model-files.md (also in
+README.md, "Model files").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexase.errors import ModelError
+from flexase.model import values as val
+from flexase.model.schema import (QUANTITIES, AeroSurface, Airfoil, Beam, ControlGroup, Engine, EngineGroup,
+                                  Flight, Measurement, Model, NodeRef, Payload, PointMass, RigidElement, Section,
+                                  Segment, StaticLoad)
+from flexase.model.values import Invalid
+
+__all__ = ["flight_override", "load_model", "with_payload"]
+
+_TOP_REQUIRED = ("model", "section", "beam")
+_TOP_OPTIONAL = ("rigid", "mass", "node_sets", "aero_surface", "control_group",
+                 "engine", "engine_group", "flight", "payload", "load",
+                 "measurement")
+_SIDES = {"port": 1.0, "starboard": -1.0}
+_PARALLEL_TOL = 1e-6  # sin of the smallest admissible forward/direction angle
+
+
+def load_model(path) -> Model:
+    """Read and validate a model file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A TOML model file.
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    ModelError
+        On any malformed, missing, mistyped, unknown or non-physical entry, or a
+        reference to a node, beam, segment, section, surface, rigid element,
+        engine or node set that does not exist.
+    """
+    path_str = str(path)
+    try:
+        with open(path, "rb") as fh:
+            raw = tomllib.load(fh)
+    except OSError as exc:
+        raise ModelError(path_str, "", f"cannot read the file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ModelError(path_str, "", f"the file is not UTF-8 text: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        match = re.search(r"line (\d+)", str(exc))
+        where = f"line {match.group(1)}" if match else ""
+        raise ModelError(path_str, where, f"TOML syntax error: {exc}") from None
+    try:
+        return _build_model(raw, path_str)
+    except Invalid as exc:
+        raise ModelError(path_str, exc.where, exc.reason) from None
+
+
+def with_payload(model: Model, mass_kg: float) -> Model:
+    """The same model with payload mass ``mass_kg`` [kg].
+
+    Raises
+    ------
+    ModelError
+        If the model has no ``[payload]`` or ``mass_kg`` is outside
+        ``[0, payload.max_mass]``.
+    """
+    if model.payload is None:
+        raise ModelError(model.path, "payload", "the model has no [payload]")
+    try:
+        mass = val.number(mass_kg, "payload.mass_kg", minimum=0.0,
+                       maximum=model.payload.max_mass)
+    except Invalid as exc:
+        raise ModelError(model.path, exc.where, exc.reason) from None
+    return dataclasses.replace(model, payload=dataclasses.replace(model.payload, mass=mass))
+
+
+def flight_override(model: Model, airspeed: float | None = None,
+                    air_density: float | None = None) -> Model:
+    """The same model with a different airspeed [m/s] and/or air density
+    [kg/m^3]; ``None`` keeps the file's value.
+
+    Raises
+    ------
+    ModelError
+        If a value is not a finite number >= 0.
+    """
+    changes = {}
+    try:
+        if airspeed is not None:
+            changes["airspeed"] = val.number(airspeed, "flight.airspeed_m_s", minimum=0.0)
+        if air_density is not None:
+            changes["air_density"] = val.number(air_density, "flight.air_density_kg_m3",
+                                             minimum=0.0)
+    except Invalid as exc:
+        raise ModelError(model.path, exc.where, exc.reason) from None
+    return dataclasses.replace(model, flight=dataclasses.replace(model.flight, **changes))
+
+
+# -- primitive readers -------------------------------------------------------
+# -- nodes -------------------------------------------------------------------
+
+def _node_ref(value, where: str) -> NodeRef:
+    """Parse a node-reference table (existence is checked by :class:`_Nodes`)."""
+    t = val.table(value, where, optional=("beam", "index", "rigid"))
+    if "rigid" in t:
+        if "beam" in t or "index" in t:
+            raise Invalid(where, "give either beam and index, or rigid, not both")
+        return NodeRef(rigid=val.name(t["rigid"], val.at(where, "rigid")))
+    if "beam" not in t:
+        raise Invalid(val.at(where, "beam"), "missing required key 'beam' (or give rigid)")
+    if "index" not in t:
+        raise Invalid(val.at(where, "index"), "missing required key 'index'")
+    return NodeRef(beam=val.name(t["beam"], val.at(where, "beam")),
+                   index=val.integer(t["index"], val.at(where, "index")))
+
+
+@dataclass
+class _RawRigid:
+    name: str
+    node: NodeRef
+    offset: np.ndarray
+    where: str
+
+
+class _Nodes:
+    """Beams built so far and the rigid elements: validates node references
+    and gives node positions and connected components."""
+
+    def __init__(self, beam_names, rigid: dict[str, _RawRigid]):
+        self.declared = set(beam_names)
+        self.beams: dict[str, Beam] = {}
+        self.rigid = rigid
+        self._rigid_done: dict[str, NodeRef] = {}
+
+    def resolve(self, ref: NodeRef, where: str) -> NodeRef:
+        """Check that ``ref`` exists; return it with a non-negative index."""
+        if ref.rigid is not None:
+            val.lookup(ref.rigid, val.at(where, "rigid"), self.rigid, "rigid element")
+            self.rigid_node(ref.rigid)
+            return ref
+        if ref.beam not in self.beams:
+            if ref.beam in self.declared:
+                raise Invalid(val.at(where, "beam"),
+                               f"beam '{ref.beam}' is not defined before this point; a "
+                               "beam can start only at a node of an earlier beam")
+            val.lookup(ref.beam, val.at(where, "beam"), self.beams, "beam")
+        n = self.beams[ref.beam].n_nodes
+        if not -n <= ref.index < n:
+            raise Invalid(val.at(where, "index"),
+                           f"index {ref.index} out of range for beam '{ref.beam}' "
+                           f"({n} nodes: 0..{n - 1}, or -{n}..-1 from the end)")
+        return NodeRef(beam=ref.beam, index=ref.index % n)
+
+    def rigid_node(self, name: str, chain: tuple = ()) -> NodeRef:
+        """The validated node the rigid element ``name`` hangs from."""
+        if name in self._rigid_done:
+            return self._rigid_done[name]
+        raw = self.rigid[name]
+        if name in chain:
+            raise Invalid(val.at(raw.where, "node"),
+                           "rigid elements form a loop: " + " -> ".join(chain + (name,)))
+        where = val.at(raw.where, "node")
+        if raw.node.rigid is not None:
+            val.lookup(raw.node.rigid, val.at(where, "rigid"), self.rigid, "rigid element")
+            self.rigid_node(raw.node.rigid, chain + (name,))
+            node = raw.node
+        else:
+            node = self.resolve(raw.node, where)
+        self._rigid_done[name] = node
+        return node
+
+    def position(self, ref: NodeRef) -> np.ndarray:
+        if ref.rigid is not None:
+            return self.position(self.rigid_node(ref.rigid)) + self.rigid[ref.rigid].offset
+        return self.beams[ref.beam].node_positions[ref.index]
+
+    def component(self, ref: NodeRef) -> str:
+        """The first beam (one without start_node) of the structure holding ``ref``."""
+        if ref.rigid is not None:
+            return self.component(self.rigid_node(ref.rigid))
+        beam = self.beams[ref.beam]
+        return beam.name if beam.start_node is None else self.component(beam.start_node)
+
+
+# -- model pieces ------------------------------------------------------------
+
+def _build_model(raw: dict, path: str) -> Model:
+    doc = val.table(raw, "", _TOP_REQUIRED, _TOP_OPTIONAL)
+    name, description, boundary, clamped_raw = _read_header(doc["model"])
+    sections = _read_sections(doc["section"])
+    rigid_raw = _read_rigid_raw(doc.get("rigid", []))
+    beam_tables = val.tables(doc["beam"], "beam", nonempty=True)
+    nodes = _Nodes([b.get("name") for b in beam_tables if isinstance(b.get("name"), str)],
+                   rigid_raw)
+    beams = _read_beams(beam_tables, sections, nodes)
+    rigid = tuple(RigidElement(r.name, nodes.rigid_node(r.name), r.offset)
+                  for r in rigid_raw.values())
+    clamped = tuple(nodes.resolve(_node_ref(c, f"model.clamped[{i}]"), f"model.clamped[{i}]")
+                    for i, c in enumerate(clamped_raw))
+    _check_boundary(boundary, clamped, beams, nodes)
+    surfaces = _read_surfaces(doc.get("aero_surface", []), beams, rigid_raw)
+    engines = _read_engines(doc.get("engine", []), nodes)
+    node_sets = _read_node_sets(doc.get("node_sets", {}), nodes)
+    control_groups = _read_control_groups(doc.get("control_group", []), surfaces, beams)
+    return Model(
+        name=name, path=path, boundary=boundary, sections=sections, beams=beams,
+        clamped=clamped, rigid_elements=rigid,
+        point_masses=_read_masses(doc.get("mass", []), nodes),
+        node_sets=node_sets, aero_surfaces=surfaces, control_groups=control_groups,
+        engines=engines,
+        engine_groups=_read_engine_groups(doc.get("engine_group", []), engines,
+                                          control_groups),
+        flight=_read_flight(doc.get("flight", {})),
+        payload=_read_payload(doc["payload"], nodes) if "payload" in doc else None,
+        static_loads=_read_loads(doc.get("load", []), nodes),
+        measurements=_read_measurements(doc.get("measurement", []), node_sets),
+        description=description,
+    )
+
+
+def _read_header(value):
+    t = val.table(value, "model", ("name", "boundary"), ("description", "clamped"))
+    name = val.name(t["name"], "model.name")
+    description = val.string(t.get("description", ""), "model.description")
+    boundary = val.choice(t["boundary"], "model.boundary", ("clamped", "free"))
+    clamped = val.tables(t.get("clamped", []), "model.clamped")
+    if boundary == "clamped" and not clamped:
+        raise Invalid("model.clamped", 'boundary = "clamped" needs at least one clamped node')
+    if boundary == "free" and clamped:
+        raise Invalid("model.clamped", 'boundary = "free" must not list clamped nodes')
+    return name, description, boundary, clamped
+
+
+def _read_sections(value) -> dict[str, Section]:
+    if not isinstance(value, dict):
+        raise Invalid("section", f"expected a table of sections ([section.NAME]), "
+                                  f"got {val.kind(value)}")
+    if not value:
+        raise Invalid("section", "must define at least one section ([section.NAME])")
+    return {name: _read_section(name, v) for name, v in value.items()}
+
+
+def _read_section(name: str, value) -> Section:
+    w = f"section.{name}"
+    t = val.table(value, w, ("EA", "GJ", "EI2", "EI3", "mass_per_length", "inertia_per_length"),
+               ("GA2", "GA3", "cg_offset"))
+    stiff = {k: val.number(t[k], val.at(w, k), minimum=0.0, exclusive=True)
+             for k in ("EA", "GJ", "EI2", "EI3")}
+    shear = {k: val.number(t.get(k, math.inf), val.at(w, k), minimum=0.0, exclusive=True,
+                        allow_inf=True) for k in ("GA2", "GA3")}
+    mass = val.number(t["mass_per_length"], val.at(w, "mass_per_length"), minimum=0.0,
+                   exclusive=True)
+    inertia = val.vector(t["inertia_per_length"], val.at(w, "inertia_per_length"))
+    for i, x in enumerate(inertia):
+        val.number(x, f"{w}.inertia_per_length[{i}]", minimum=0.0)
+    cg = val.vector(t.get("cg_offset", [0.0, 0.0, 0.0]), val.at(w, "cg_offset"))
+    if cg[0] != 0.0:
+        raise Invalid(f"{w}.cg_offset[0]", "the c.g. offset along the beam axis (b1) must be 0")
+    return Section(name=name, mass_per_length=mass,
+                   inertia_per_length=tuple(float(x) for x in inertia),
+                   cg_offset=tuple(float(x) for x in cg), **stiff, **shear)
+
+
+def _read_rigid_raw(value) -> dict[str, _RawRigid]:
+    out: dict[str, _RawRigid] = {}
+    seen: dict[str, str] = {}
+    for i, item in enumerate(val.tables(value, "rigid")):
+        w = f"rigid[{i}]"
+        t = val.table(item, w, ("name", "node", "offset"))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "rigid element")
+        node = _node_ref(t["node"], val.at(w, "node"))
+        offset = val.vector(t["offset"], val.at(w, "offset"), nonzero=True)
+        out[name] = _RawRigid(name, node, offset, w)
+    return out
+
+
+def _read_beams(tables: list[dict], sections, nodes: _Nodes) -> tuple[Beam, ...]:
+    seen: dict[str, str] = {}
+    for i, item in enumerate(tables):
+        beam = _read_beam(item, f"beam[{i}]", sections, nodes, seen)
+        nodes.beams[beam.name] = beam
+    return tuple(nodes.beams.values())
+
+
+def _read_beam(value, w: str, sections, nodes: _Nodes, seen: dict) -> Beam:
+    t = val.table(value, w, ("name", "segment"), ("start", "start_node", "forward"))
+    name = val.name(t["name"], val.at(w, "name"))
+    val.check_unique(seen, name, val.at(w, "name"), "beam")
+    if "start" in t and "start_node" in t:
+        raise Invalid(w, "give either start or start_node, not both")
+    start_node = None
+    if "start_node" in t:
+        start_node = nodes.resolve(_node_ref(t["start_node"], val.at(w, "start_node")),
+                                   val.at(w, "start_node"))
+        start = nodes.position(start_node)
+    elif "start" in t:
+        start = val.vector(t["start"], val.at(w, "start"))
+    else:
+        raise Invalid(val.at(w, "start"), "missing: give start = [x, y, z] or start_node = {...}")
+    forward, forward_where = np.array([1.0, 0.0, 0.0]), None
+    if "forward" in t:
+        forward_where = val.at(w, "forward")
+        forward = val.vector(t["forward"], forward_where, nonzero=True)
+    segments = []
+    position = val.frozen(start)
+    for j, item in enumerate(val.tables(t["segment"], val.at(w, "segment"), nonempty=True)):
+        seg = _read_segment(item, f"{w}.segment[{j}]", position, sections,
+                            forward, forward_where)
+        segments.append(seg)
+        position = val.frozen(seg.end)
+    return Beam(name=name, segments=tuple(segments), start_node=start_node)
+
+
+def _read_segment(value, w: str, start, sections, forward, forward_where) -> Segment:
+    t = val.table(value, w, ("length", "elements", "section"),
+               ("direction", "span_direction", "dihedral_deg", "sweep_deg", "forward"))
+    length = val.number(t["length"], val.at(w, "length"), minimum=0.0, exclusive=True)
+    n_elements = val.integer(t["elements"], val.at(w, "elements"), minimum=1)
+    section = val.lookup(t["section"], val.at(w, "section"), sections, "section")
+    direction = _segment_direction(t, w, start, length)
+    if "forward" in t:
+        forward_where = val.at(w, "forward")
+        forward = val.vector(t["forward"], forward_where, nonzero=True)
+    forward = val.unit(np.asarray(forward))
+    if np.linalg.norm(np.cross(forward, direction)) < _PARALLEL_TOL:
+        where = forward_where or val.at(w, "forward")
+        what = "forward" if forward_where else "the default forward [1, 0, 0]"
+        raise Invalid(where, f"{what} is parallel to the segment direction "
+                              f"{np.round(direction, 6).tolist()}; the local b2 axis "
+                              "is undefined (give another forward)")
+    return Segment(start=val.frozen(start), direction=direction, length=length,
+                   n_elements=n_elements, section=section, forward=forward)
+
+
+def _segment_direction(t: dict, w: str, start, length: float) -> np.ndarray:
+    """The unit direction of a segment from ``direction`` or from
+    ``span_direction`` / ``dihedral_deg`` / ``sweep_deg``.
+
+    The angles refer to the segment's outboard end (the one farther from the
+    plane y = 0): dihedral is its elevation above the horizontal, sweep the
+    angle by which its plan-view projection points aft of the y axis.  A
+    segment running towards the plane y = 0 (inboard) is the mirror case.
+    """
+    angle_keys = ("span_direction", "dihedral_deg", "sweep_deg")
+    has_angles = any(k in t for k in angle_keys)
+    if "direction" in t:
+        if has_angles:
+            raise Invalid(val.at(w, "direction"), "give either direction or span_direction "
+                                                "(with dihedral_deg, sweep_deg), not both")
+        return val.unit(val.vector(t["direction"], val.at(w, "direction"), nonzero=True))
+    if not has_angles:
+        raise Invalid(val.at(w, "direction"), "missing: give direction = [dx, dy, dz] or "
+                                            "span_direction = \"port\" | \"starboard\"")
+    if "span_direction" not in t:
+        raise Invalid(val.at(w, "span_direction"), "missing: dihedral_deg and sweep_deg "
+                                                 "need span_direction")
+    sigma = _SIDES[val.choice(t["span_direction"], val.at(w, "span_direction"), tuple(_SIDES))]
+    gamma = math.radians(val.number(t.get("dihedral_deg", 0.0), val.at(w, "dihedral_deg"),
+                                 minimum=-90.0, maximum=90.0, exclusive=True))
+    sweep = math.radians(val.number(t.get("sweep_deg", 0.0), val.at(w, "sweep_deg"),
+                                 minimum=-90.0, maximum=90.0, exclusive=True))
+    y0 = float(start[1])
+    tol = 1e-9 * max(1.0, length, abs(y0))
+    outboard = sigma * y0 >= -tol
+    side = sigma if outboard else -sigma  # sign of y on the segment's side
+    u = np.array([-math.sin(sweep) * math.cos(gamma),
+                  side * math.cos(sweep) * math.cos(gamma),
+                  math.sin(gamma)])
+    d = u if outboard else -u
+    if not outboard and (gamma or sweep) and sigma * (y0 + length * d[1]) > tol:
+        raise Invalid(w, "the segment crosses the plane y = 0, so the outboard end that "
+                          "dihedral_deg/sweep_deg refer to is ambiguous: split it at "
+                          "y = 0 or give direction")
+    return val.frozen(d)
+
+
+def _check_boundary(boundary: str, clamped, beams, nodes: _Nodes) -> None:
+    """Every separate structure is clamped (clamped model) or there is one
+    structure (free model)."""
+    roots = [b.name for b in beams if b.start_node is None]
+    if boundary == "free":
+        if len(roots) > 1:
+            i = next(k for k, b in enumerate(beams) if b.name == roots[1])
+            raise Invalid(f"beam[{i}].start", f"beam '{roots[1]}' is not connected to "
+                                               f"beam '{roots[0]}': a free model must be "
+                                               "one structure (give start_node)")
+        return
+    held = {nodes.component(ref) for ref in clamped}
+    for root in roots:
+        if root not in held:
+            raise Invalid("model.clamped", f"the structure starting with beam '{root}' "
+                                            "has no clamped node")
+
+
+def _read_masses(value, nodes: _Nodes) -> tuple[PointMass, ...]:
+    out, seen = [], {}
+    for i, item in enumerate(val.tables(value, "mass")):
+        w = f"mass[{i}]"
+        t = val.table(item, w, ("name", "node", "mass"), ("offset", "inertia"))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "mass")
+        out.append(PointMass(
+            name=name,
+            node=nodes.resolve(_node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
+            mass=val.number(t["mass"], val.at(w, "mass"), minimum=0.0),
+            offset=val.vector(t.get("offset", [0.0, 0.0, 0.0]), val.at(w, "offset")),
+            inertia=_inertia(t.get("inertia", [0.0, 0.0, 0.0]), val.at(w, "inertia")),
+        ))
+    return tuple(out)
+
+
+def _inertia(value, w: str) -> np.ndarray:
+    """[Ixx, Iyy, Izz] or a symmetric positive semi-definite 3x3 matrix."""
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(r, list) for r in value):
+        inertia = np.array([val.vector(r, f"{w}[{i}]") for i, r in enumerate(value)])
+    elif isinstance(value, list) and len(value) == 3:
+        inertia = np.diag(val.vector(value, w))
+    else:
+        raise Invalid(w, "expected [Ixx, Iyy, Izz] or a 3x3 array of numbers")
+    scale = max(1.0, float(np.abs(inertia).max()))
+    if np.abs(inertia - inertia.T).max() > 1e-9 * scale:
+        raise Invalid(w, "the inertia matrix must be symmetric")
+    if np.diag(inertia).min() < 0 or np.linalg.eigvalsh(inertia).min() < -1e-12 * scale:
+        raise Invalid(w, "inertia must not be negative (the matrix must be positive "
+                          "semi-definite)")
+    return val.frozen(inertia)
+
+
+def _read_node_sets(value, nodes: _Nodes) -> dict[str, tuple[NodeRef, ...]]:
+    if not isinstance(value, dict):
+        raise Invalid("node_sets", f"expected a table of node lists, got {val.kind(value)}")
+    out = {}
+    for name, refs in value.items():
+        w = f"node_sets.{name}"
+        if not isinstance(refs, list) or not refs:
+            raise Invalid(w, "expected a non-empty array of nodes, e.g. "
+                              "[{beam = \"wing\", index = -1}]")
+        out[name] = tuple(nodes.resolve(_node_ref(r, f"{w}[{i}]"), f"{w}[{i}]")
+                          for i, r in enumerate(refs))
+    return out
+
+
+def _read_airfoil(value, w: str) -> Airfoil:
+    keys = ("cl_alpha", "cl0", "cd0", "cm0", "cl_delta", "cm_delta")
+    t = val.table(value, w, optional=keys)
+    values = {k: val.number(t[k], val.at(w, k)) for k in keys if k in t}
+    for k in ("cl_alpha", "cd0"):
+        if k in values:
+            val.number(values[k], val.at(w, k), minimum=0.0)
+    return Airfoil(**values)
+
+
+def _read_surfaces(value, beams, rigid_raw) -> tuple[AeroSurface, ...]:
+    out, seen, covered = [], {}, {}
+    beam_by_name = {b.name: b for b in beams}
+    for i, item in enumerate(val.tables(value, "aero_surface")):
+        w = f"aero_surface[{i}]"
+        t = val.table(item, w, ("name", "chord", "elastic_axis"),
+                   ("aero_centre", "airfoil", "beam", "segments", "rigid", "span"))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "aero surface")
+        common = dict(
+            name=name,
+            chord=val.number(t["chord"], val.at(w, "chord"), minimum=0.0, exclusive=True),
+            elastic_axis=val.number(t["elastic_axis"], val.at(w, "elastic_axis"),
+                                 minimum=0.0, maximum=1.0),
+            aero_centre=val.number(t.get("aero_centre", 0.25), val.at(w, "aero_centre"),
+                                minimum=0.0, maximum=1.0),
+            airfoil=_read_airfoil(t.get("airfoil", {}), val.at(w, "airfoil")),
+        )
+        if ("beam" in t) == ("rigid" in t):
+            raise Invalid(w, "give exactly one of beam (with optional segments) "
+                              "or rigid (with span)")
+        if "beam" in t:
+            surface = _beam_surface(t, w, common, beam_by_name)
+            n = len(beam_by_name[surface.beam].segments)
+            parts = [f"beam '{surface.beam}' segment {k}"
+                     for k in (surface.segments or range(n))]
+        else:
+            surface = _rigid_surface(t, w, common, rigid_raw)
+            parts = [f"rigid element '{surface.rigid}'"]
+        for part in parts:
+            if part in covered:
+                raise Invalid(w, f"overlaps aero surface '{covered[part]}' on {part}")
+            covered[part] = name
+        out.append(surface)
+    return tuple(out)
+
+
+def _beam_surface(t: dict, w: str, common: dict, beam_by_name) -> AeroSurface:
+    if "span" in t:
+        raise Invalid(val.at(w, "span"), "span is only for a surface on a rigid element; "
+                                       "a beam surface spans its segments")
+    beam = val.lookup(t["beam"], val.at(w, "beam"), beam_by_name, "beam")
+    segments = None
+    if "segments" in t:
+        raw = t["segments"]
+        if not isinstance(raw, list) or not raw:
+            raise Invalid(val.at(w, "segments"), "expected a non-empty array of segment indices")
+        n = len(beam_by_name[beam].segments)
+        segments = []
+        for j, s in enumerate(raw):
+            sw = f"{w}.segments[{j}]"
+            s = val.integer(s, sw)
+            if not 0 <= s < n:
+                raise Invalid(sw, f"segment {s} out of range: beam '{beam}' has {n} "
+                                   f"segments (0..{n - 1})")
+            if s in segments:
+                raise Invalid(sw, f"segment {s} is listed twice")
+            segments.append(s)
+        segments = tuple(segments)
+    return AeroSurface(beam=beam, segments=segments, **common)
+
+
+def _rigid_surface(t: dict, w: str, common: dict, rigid_raw) -> AeroSurface:
+    if "segments" in t:
+        raise Invalid(val.at(w, "segments"), "segments are only for a surface on a beam")
+    rigid = val.lookup(t["rigid"], val.at(w, "rigid"), rigid_raw, "rigid element")
+    if "span" not in t:
+        raise Invalid(val.at(w, "span"), "missing required key 'span' (for a surface on a "
+                                       "rigid element)")
+    span = val.number(t["span"], val.at(w, "span"), minimum=0.0, exclusive=True)
+    return AeroSurface(rigid=rigid, span=span, **common)
+
+
+def _read_control_groups(value, surfaces, beams) -> tuple[ControlGroup, ...]:
+    out, seen = [], {}
+    by_name = {s.name: s for s in surfaces}
+    n_segments = {b.name: len(b.segments) for b in beams}
+    for i, item in enumerate(val.tables(value, "control_group")):
+        w = f"control_group[{i}]"
+        t = val.table(item, w, ("name", "parts"))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "control group")
+        parts = []
+        for j, p in enumerate(val.tables(t["parts"], val.at(w, "parts"), nonempty=True)):
+            pw = f"{w}.parts[{j}]"
+            pt = val.table(p, pw, ("surface",), ("segment", "gain"))
+            surface = by_name[val.lookup(pt["surface"], val.at(pw, "surface"), by_name, "aero surface")]
+            segment = None
+            if "segment" in pt:
+                segment = val.integer(pt["segment"], val.at(pw, "segment"))
+                _check_part_segment(surface, segment, val.at(pw, "segment"), n_segments)
+            gain = val.number(pt.get("gain", 1.0), val.at(pw, "gain"))
+            for other, other_segment, _ in parts:
+                if other == surface.name and (segment is None or other_segment is None
+                                              or segment == other_segment):
+                    raise Invalid(pw, f"surface '{surface.name}' (or part of it) is "
+                                       "listed twice in this group")
+            parts.append((surface.name, segment, gain))
+        out.append(ControlGroup(name=name, parts=tuple(parts)))
+    return tuple(out)
+
+
+def _check_part_segment(surface: AeroSurface, segment: int, where: str, n_segments) -> None:
+    if surface.beam is None:
+        raise Invalid(where, f"surface '{surface.name}' is on a rigid element and has "
+                              "no segments")
+    covered = surface.segments or tuple(range(n_segments[surface.beam]))
+    if segment not in covered:
+        raise Invalid(where, f"segment {segment} is not part of surface '{surface.name}' "
+                              f"(segments {', '.join(map(str, covered))})")
+
+
+def _read_engines(value, nodes: _Nodes) -> tuple[Engine, ...]:
+    out, seen = [], {}
+    for i, item in enumerate(val.tables(value, "engine")):
+        w = f"engine[{i}]"
+        t = val.table(item, w, ("name", "node"), ("direction",))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "engine")
+        out.append(Engine(
+            name=name,
+            node=nodes.resolve(_node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
+            direction=val.unit(val.vector(t.get("direction", [1.0, 0.0, 0.0]),
+                                    val.at(w, "direction"), nonzero=True)),
+        ))
+    return tuple(out)
+
+
+def _read_engine_groups(value, engines, control_groups) -> tuple[EngineGroup, ...]:
+    out = []
+    seen = {g.name: f"control_group[{k}].name" for k, g in enumerate(control_groups)}
+    by_name = {e.name: e for e in engines}
+    for i, item in enumerate(val.tables(value, "engine_group")):
+        w = f"engine_group[{i}]"
+        t = val.table(item, w, ("name", "parts"))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "input group")
+        parts, used = [], set()
+        for j, p in enumerate(val.tables(t["parts"], val.at(w, "parts"), nonempty=True)):
+            pw = f"{w}.parts[{j}]"
+            pt = val.table(p, pw, ("engine",), ("gain",))
+            engine = val.lookup(pt["engine"], val.at(pw, "engine"), by_name, "engine")
+            if engine in used:
+                raise Invalid(val.at(pw, "engine"), f"engine '{engine}' is listed twice")
+            used.add(engine)
+            parts.append((engine, val.number(pt.get("gain", 1.0), val.at(pw, "gain"))))
+        out.append(EngineGroup(name=name, parts=tuple(parts)))
+    return tuple(out)
+
+
+def _read_flight(value) -> Flight:
+    keys = {"airspeed_m_s": "airspeed", "air_density_kg_m3": "air_density",
+            "gravity_m_s2": "gravity"}
+    t = val.table(value, "flight", optional=tuple(keys))
+    return Flight(**{field_: val.number(t[k], val.at("flight", k), minimum=0.0)
+                     for k, field_ in keys.items() if k in t})
+
+
+def _read_payload(value, nodes: _Nodes) -> Payload:
+    t = val.table(value, "payload", ("node", "mass_kg", "max_mass_kg"), ("offset",))
+    max_mass = val.number(t["max_mass_kg"], "payload.max_mass_kg", minimum=0.0)
+    return Payload(
+        node=nodes.resolve(_node_ref(t["node"], "payload.node"), "payload.node"),
+        mass=val.number(t["mass_kg"], "payload.mass_kg", minimum=0.0, maximum=max_mass),
+        max_mass=max_mass,
+        offset=val.vector(t.get("offset", [0.0, 0.0, 0.0]), "payload.offset"),
+    )
+
+
+def _read_loads(value, nodes: _Nodes) -> tuple[StaticLoad, ...]:
+    out = []
+    for i, item in enumerate(val.tables(value, "load")):
+        w = f"load[{i}]"
+        t = val.table(item, w, ("node",), ("force", "moment", "frame", "follower"))
+        out.append(StaticLoad(
+            node=nodes.resolve(_node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
+            force=val.vector(t.get("force", [0.0, 0.0, 0.0]), val.at(w, "force")),
+            moment=val.vector(t.get("moment", [0.0, 0.0, 0.0]), val.at(w, "moment")),
+            frame=val.choice(t.get("frame", "global"), val.at(w, "frame"), ("global", "local")),
+            follower=val.boolean(t.get("follower", False), val.at(w, "follower")),
+        ))
+    return tuple(out)
+
+
+def _read_measurements(value, node_sets) -> tuple[Measurement, ...]:
+    out, seen = [], {}
+    for i, item in enumerate(val.tables(value, "measurement")):
+        w = f"measurement[{i}]"
+        t = val.table(item, w, ("name", "node_set", "quantity"))
+        name = val.name(t["name"], val.at(w, "name"))
+        val.check_unique(seen, name, val.at(w, "name"), "measurement")
+        out.append(Measurement(
+            name=name,
+            node_set=val.lookup(t["node_set"], val.at(w, "node_set"), node_sets, "node set"),
+            quantity=val.choice(t["quantity"], val.at(w, "quantity"), QUANTITIES),
+        ))
+    return tuple(out)

@@ -1,0 +1,1 @@
+"""Control synthesis (paper Sec. III.B): balanced reduction, H-infinity design, the closed loop."""
