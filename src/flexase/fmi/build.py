@@ -5,7 +5,8 @@ Products (in ``out_dir``):
 * ``HinfController.fmu`` -- :func:`build_controller_fmu`: ``fmu_src/HinfController.py``
   with the controller file bundled as ``resources/controller.npz``;
 * ``FlexibleAircraft.fmu`` -- :func:`build_plant_fmu`: ``fmu_src/FlexibleAircraft.py`` with the
-  ``flexase`` package and the model file (as ``resources/model.toml``) bundled;
+  runtime part of the ``flexase`` package (:data:`PLANT_RUNTIME`) and the model file (as
+  ``resources/model.toml``) bundled;
 * ``ClosedLoop.ssp`` -- :func:`flexase.fmi.ssp.build_ssp` (called by :func:`build_all`): SSP 1.0
   archive with ``SystemStructure.ssd`` and ``resources/*.fmu``, signals connected by name.
 
@@ -57,6 +58,7 @@ __all__ = [
     "CONTROLLER_FMU_NAME",
     "PLANT_FMU_NAME",
     "PLANT_MODEL_FILE_NAME",
+    "PLANT_RUNTIME",
     "SSP_NAME",
     "build_all",
     "build_controller_fmu",
@@ -65,6 +67,7 @@ __all__ = [
     "flexase_package_dir",
     "fmu_src_dir",
     "normalise_fmu",
+    "stage_plant_runtime",
 ]
 
 CONTROLLER_FMU_NAME = "HinfController.fmu"
@@ -147,12 +150,18 @@ def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike) -> Path:
 # pythonfmu
 # --------------------------------------------------------------------------------------
 def fmu_src_dir() -> Path:
-    """Folder holding the pythonfmu slave scripts (``fmu_src/`` of the repository).
-
-    ``$FLEXASE_FMU_SRC`` overrides the default, which is ``fmu_src`` next to ``src/``.
-    """
+    """Folder holding the pythonfmu slave scripts: ``$FLEXASE_FMU_SRC`` if set, else the
+    package ``flexase.fmi.slaves`` (the repository's ``fmu_src/``, which an installed
+    flexase carries; an editable install maps it to the repository folder)."""
     env = os.environ.get(_FMU_SRC_ENV)
-    path = Path(env) if env else Path(__file__).resolve().parents[3] / "fmu_src"
+    if env:
+        path = Path(env)
+    else:
+        import importlib.util
+
+        spec = importlib.util.find_spec("flexase.fmi.slaves")
+        locations = list(spec.submodule_search_locations or []) if spec is not None else []
+        path = Path(locations[0]) if locations else Path(__file__).resolve().parents[3] / "fmu_src"
     if not path.is_dir():
         raise FileNotFoundError(
             f"FMU slave scripts not found at {path}; set ${_FMU_SRC_ENV} to the fmu_src folder"
@@ -256,15 +265,43 @@ PLANT_MODEL_FILE_NAME = "model.toml"
 
 
 def flexase_package_dir() -> Path:
-    """The ``flexase`` package folder (bundled into the plant FMU)."""
+    """The ``flexase`` package folder (the plant FMU bundles its runtime part)."""
     return Path(__file__).resolve().parents[1]
+
+
+PLANT_RUNTIME = ("__init__.py", "errors.py", "model", "structure", "modal", "aero", "dynamics", "solvers",
+                 "fmi/__init__.py", "fmi/plant.py")
+"""What the plant FMU bundles of the ``flexase`` package (paths relative to it): the model
+loader, the physics, the solvers and the plant runtime -- no analyses, control design,
+FMU builders, co-simulation, plots or command line."""
+
+
+def stage_plant_runtime(dest: str | PathLike) -> Path:
+    """Copy the :data:`PLANT_RUNTIME` part of the ``flexase`` package to ``dest``/flexase.
+
+    Returns
+    -------
+    pathlib.Path
+        The staged package folder.
+    """
+    source = flexase_package_dir()
+    package = Path(dest) / "flexase"
+    for entry in PLANT_RUNTIME:
+        src, dst = source / entry, package / entry
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if src.is_dir():
+            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copyfile(src, dst)
+    return package
 
 
 def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike) -> Path:
     """Build ``FlexibleAircraft.fmu`` for a model file.
 
-    ``fmu_src/FlexibleAircraft.py`` is built with two project files: the ``flexase``
-    package folder (``resources/flexase/``; the controller FMU never bundles it) and the
+    ``fmu_src/FlexibleAircraft.py`` is built with two project files: the runtime part of the
+    ``flexase`` package (:data:`PLANT_RUNTIME`, as ``resources/flexase/``; the controller FMU
+    never bundles it) and the
     model file, validated first and staged as ``resources/model.toml``, where the slave
     finds it at build time (pythonfmu instantiates it once to write modelDescription.xml,
     so the variable names are those of the model) and at run time.
@@ -293,9 +330,7 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike) -> Path
     with tempfile.TemporaryDirectory(prefix="flexase_plant_") as stage:
         bundled = Path(stage) / PLANT_MODEL_FILE_NAME
         bundled.write_bytes(model_path.read_bytes())
-        package = Path(stage) / "flexase"
-        shutil.copytree(flexase_package_dir(), package,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        package = stage_plant_runtime(stage)
         fmu = build_pythonfmu(
             fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled],
             options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},

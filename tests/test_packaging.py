@@ -1,0 +1,130 @@
+"""Packaging: the package list of pyproject.toml, the plant FMU's runtime-only bundle, and a
+normal (not editable) install that builds both FMUs from the repository."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import textwrap
+import tomllib
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from flexase.fmi.build import PLANT_RUNTIME, stage_plant_runtime
+
+REPO = Path(__file__).resolve().parents[1]
+SRC = REPO / "src" / "flexase"
+
+
+def test_pyproject_lists_every_package():
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    on_disk = {"flexase" + "".join(f".{p}" for p in d.relative_to(SRC).parts)
+               for d in [SRC, *SRC.rglob("*")] if d.is_dir() and (d / "__init__.py").is_file()
+               and "__pycache__" not in d.parts}
+    assert set(config["packages"]) == on_disk | {"flexase.fmi.slaves"}
+    assert config["package-dir"]["flexase.fmi.slaves"] == "fmu_src"
+
+
+def test_plant_runtime_runs_on_its_own(tmp_path):
+    """The staged runtime is all the plant FMU needs: a fresh process with only it on the
+    path trims and steps the plant and never imports the analyses, plots or fmpy."""
+    package = stage_plant_runtime(tmp_path)
+    bundled = {p.relative_to(package).parts[0] for p in package.rglob("*.py")}
+    assert not bundled & {"cli", "analyses", "synthesis", "io"}
+    assert sorted(p.name for p in (package / "fmi").glob("*.py")) == ["__init__.py", "plant.py"]
+    script = textwrap.dedent("""
+        import sys
+        from flexase.fmi.plant import AircraftPlant
+        plant = AircraftPlant(sys.argv[1], n_modes=8)
+        plant.initialize(start_at_trim=True)
+        assert plant.do_step(0.0, 0.01), plant.message
+        import flexase
+        outside = [m for m, mod in sys.modules.items() if m.startswith("flexase")
+                   and not str(getattr(mod, "__file__", None) or sys.argv[2]).startswith(sys.argv[2])]
+        heavy = [m for m in ("matplotlib", "fmpy", "pythonfmu", "control") if m in sys.modules]
+        print(flexase.__file__, outside, heavy)
+    """)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", script, str(REPO / "models" / "flying_wing.toml"), str(tmp_path)],
+                         capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == [str(package / "__init__.py"), "[]", "[]"]
+
+
+def test_plant_fmu_bundles_the_runtime_only(tmp_path):
+    from flexase.fmi.build import build_plant_fmu
+
+    fmu = build_plant_fmu(REPO / "models" / "goland.toml", tmp_path)
+    names = zipfile.ZipFile(fmu).namelist()
+    bundled = sorted({n.split("/")[2] for n in names if n.startswith("resources/flexase/") and n.count("/") > 2})
+    assert bundled == sorted({entry.split("/")[0] for entry in PLANT_RUNTIME if "/" in entry or "." not in entry})
+    assert "resources/flexase/fmi/build.py" not in names and "resources/flexase/cli/main.py" not in names
+
+
+def test_a_normal_install_builds_both_fmus(tmp_path):
+    """``pip install .`` (a wheel, not editable) into a fresh environment, then
+    ``python build_fmu.py --out dist`` from the repository."""
+    wheels = tmp_path / "wheels"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(REPO), "-w", str(wheels)],
+                   check=True, capture_output=True)
+    env_dir = tmp_path / "env"
+    venv.create(env_dir, with_pip=False)
+    python = env_dir / "bin" / "python"
+    site = Path(subprocess.run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                               capture_output=True, text=True, check=True).stdout.strip())
+    # numpy, scipy, ... from this environment: a plain path entry (its .pth files, such as an
+    # editable flexase's finder, are not processed).
+    (site / "test_dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    wheel = next(wheels.glob("flexase-*.whl"))
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
+                    "--no-index", str(wheel)], check=True, capture_output=True)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "FLEXASE_FMU_SRC")}
+    where = subprocess.run([python, "-c", "import flexase; print(flexase.__file__)"], capture_output=True, text=True,
+                           env=env, cwd=tmp_path, check=True).stdout.strip()
+    assert Path(where).is_relative_to(site)
+    dist = tmp_path / "dist"
+    build = subprocess.run([python, "build_fmu.py", "--out", str(dist)], capture_output=True, text=True, env=env,
+                           cwd=REPO)
+    assert build.returncode == 0, build.stderr[-2000:]
+    for name in ("FlexibleAircraft.fmu", "HinfController.fmu", "ClosedLoop.ssp"):
+        assert (dist / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("missing", ["fmu_src"])
+def test_fmu_src_dir_names_what_is_missing(monkeypatch, tmp_path, missing):
+    from flexase.fmi.build import fmu_src_dir
+
+    monkeypatch.setenv("FLEXASE_FMU_SRC", str(tmp_path / missing))
+    with pytest.raises(FileNotFoundError, match="FLEXASE_FMU_SRC"):
+        fmu_src_dir()
+
+
+LAYERS = {"errors": 0, "model": 1, "structure": 2, "modal": 3, "aero": 3, "dynamics": 4, "solvers": 5,
+          "synthesis": 6, "io": 6, "fmi": 7, "analyses": 8, "cli": 9}
+"""The pipeline, bottom up: a module may import flexase modules of its own layer or below."""
+
+
+def test_dependencies_point_one_way():
+    import ast
+
+    problems = []
+    for path in SRC.rglob("*.py"):
+        parts = path.relative_to(SRC).with_suffix("").parts
+        if parts == ("__init__",):
+            continue  # the API table names modules as strings and imports them on first use
+        here = LAYERS[parts[0]]
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module and node.level == 0
+                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            for name in names:
+                if not name.startswith("flexase."):
+                    continue
+                there = LAYERS[name.split(".")[1]]
+                if there > here:
+                    problems.append(f"{'/'.join(parts)} imports {name}")
+    assert not problems, problems
