@@ -25,23 +25,19 @@ import dataclasses
 import math
 import re
 import tomllib
-from dataclasses import dataclass
 
 import numpy as np
 
 from flexase.errors import ModelError
 from flexase.model import values as val
-from flexase.model.schema import (QUANTITIES, AeroSurface, Airfoil, Beam, ControlGroup, Engine, EngineGroup,
+from flexase.model.schema import (QUANTITIES, TABLE_KEYS, AeroSurface, Airfoil, Beam, ControlGroup, Engine, EngineGroup,
                                   Flight, Measurement, Model, NodeRef, Payload, PointMass, RigidElement, Section,
                                   Segment, StaticLoad)
+from flexase.model.nodes import Nodes, RawRigid, node_ref
 from flexase.model.values import Invalid
 
-__all__ = ["flight_override", "load_model", "with_payload"]
+__all__ = ["as_model", "flight_override", "load_model", "with_payload"]
 
-_TOP_REQUIRED = ("model", "section", "beam")
-_TOP_OPTIONAL = ("rigid", "mass", "node_sets", "aero_surface", "control_group",
-                 "engine", "engine_group", "flight", "payload", "load",
-                 "measurement")
 _SIDES = {"port": 1.0, "starboard": -1.0}
 _PARALLEL_TOL = 1e-6  # sin of the smallest admissible forward/direction angle
 
@@ -124,106 +120,20 @@ def flight_override(model: Model, airspeed: float | None = None,
     return dataclasses.replace(model, flight=dataclasses.replace(model.flight, **changes))
 
 
-# -- primitive readers -------------------------------------------------------
-# -- nodes -------------------------------------------------------------------
-
-def _node_ref(value, where: str) -> NodeRef:
-    """Parse a node-reference table (existence is checked by :class:`_Nodes`)."""
-    t = val.table(value, where, optional=("beam", "index", "rigid"))
-    if "rigid" in t:
-        if "beam" in t or "index" in t:
-            raise Invalid(where, "give either beam and index, or rigid, not both")
-        return NodeRef(rigid=val.name(t["rigid"], val.at(where, "rigid")))
-    if "beam" not in t:
-        raise Invalid(val.at(where, "beam"), "missing required key 'beam' (or give rigid)")
-    if "index" not in t:
-        raise Invalid(val.at(where, "index"), "missing required key 'index'")
-    return NodeRef(beam=val.name(t["beam"], val.at(where, "beam")),
-                   index=val.integer(t["index"], val.at(where, "index")))
-
-
-@dataclass
-class _RawRigid:
-    name: str
-    node: NodeRef
-    offset: np.ndarray
-    where: str
-
-
-class _Nodes:
-    """Beams built so far and the rigid elements: validates node references
-    and gives node positions and connected components."""
-
-    def __init__(self, beam_names, rigid: dict[str, _RawRigid]):
-        self.declared = set(beam_names)
-        self.beams: dict[str, Beam] = {}
-        self.rigid = rigid
-        self._rigid_done: dict[str, NodeRef] = {}
-
-    def resolve(self, ref: NodeRef, where: str) -> NodeRef:
-        """Check that ``ref`` exists; return it with a non-negative index."""
-        if ref.rigid is not None:
-            val.lookup(ref.rigid, val.at(where, "rigid"), self.rigid, "rigid element")
-            self.rigid_node(ref.rigid)
-            return ref
-        if ref.beam not in self.beams:
-            if ref.beam in self.declared:
-                raise Invalid(val.at(where, "beam"),
-                               f"beam '{ref.beam}' is not defined before this point; a "
-                               "beam can start only at a node of an earlier beam")
-            val.lookup(ref.beam, val.at(where, "beam"), self.beams, "beam")
-        n = self.beams[ref.beam].n_nodes
-        if not -n <= ref.index < n:
-            raise Invalid(val.at(where, "index"),
-                           f"index {ref.index} out of range for beam '{ref.beam}' "
-                           f"({n} nodes: 0..{n - 1}, or -{n}..-1 from the end)")
-        return NodeRef(beam=ref.beam, index=ref.index % n)
-
-    def rigid_node(self, name: str, chain: tuple = ()) -> NodeRef:
-        """The validated node the rigid element ``name`` hangs from."""
-        if name in self._rigid_done:
-            return self._rigid_done[name]
-        raw = self.rigid[name]
-        if name in chain:
-            raise Invalid(val.at(raw.where, "node"),
-                           "rigid elements form a loop: " + " -> ".join(chain + (name,)))
-        where = val.at(raw.where, "node")
-        if raw.node.rigid is not None:
-            val.lookup(raw.node.rigid, val.at(where, "rigid"), self.rigid, "rigid element")
-            self.rigid_node(raw.node.rigid, chain + (name,))
-            node = raw.node
-        else:
-            node = self.resolve(raw.node, where)
-        self._rigid_done[name] = node
-        return node
-
-    def position(self, ref: NodeRef) -> np.ndarray:
-        if ref.rigid is not None:
-            return self.position(self.rigid_node(ref.rigid)) + self.rigid[ref.rigid].offset
-        return self.beams[ref.beam].node_positions[ref.index]
-
-    def component(self, ref: NodeRef) -> str:
-        """The first beam (one without start_node) of the structure holding ``ref``."""
-        if ref.rigid is not None:
-            return self.component(self.rigid_node(ref.rigid))
-        beam = self.beams[ref.beam]
-        return beam.name if beam.start_node is None else self.component(beam.start_node)
-
-
 # -- model pieces ------------------------------------------------------------
 
 def _build_model(raw: dict, path: str) -> Model:
-    doc = val.table(raw, "", _TOP_REQUIRED, _TOP_OPTIONAL)
+    doc = val.table(raw, "", *TABLE_KEYS[""])
     name, description, boundary, clamped_raw = _read_header(doc["model"])
     sections = _read_sections(doc["section"])
     rigid_raw = _read_rigid_raw(doc.get("rigid", []))
     beam_tables = val.tables(doc["beam"], "beam", nonempty=True)
-    nodes = _Nodes([b.get("name") for b in beam_tables if isinstance(b.get("name"), str)],
+    nodes = Nodes([b.get("name") for b in beam_tables if isinstance(b.get("name"), str)],
                    rigid_raw)
     beams = _read_beams(beam_tables, sections, nodes)
     rigid = tuple(RigidElement(r.name, nodes.rigid_node(r.name), r.offset)
                   for r in rigid_raw.values())
-    clamped = tuple(nodes.resolve(_node_ref(c, f"model.clamped[{i}]"), f"model.clamped[{i}]")
+    clamped = tuple(nodes.resolve(node_ref(c, f"model.clamped[{i}]"), f"model.clamped[{i}]")
                     for i, c in enumerate(clamped_raw))
     _check_boundary(boundary, clamped, beams, nodes)
     surfaces = _read_surfaces(doc.get("aero_surface", []), beams, rigid_raw)
@@ -247,7 +157,7 @@ def _build_model(raw: dict, path: str) -> Model:
 
 
 def _read_header(value):
-    t = val.table(value, "model", ("name", "boundary"), ("description", "clamped"))
+    t = val.table(value, "model", *TABLE_KEYS["model"])
     name = val.name(t["name"], "model.name")
     description = val.string(t.get("description", ""), "model.description")
     boundary = val.choice(t["boundary"], "model.boundary", ("clamped", "free"))
@@ -270,8 +180,7 @@ def _read_sections(value) -> dict[str, Section]:
 
 def _read_section(name: str, value) -> Section:
     w = f"section.{name}"
-    t = val.table(value, w, ("EA", "GJ", "EI2", "EI3", "mass_per_length", "inertia_per_length"),
-               ("GA2", "GA3", "cg_offset"))
+    t = val.table(value, w, *TABLE_KEYS["section.NAME"])
     stiff = {k: val.number(t[k], val.at(w, k), minimum=0.0, exclusive=True)
              for k in ("EA", "GJ", "EI2", "EI3")}
     shear = {k: val.number(t.get(k, math.inf), val.at(w, k), minimum=0.0, exclusive=True,
@@ -289,21 +198,21 @@ def _read_section(name: str, value) -> Section:
                    cg_offset=tuple(float(x) for x in cg), **stiff, **shear)
 
 
-def _read_rigid_raw(value) -> dict[str, _RawRigid]:
-    out: dict[str, _RawRigid] = {}
+def _read_rigid_raw(value) -> dict[str, RawRigid]:
+    out: dict[str, RawRigid] = {}
     seen: dict[str, str] = {}
     for i, item in enumerate(val.tables(value, "rigid")):
         w = f"rigid[{i}]"
-        t = val.table(item, w, ("name", "node", "offset"))
+        t = val.table(item, w, *TABLE_KEYS["rigid"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "rigid element")
-        node = _node_ref(t["node"], val.at(w, "node"))
+        node = node_ref(t["node"], val.at(w, "node"))
         offset = val.vector(t["offset"], val.at(w, "offset"), nonzero=True)
-        out[name] = _RawRigid(name, node, offset, w)
+        out[name] = RawRigid(name, node, offset, w)
     return out
 
 
-def _read_beams(tables: list[dict], sections, nodes: _Nodes) -> tuple[Beam, ...]:
+def _read_beams(tables: list[dict], sections, nodes: Nodes) -> tuple[Beam, ...]:
     seen: dict[str, str] = {}
     for i, item in enumerate(tables):
         beam = _read_beam(item, f"beam[{i}]", sections, nodes, seen)
@@ -311,15 +220,15 @@ def _read_beams(tables: list[dict], sections, nodes: _Nodes) -> tuple[Beam, ...]
     return tuple(nodes.beams.values())
 
 
-def _read_beam(value, w: str, sections, nodes: _Nodes, seen: dict) -> Beam:
-    t = val.table(value, w, ("name", "segment"), ("start", "start_node", "forward"))
+def _read_beam(value, w: str, sections, nodes: Nodes, seen: dict) -> Beam:
+    t = val.table(value, w, *TABLE_KEYS["beam"])
     name = val.name(t["name"], val.at(w, "name"))
     val.check_unique(seen, name, val.at(w, "name"), "beam")
     if "start" in t and "start_node" in t:
         raise Invalid(w, "give either start or start_node, not both")
     start_node = None
     if "start_node" in t:
-        start_node = nodes.resolve(_node_ref(t["start_node"], val.at(w, "start_node")),
+        start_node = nodes.resolve(node_ref(t["start_node"], val.at(w, "start_node")),
                                    val.at(w, "start_node"))
         start = nodes.position(start_node)
     elif "start" in t:
@@ -341,8 +250,7 @@ def _read_beam(value, w: str, sections, nodes: _Nodes, seen: dict) -> Beam:
 
 
 def _read_segment(value, w: str, start, sections, forward, forward_where) -> Segment:
-    t = val.table(value, w, ("length", "elements", "section"),
-               ("direction", "span_direction", "dihedral_deg", "sweep_deg", "forward"))
+    t = val.table(value, w, *TABLE_KEYS["beam.segment"])
     length = val.number(t["length"], val.at(w, "length"), minimum=0.0, exclusive=True)
     n_elements = val.integer(t["elements"], val.at(w, "elements"), minimum=1)
     section = val.lookup(t["section"], val.at(w, "section"), sections, "section")
@@ -403,7 +311,7 @@ def _segment_direction(t: dict, w: str, start, length: float) -> np.ndarray:
     return val.frozen(d)
 
 
-def _check_boundary(boundary: str, clamped, beams, nodes: _Nodes) -> None:
+def _check_boundary(boundary: str, clamped, beams, nodes: Nodes) -> None:
     """Every separate structure is clamped (clamped model) or there is one
     structure (free model)."""
     roots = [b.name for b in beams if b.start_node is None]
@@ -421,16 +329,16 @@ def _check_boundary(boundary: str, clamped, beams, nodes: _Nodes) -> None:
                                             "has no clamped node")
 
 
-def _read_masses(value, nodes: _Nodes) -> tuple[PointMass, ...]:
+def _read_masses(value, nodes: Nodes) -> tuple[PointMass, ...]:
     out, seen = [], {}
     for i, item in enumerate(val.tables(value, "mass")):
         w = f"mass[{i}]"
-        t = val.table(item, w, ("name", "node", "mass"), ("offset", "inertia"))
+        t = val.table(item, w, *TABLE_KEYS["mass"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "mass")
         out.append(PointMass(
             name=name,
-            node=nodes.resolve(_node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
+            node=nodes.resolve(node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
             mass=val.number(t["mass"], val.at(w, "mass"), minimum=0.0),
             offset=val.vector(t.get("offset", [0.0, 0.0, 0.0]), val.at(w, "offset")),
             inertia=_inertia(t.get("inertia", [0.0, 0.0, 0.0]), val.at(w, "inertia")),
@@ -455,7 +363,7 @@ def _inertia(value, w: str) -> np.ndarray:
     return val.frozen(inertia)
 
 
-def _read_node_sets(value, nodes: _Nodes) -> dict[str, tuple[NodeRef, ...]]:
+def _read_node_sets(value, nodes: Nodes) -> dict[str, tuple[NodeRef, ...]]:
     if not isinstance(value, dict):
         raise Invalid("node_sets", f"expected a table of node lists, got {val.kind(value)}")
     out = {}
@@ -464,14 +372,14 @@ def _read_node_sets(value, nodes: _Nodes) -> dict[str, tuple[NodeRef, ...]]:
         if not isinstance(refs, list) or not refs:
             raise Invalid(w, "expected a non-empty array of nodes, e.g. "
                               "[{beam = \"wing\", index = -1}]")
-        out[name] = tuple(nodes.resolve(_node_ref(r, f"{w}[{i}]"), f"{w}[{i}]")
+        out[name] = tuple(nodes.resolve(node_ref(r, f"{w}[{i}]"), f"{w}[{i}]")
                           for i, r in enumerate(refs))
     return out
 
 
 def _read_airfoil(value, w: str) -> Airfoil:
-    keys = ("cl_alpha", "cl0", "cd0", "cm0", "cl_delta", "cm_delta")
-    t = val.table(value, w, optional=keys)
+    keys = TABLE_KEYS["aero_surface.airfoil"][1]
+    t = val.table(value, w, *TABLE_KEYS["aero_surface.airfoil"])
     values = {k: val.number(t[k], val.at(w, k)) for k in keys if k in t}
     for k in ("cl_alpha", "cd0"):
         if k in values:
@@ -484,8 +392,7 @@ def _read_surfaces(value, beams, rigid_raw) -> tuple[AeroSurface, ...]:
     beam_by_name = {b.name: b for b in beams}
     for i, item in enumerate(val.tables(value, "aero_surface")):
         w = f"aero_surface[{i}]"
-        t = val.table(item, w, ("name", "chord", "elastic_axis"),
-                   ("aero_centre", "airfoil", "beam", "segments", "rigid", "span"))
+        t = val.table(item, w, *TABLE_KEYS["aero_surface"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "aero surface")
         common = dict(
@@ -558,13 +465,13 @@ def _read_control_groups(value, surfaces, beams) -> tuple[ControlGroup, ...]:
     n_segments = {b.name: len(b.segments) for b in beams}
     for i, item in enumerate(val.tables(value, "control_group")):
         w = f"control_group[{i}]"
-        t = val.table(item, w, ("name", "parts"))
+        t = val.table(item, w, *TABLE_KEYS["control_group"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "control group")
         parts = []
         for j, p in enumerate(val.tables(t["parts"], val.at(w, "parts"), nonempty=True)):
             pw = f"{w}.parts[{j}]"
-            pt = val.table(p, pw, ("surface",), ("segment", "gain"))
+            pt = val.table(p, pw, *TABLE_KEYS["control_group.parts"])
             surface = by_name[val.lookup(pt["surface"], val.at(pw, "surface"), by_name, "aero surface")]
             segment = None
             if "segment" in pt:
@@ -591,16 +498,16 @@ def _check_part_segment(surface: AeroSurface, segment: int, where: str, n_segmen
                               f"(segments {', '.join(map(str, covered))})")
 
 
-def _read_engines(value, nodes: _Nodes) -> tuple[Engine, ...]:
+def _read_engines(value, nodes: Nodes) -> tuple[Engine, ...]:
     out, seen = [], {}
     for i, item in enumerate(val.tables(value, "engine")):
         w = f"engine[{i}]"
-        t = val.table(item, w, ("name", "node"), ("direction",))
+        t = val.table(item, w, *TABLE_KEYS["engine"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "engine")
         out.append(Engine(
             name=name,
-            node=nodes.resolve(_node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
+            node=nodes.resolve(node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
             direction=val.unit(val.vector(t.get("direction", [1.0, 0.0, 0.0]),
                                     val.at(w, "direction"), nonzero=True)),
         ))
@@ -613,13 +520,13 @@ def _read_engine_groups(value, engines, control_groups) -> tuple[EngineGroup, ..
     by_name = {e.name: e for e in engines}
     for i, item in enumerate(val.tables(value, "engine_group")):
         w = f"engine_group[{i}]"
-        t = val.table(item, w, ("name", "parts"))
+        t = val.table(item, w, *TABLE_KEYS["engine_group"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "input group")
         parts, used = [], set()
         for j, p in enumerate(val.tables(t["parts"], val.at(w, "parts"), nonempty=True)):
             pw = f"{w}.parts[{j}]"
-            pt = val.table(p, pw, ("engine",), ("gain",))
+            pt = val.table(p, pw, *TABLE_KEYS["engine_group.parts"])
             engine = val.lookup(pt["engine"], val.at(pw, "engine"), by_name, "engine")
             if engine in used:
                 raise Invalid(val.at(pw, "engine"), f"engine '{engine}' is listed twice")
@@ -632,29 +539,29 @@ def _read_engine_groups(value, engines, control_groups) -> tuple[EngineGroup, ..
 def _read_flight(value) -> Flight:
     keys = {"airspeed_m_s": "airspeed", "air_density_kg_m3": "air_density",
             "gravity_m_s2": "gravity"}
-    t = val.table(value, "flight", optional=tuple(keys))
+    t = val.table(value, "flight", *TABLE_KEYS["flight"])
     return Flight(**{field_: val.number(t[k], val.at("flight", k), minimum=0.0)
                      for k, field_ in keys.items() if k in t})
 
 
-def _read_payload(value, nodes: _Nodes) -> Payload:
-    t = val.table(value, "payload", ("node", "mass_kg", "max_mass_kg"), ("offset",))
+def _read_payload(value, nodes: Nodes) -> Payload:
+    t = val.table(value, "payload", *TABLE_KEYS["payload"])
     max_mass = val.number(t["max_mass_kg"], "payload.max_mass_kg", minimum=0.0)
     return Payload(
-        node=nodes.resolve(_node_ref(t["node"], "payload.node"), "payload.node"),
+        node=nodes.resolve(node_ref(t["node"], "payload.node"), "payload.node"),
         mass=val.number(t["mass_kg"], "payload.mass_kg", minimum=0.0, maximum=max_mass),
         max_mass=max_mass,
         offset=val.vector(t.get("offset", [0.0, 0.0, 0.0]), "payload.offset"),
     )
 
 
-def _read_loads(value, nodes: _Nodes) -> tuple[StaticLoad, ...]:
+def _read_loads(value, nodes: Nodes) -> tuple[StaticLoad, ...]:
     out = []
     for i, item in enumerate(val.tables(value, "load")):
         w = f"load[{i}]"
-        t = val.table(item, w, ("node",), ("force", "moment", "frame", "follower"))
+        t = val.table(item, w, *TABLE_KEYS["load"])
         out.append(StaticLoad(
-            node=nodes.resolve(_node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
+            node=nodes.resolve(node_ref(t["node"], val.at(w, "node")), val.at(w, "node")),
             force=val.vector(t.get("force", [0.0, 0.0, 0.0]), val.at(w, "force")),
             moment=val.vector(t.get("moment", [0.0, 0.0, 0.0]), val.at(w, "moment")),
             frame=val.choice(t.get("frame", "global"), val.at(w, "frame"), ("global", "local")),
@@ -667,7 +574,7 @@ def _read_measurements(value, node_sets) -> tuple[Measurement, ...]:
     out, seen = [], {}
     for i, item in enumerate(val.tables(value, "measurement")):
         w = f"measurement[{i}]"
-        t = val.table(item, w, ("name", "node_set", "quantity"))
+        t = val.table(item, w, *TABLE_KEYS["measurement"])
         name = val.name(t["name"], val.at(w, "name"))
         val.check_unique(seen, name, val.at(w, "name"), "measurement")
         out.append(Measurement(
@@ -676,3 +583,16 @@ def _read_measurements(value, node_sets) -> tuple[Measurement, ...]:
             quantity=val.choice(t["quantity"], val.at(w, "quantity"), QUANTITIES),
         ))
     return tuple(out)
+
+
+def as_model(model, *, payload_kg: float | None = None) -> Model:
+    """A loaded model: ``model`` itself if it is a :class:`Model`, else the file it names,
+    with the payload mass ``payload_kg`` [kg] if given (:func:`with_payload`).
+
+    Raises
+    ------
+    ModelError
+        A bad file, no ``[payload]``, or a payload out of range.
+    """
+    loaded = model if isinstance(model, Model) else load_model(model)
+    return loaded if payload_kg is None else with_payload(loaded, payload_kg)

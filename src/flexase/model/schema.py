@@ -10,13 +10,43 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["AeroSurface", "Airfoil", "Beam", "ControlGroup", "Engine", "EngineGroup", "Flight",
+__all__ = ["TABLE_KEYS", "AeroSurface", "Airfoil", "Beam", "ControlGroup", "Engine", "EngineGroup", "Flight",
            "Measurement", "Model", "NodeRef", "Payload", "PointMass", "QUANTITIES", "RigidElement",
            "Section", "Segment", "StaticLoad"]
 
 QUANTITIES = ("v1", "v2", "v3", "w1", "w2", "w3", "f1", "f2", "f3",
               "M1", "M2", "M3", "Psi1", "Psi2", "Psi3")
 """The measurable quantities of a ``[[measurement]]``."""
+
+TABLE_KEYS = {
+    "": (("model", "section", "beam"),
+         ("rigid", "mass", "node_sets", "aero_surface", "control_group", "engine", "engine_group", "flight",
+          "payload", "load", "measurement")),
+    "model": (("name", "boundary"), ("description", "clamped")),
+    "section.NAME": (("EA", "GJ", "EI2", "EI3", "mass_per_length", "inertia_per_length"), ("GA2", "GA3", "cg_offset")),
+    "beam": (("name", "segment"), ("start", "start_node", "forward")),
+    "beam.segment": (("length", "elements", "section"),
+                     ("direction", "span_direction", "dihedral_deg", "sweep_deg", "forward")),
+    "rigid": (("name", "node", "offset"), ()),
+    "mass": (("name", "node", "mass"), ("offset", "inertia")),
+    "aero_surface": (("name", "chord", "elastic_axis"),
+                     ("aero_centre", "airfoil", "beam", "segments", "rigid", "span")),
+    "aero_surface.airfoil": ((), ("cl_alpha", "cl0", "cd0", "cm0", "cl_delta", "cm_delta")),
+    "control_group": (("name", "parts"), ()),
+    "control_group.parts": (("surface",), ("segment", "gain")),
+    "engine": (("name", "node"), ("direction",)),
+    "engine_group": (("name", "parts"), ()),
+    "engine_group.parts": (("engine",), ("gain",)),
+    "flight": ((), ("airspeed_m_s", "air_density_kg_m3", "gravity_m_s2")),
+    "payload": (("node", "mass_kg", "max_mass_kg"), ("offset",)),
+    "load": (("node",), ("force", "moment", "frame", "follower")),
+    "measurement": (("name", "node_set", "quantity"), ()),
+    "NODE": ((), ("beam", "index", "rigid")),
+}
+"""(required, optional) keys of every table of a model file, by table path (``NAME`` a
+user-chosen name, ``NODE`` a node reference, ``""`` the top level); unknown keys are
+errors (:mod:`flexase.model.loader`).  docs/model-files.md documents exactly these
+(tests/test_model_docs.py)."""
 
 
 @dataclass(frozen=True)
