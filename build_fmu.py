@@ -8,7 +8,7 @@ Usage::
 
 Writes ``HinfController.fmu``, ``FlexibleAircraft.fmu`` (the plant for ``--model``, unless
 ``--plant-fmu`` gives an existing one) and ``ClosedLoop.ssp``.  Without ``--controller`` the
-H-infinity controller is designed for the model at its trim (:func:`flexase.synthesis.hinf.design_controller_file`)
+H-infinity controller is designed for the model at its trim (:func:`flexase.analyses.design.design_controller_file`)
 and written to ``OUT/controller.npz`` first.  Rebuilding from the same inputs gives byte-identical files.
 The work is done by :mod:`flexase.fmi.build`.
 """
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         controller = args.controller
         if controller is None:
-            from flexase.synthesis.hinf import design_controller_file
+            from flexase.analyses.design import design_controller_file
             from flexase.model import ModelError
 
             Path(args.out).mkdir(parents=True, exist_ok=True)

@@ -34,7 +34,7 @@ def main(argv=None) -> int:
 
     from flexase.aero.gust import darpa_intensity
     from flexase.analyses.gust_boundary import GustCaseRunner
-    from flexase.synthesis.hinf import design_controller_file
+    from flexase.analyses.design import design_controller_file
 
     controller = Path(tempfile.mkdtemp(prefix="flexase-bench-")) / "controller.npz"
     design_controller_file(MODEL, controller, n_modes=args.modes)

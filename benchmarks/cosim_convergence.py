@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     from flexase.dynamics.system import AeroelasticSystem
     from flexase.fmi.build import build_all
     from flexase.fmi.controller_file import load_controller
-    from flexase.synthesis.hinf import design_controller_file
+    from flexase.analyses.design import design_controller_file
     from flexase.model import load_model
     from flexase.structure import build_structure
     from flexase.solvers.trim import trim

@@ -67,7 +67,8 @@ from pythonfmu.variables import Boolean, Integer, Real
 from flexase.dynamics.measurements import QUANTITY_UNITS
 from flexase.model import ModelError, load_model
 from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS, AircraftPlant,
-                           PlantError, PlantState, default_n_modes, input_names)
+                               PlantError, PlantState, input_names)
+from flexase.modal.basis import default_n_modes
 
 MODEL_FILE_NAME = "model.toml"
 MODEL_FILE_ENV = "FLEXASE_PLANT_MODEL"
@@ -132,7 +133,7 @@ class FlexibleAircraft(Fmi2Slave):
             "airspeed_m_s": float(model.flight.airspeed),
             "air_density_kg_m3": float(model.flight.air_density),
             "payload_kg": float(model.payload.mass) if model.payload is not None else 0.0,
-            "n_modes": default_n_modes(model),
+            "n_modes": default_n_modes(model, "plant"),
             "start_at_trim": free,
             "gust_shape": 1,
             "darpa_u_g_m_s": 0.0,

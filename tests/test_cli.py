@@ -56,7 +56,7 @@ def test_static_on_free_model_is_a_clear_error(capsys, models_dir):
 
 def test_too_many_modes_is_a_clear_error(capsys, models_dir):
     status, _, err = run(capsys, "modes", str(models_dir / "goland.toml"), "--n-modes", "100000")
-    assert status == 2 and "--n-modes" in err
+    assert status == 2 and "n_modes = 100000" in err
 
 
 def test_payload_out_of_range(capsys, models_dir):

@@ -155,7 +155,7 @@ def test_contributions_cli_errors(capsys, models_dir, tmp_path):
                  str(tmp_path / "missing.npz")]) == 2
     assert "no such controller file" in capsys.readouterr().err
     assert main(["contributions", str(models_dir / "flying_wing.toml"), "--n-modes", "6"]) == 2
-    assert "--n-modes 6: need 7 to" in capsys.readouterr().err
+    assert "n_modes = 6: need 7" in capsys.readouterr().err
 
 
 def test_a_response_that_stays_at_trim_has_no_contributions(goland):

@@ -8,7 +8,7 @@ import pytest
 
 from flexase.cli import main
 from flexase.analyses.gust_boundary import GustCaseRunner, attitude_change_deg, settle_ratio, sweep
-from flexase.synthesis.hinf import design_controller_file
+from flexase.analyses.design import design_controller_file
 
 MODES = 16
 
@@ -91,9 +91,9 @@ def test_gust_boundary_cli_in_worker_processes(capsys, models_dir, controller, t
 def test_gust_boundary_cli_errors(capsys, models_dir, tmp_path):
     model = str(models_dir / "flying_wing.toml")
     assert main(["gust-boundary", model, "--tg", "0", "--controller", "x"]) == 2
-    assert "--tg must be positive" in capsys.readouterr().err
+    assert "t_g must be positive" in capsys.readouterr().err
     assert main(["gust-boundary", model, "--settle-fraction", "2", "--controller", "x"]) == 2
-    assert "--settle-fraction" in capsys.readouterr().err
+    assert "settle_fraction" in capsys.readouterr().err
     assert main(["gust-boundary", model, "--tg", "10", "--t-end", "10", "--controller", "x"]) == 2
     assert "must come after the longest gust" in capsys.readouterr().err
     fmu = tmp_path / "HinfController.fmu"

@@ -10,7 +10,7 @@ import pytest
 from flexase.cli import main
 from flexase.analyses.gust_boundary import GustCaseRunner
 from flexase.analyses.gust_response import gust_responses
-from flexase.synthesis.hinf import design_controller_file
+from flexase.analyses.design import design_controller_file
 
 MODES = 16
 

@@ -1,7 +1,5 @@
 """H-infinity design (Sec. III.B) and the closed loop in one process (Sec. IV.D)."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -10,7 +8,7 @@ from flexase.synthesis.closed_loop import ClosedLoop
 from flexase.dynamics.simulate import simulate
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.fmi.controller_file import load_controller
-from flexase.synthesis.hinf import design_controller_file
+from flexase.analyses.design import design_controller_file
 from flexase.synthesis.reduction import stable_hankel_singular_values
 from flexase.solvers.trim import trim
 
@@ -84,19 +82,18 @@ def test_closed_loop_rejects_a_darpa_gust_the_open_loop_does_not(designed, plant
     assert drift[-1] > 5 * closed_drift[-1]
 
 
-def test_design_cli_writes_the_controller_and_fig_11_13(capsys, models_dir, tmp_path):
+def test_design_writes_the_controller_and_fig_11_13(models_dir, tmp_path):
     """16 modes: the phugoid is the one unstable open-loop pair;
     residualisation keeps the DC gain (to round-off), balanced truncation
     does not; 20 states reproduce the low-frequency response (paper Fig. 12)."""
-    from flexase.cli import main
+    from flexase import design_hinf
 
-    code = main(["design", str(models_dir / "flying_wing.toml"), "--n-modes", "16", "--out", str(tmp_path),
-                 "--json"])
-    assert code == 0
-    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert len(out["open_loop_unstable"]) == 2 and out["open_loop_unstable"][0][1] != 0.0
-    assert out["dc_gain_error"]["matchdc"] < 1e-8 < 1e-3 < out["dc_gain_error"]["truncate"]
-    assert out["bode_error_below_1_rad_s"]["matchdc"] < 0.05
-    assert load_controller(tmp_path / "controller.npz").A.shape == (out["order"], out["order"])
-    for name in out["files"]:
+    report = design_hinf(models_dir / "flying_wing.toml", n_modes=16, out=tmp_path)
+    unstable = report.open_loop_unstable
+    assert len(unstable) == 2 and unstable[0].imag != 0.0
+    assert report.dc_gain_error["matchdc"] < 1e-8 < 1e-3 < report.dc_gain_error["truncate"]
+    assert report.bode_error_below_1_rad_s["matchdc"] < 0.05
+    assert load_controller(tmp_path / "controller.npz").A.shape == (report.order, report.order)
+    assert report.files == ["controller.npz", "hankel.png", "bode.png", "poles.png"]
+    for name in report.files:
         assert (tmp_path / name).stat().st_size > 0

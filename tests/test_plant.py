@@ -16,7 +16,8 @@ from flexase.dynamics.measurements import (QUANTITY_UNITS, MeasurementError, Mea
                                   attitude_deg, measure, nodal_resultant_operator, output_matrix,
                                   reference_position, rotation_vector)
 from flexase.model import Measurement, NodeRef
-from flexase.fmi.plant import AircraftPlant, PlantError, default_n_modes, input_names
+from flexase.fmi.plant import AircraftPlant, PlantError, input_names
+from flexase.modal.basis import default_n_modes
 from flexase.solvers.trim import trim
 
 ALL_QUANTITIES = tuple(QUANTITY_UNITS)
@@ -153,13 +154,13 @@ def test_rigid_body_outputs_at_trim_and_for_known_rotations(trimmed_wing):
 # ---------------------------------------------------------------------------------- plant
 def test_plant_names_and_defaults(models_dir):
     plant = AircraftPlant(models_dir / "goland.toml")
-    assert plant.parameters["n_modes"] == default_n_modes(plant.model) == 12
+    assert plant.parameters["n_modes"] == default_n_modes(plant.model, "plant") == 12
     assert plant.input_names == ["gust_velocity_m_s"]
     assert plant.output_names == ["x_ref_m", "y_ref_m", "z_ref_m", "pitch_deg", "roll_deg",
                                   "yaw_deg", "alpha_ref_deg"]
     from flexase.model import load_model
     wing = load_model(models_dir / "flying_wing.toml")
-    assert default_n_modes(wing) == 30
+    assert default_n_modes(wing, "plant") == 30
     assert input_names(wing) == ["flap_symmetric_deg", "flap_differential_deg",
                                  "thrust_symmetric_N", "thrust_differential_N", "gust_velocity_m_s"]
 

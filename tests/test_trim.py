@@ -1,5 +1,5 @@
 """Trim, linear stability and open-loop response of the 72 m flying wing
-(paper Sec. IV.B; published values: Patil & Hodges 2006 via DESIGN.md)."""
+(paper Sec. IV.B; published values: Patil & Hodges 2006, read off their trim figure)."""
 
 import json
 

@@ -7,6 +7,7 @@
   * :class:`ModelError` -- a model file is malformed or non-physical (file, table path, reason);
   * :class:`PlantError` -- a plant parameter out of range;
   * :class:`ControllerFileError` -- a controller file is malformed;
+  * :class:`BasisError` -- a number of modes outside the admissible range;
 
 * :class:`SolverError` -- a solver that did not converge or failed on valid input (a trim,
   an H-infinity design that does not stabilise): exit status 1;
@@ -20,8 +21,8 @@ existed), so ``except ValueError`` keeps catching them.
 
 from __future__ import annotations
 
-__all__ = ["ControllerFileError", "DesignFailed", "FlexaseError", "InputError", "ModelError", "PlantError",
-           "SolverError", "TrimFailed"]
+__all__ = ["BasisError", "ControllerFileError", "DesignFailed", "FlexaseError", "InputError", "ModelError",
+           "PlantError", "SolverError", "TrimFailed"]
 
 
 class FlexaseError(ValueError):
@@ -63,6 +64,10 @@ class PlantError(InputError):
 
 class ControllerFileError(InputError):
     """A controller file is malformed (the message names the file and the key)."""
+
+
+class BasisError(InputError):
+    """A number of modes outside the admissible range (the message gives the range)."""
 
 
 class TrimFailed(SolverError):

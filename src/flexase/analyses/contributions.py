@@ -32,10 +32,13 @@ Modes are numbered from 1 as in the paper: the six rigid-body modes first
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from flexase.analyses.report import Report, detail
 from flexase.dynamics.tensor_form import TensorSystem
+from flexase.errors import InputError
 
 
 def _time_weights(t: np.ndarray) -> np.ndarray:
@@ -383,3 +386,112 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     table = np.column_stack([c[4] for c in columns]) if columns else np.zeros((len(labels), 0))
     return NonlinearContributions([labels[i] for i in order], [c[0] for c in columns], table[order],
                                   np.sqrt(other_sq)[order], np.sqrt(total_sq)[order])
+
+
+CONTRIBUTION_FILES = ("energy_contributions.csv", "nonlinear_contributions.csv", "modal_amplitudes.png")
+
+
+@dataclass
+class ContributionsReport(Report):
+    """Tables 4 and 5 of a closed-loop DARPA gust response (:func:`closed_loop_contributions`).
+
+    Attributes
+    ----------
+    status : str
+        The simulation's status.
+    t_end_s : float
+        Time reached [s].
+    n_modes : int
+    gust_ug_m_s, gust_tg_s : float
+        DARPA gust strength [m/s] and duration [s].
+    energy : list of dict
+        Per mode: ``mode``, ``type``, ``omega_rad_s``, ``q1_rms_J``, ``q2_rms_J`` (Table 4).
+    nonlinear : dict
+        ``rows``, ``pairs``, ``rms``, ``other_rms``, ``total_rms`` (Table 5).
+    files : list of str
+        Written into ``out`` (empty without it).
+    energy_table : EnergyContributions
+    nonlinear_table : NonlinearContributions
+    simulation : ClosedLoopResult
+    """
+
+    status: str
+    t_end_s: float
+    n_modes: int
+    gust_ug_m_s: float
+    gust_tg_s: float
+    energy: list
+    nonlinear: dict
+    files: list
+    energy_table: EnergyContributions = detail()
+    nonlinear_table: NonlinearContributions = detail()
+    simulation: object = detail()
+
+    @property
+    def success(self) -> bool:
+        return self.simulation.integration.success
+
+
+def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, gust_tg: float = 1.0,
+                              t_end: float = 20.0, step: float = 0.02, rows: list[str] | None = None,
+                              top: int = 7, payload_kg: float | None = None, n_modes: int | None = None,
+                              out=None) -> ContributionsReport:
+    """Modal energy (Table 4) and nonlinear-coupling (Table 5) contributions of the closed
+    loop through a DARPA gust of strength ``gust_ug`` [m/s] and duration ``gust_tg`` [s],
+    simulated over ``t_end`` [s] with the fixed ``step`` [s].
+
+    ``controller``: a controller file or loaded controller (designed into ``out`` if None).
+    ``rows``: the rates of Table 5 (e.g. ``["q1_2", "q2_7"]``; default the 3 most
+    energetic q1 and the most energetic q2); ``top``: list the pairs among the ``top``
+    largest of each rate.  With ``out`` the tables go to ``energy_contributions.csv``,
+    ``nonlinear_contributions.csv`` and the two most energetic amplitudes to
+    ``modal_amplitudes.png``.
+
+    Raises
+    ------
+    InputError
+        Non-positive times, an unknown row, a bad model or controller.
+    TrimFailed
+        If the trim does not converge.
+    """
+    from flexase.aero.gust import darpa_intensity
+    from flexase.analyses.design import darpa_gust_loop
+
+    if not (t_end > 0 and step > 0 and gust_tg > 0):
+        raise InputError("t_end, step and gust_tg must be positive")
+    loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+    system = loop.system
+    n = system.layout.n_modes
+    for name in rows or ():  # before the simulation
+        system.state_index(name)
+    sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, gust_tg, gust_ug)])
+    t, states = sim.t, sim.integration.x
+    energy = energy_contributions(system, t, states, loop.x_trim)
+    top1 = int(np.argmax(energy.q1_rms_J))
+    top2 = int(np.nanargmax(energy.q2_rms_J))
+    rows = rows or ([f"q1_{j + 1}" for j in sorted(np.argsort(-energy.q1_rms_J)[:3])] + [f"q2_{top2 + 1}"])
+    tensor = TensorSystem(system.structure, system.modes, gust_shapes=system.gust_shapes)
+    table = nonlinear_contributions(tensor, t, states, sim.plant_inputs, sim.gusts, loop.x_trim, loop.u_trim,
+                                    rows, top=top, remainder_system=system)
+    files = []
+    if out is not None:
+        from flexase.io import plots
+        from flexase.io.tables import write_rows
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_rows(out / "energy_contributions.csv", energy.rows())
+        write_rows(out / "nonlinear_contributions.csv", table.as_rows())
+        scale, per = (abs(gust_ug), " / |u_g|") if gust_ug else (1.0, "")
+        plots.plot_time_series(t, {
+            f"({name} - trim){per}": (states[:, i] - loop.x_trim[i]) / scale
+            for name, i in ((name, system.state_index(name)) for name in (f"q1_{top1 + 1}", f"q2_{top2 + 1}"))},
+            title=f"{system.structure.model.name}: DARPA gust u_g = {gust_ug:g} m/s, t_g = {gust_tg:g} s, "
+                  f"{n} modes", path=out / "modal_amplitudes.png")
+        files = list(CONTRIBUTION_FILES)
+    return ContributionsReport(
+        status=sim.integration.status, t_end_s=float(t[-1]), n_modes=n, gust_ug_m_s=gust_ug, gust_tg_s=gust_tg,
+        energy=energy.rows(),
+        nonlinear={"rows": table.rows, "pairs": table.pairs, "rms": table.rms, "other_rms": table.other_rms,
+                   "total_rms": table.total_rms},
+        files=files, energy_table=energy, nonlinear_table=table, simulation=sim)

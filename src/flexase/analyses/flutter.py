@@ -14,9 +14,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from flexase.analyses.report import Report, detail
 from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError
+from flexase.modal.basis import choose_n_modes, modal_basis
+from flexase.model import as_model
 from flexase.solvers.linear import linearise
-from flexase.structure import Structure
+from flexase.structure import Structure, build_structure
+
+__all__ = ["FlutterReport", "FlutterResult", "flutter", "flutter_sweep"]
 
 NEUTRAL = 1e-8
 """Eigenvalues with Re <= NEUTRAL * |lambda| count as stable (modes that no
@@ -85,17 +91,17 @@ def flutter_sweep(structure: Structure, n_modes: int, v_min: float, v_max: float
 
     Raises
     ------
-    ValueError
-        On a model without aerodynamic surfaces, or a non-positive speed range.
+    InputError
+        On a model without aerodynamic surfaces, a non-positive speed range or air density.
     """
     if not structure.model.aero_surfaces:
-        raise ValueError(f"{structure.model.path}: flutter needs an [[aero_surface]]")
+        raise InputError(f"{structure.model.path}: flutter needs an [[aero_surface]]")
     if not 0.0 < v_min < v_max:
-        raise ValueError(f"flutter: need 0 < v_min < v_max, got {v_min}, {v_max}")
+        raise InputError(f"flutter: need 0 < v_min < v_max, got {v_min}, {v_max}")
     density = structure.model.flight.air_density if air_density is None else float(air_density)
     if density <= 0.0:
-        raise ValueError("flutter: the air density must be positive")
-    modes = structure.intrinsic(n_modes)
+        raise InputError("flutter: the air density must be positive")
+    modes = modal_basis(structure, n_modes)
     speeds = np.linspace(v_min, v_max, n_points)
     eig = [_eigenvalues(structure, modes, v, density) for v in speeds]
     size = max(len(e) for e in eig)
@@ -121,30 +127,44 @@ def flutter_sweep(structure: Structure, n_modes: int, v_min: float, v_max: float
     return FlutterResult(speeds, branches, speed, freq, n_modes, density)
 
 
-def plot_vg(result: FlutterResult, path, max_frequency: float | None = None) -> None:
-    """V-g / V-f plot: damping ratio and frequency of each branch vs airspeed."""
-    import matplotlib
+@dataclass
+class FlutterReport(Report):
+    """p-method flutter of a model (:func:`flutter`).
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Attributes
+    ----------
+    model : str
+    flutter_speed_m_s, flutter_frequency_rad_s : float or None
+        None if no eigenvalue crosses into the right half-plane within the sweep.
+    n_modes : int
+    air_density_kg_m3 : float
+    v_min_m_s, v_max_m_s : float
+        The swept airspeed range.
+    sweep : FlutterResult
+        Eigenvalue branches over the sweep (not a JSON key; :func:`flexase.io.plots.plot_vg`).
+    """
 
-    lam = result.branches
-    zeta = -lam.real / np.abs(lam)
-    freq = lam.imag
-    keep = np.nanmin(freq, axis=0) < (max_frequency if max_frequency else np.inf)
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7, 7))
-    for k in np.flatnonzero(keep):
-        ax1.plot(result.speeds, zeta[:, k], ".-", ms=3)
-        ax2.plot(result.speeds, freq[:, k], ".-", ms=3)
-    ax1.axhline(0.0, color="k", lw=0.8)
-    ax1.set_ylabel("damping ratio  -Re/|lambda|")
-    ax2.set_ylabel("frequency [rad/s]")
-    ax2.set_xlabel("airspeed [m/s]")
-    if result.flutter_speed is not None:
-        for ax in (ax1, ax2):
-            ax.axvline(result.flutter_speed, color="r", ls="--", lw=0.8)
-        ax1.set_title(f"flutter: {result.flutter_speed:.1f} m/s, {result.flutter_frequency:.1f} rad/s "
-                      f"({result.n_modes} modes, rho = {result.air_density} kg/m^3)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    model: str
+    flutter_speed_m_s: float | None
+    flutter_frequency_rad_s: float | None
+    n_modes: int
+    air_density_kg_m3: float
+    v_min_m_s: float
+    v_max_m_s: float
+    sweep: FlutterResult = detail()
+
+
+def flutter(model, *, v_min: float = 50.0, v_max: float = 250.0, n_modes: int | None = None,
+            points: int = 41, air_density: float | None = None) -> FlutterReport:
+    """p-method flutter sweep of a model file (:func:`flutter_sweep`) from ``v_min`` to
+    ``v_max`` [m/s] at ``points`` airspeeds, on the policy's ``flutter`` basis unless
+    ``n_modes`` is given; ``air_density`` [kg/m^3] overrides the model's."""
+    loaded = as_model(model)
+    structure = build_structure(loaded)
+    n = choose_n_modes(structure, n_modes, "flutter")
+    if not 0.0 < v_min < v_max:
+        raise InputError(f"need 0 < v_min < v_max, got {v_min}, {v_max}")
+    sweep = flutter_sweep(structure, n, v_min, v_max, n_points=points, air_density=air_density)
+    return FlutterReport(model=loaded.name, flutter_speed_m_s=sweep.flutter_speed,
+                         flutter_frequency_rad_s=sweep.flutter_frequency, n_modes=sweep.n_modes,
+                         air_density_kg_m3=sweep.air_density, v_min_m_s=v_min, v_max_m_s=v_max, sweep=sweep)

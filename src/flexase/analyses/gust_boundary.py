@@ -29,6 +29,9 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.analyses.report import Report, jsonable
+from flexase.errors import InputError
+
 OUTCOMES = ("returned", "diverged", "undecided", "error")
 SETTLE_WINDOW = 0.2
 """Default fraction of the run, at its end, in which a case must have settled."""
@@ -229,3 +232,85 @@ def sweep(model_path, controller_path, u_values, t_values, *, n_modes: int, t_en
         if writer_file is not None:
             writer_file.close()
     return sorted(cases, key=lambda c: (c.t_g_s, c.u_g_m_s))
+
+
+GUST_BOUNDARY_FILES = ("gust_boundary.csv", "gust_boundary.png")
+
+
+@dataclass
+class GustBoundaryReport(Report):
+    """Closed-loop DARPA gusts over strength and duration (:func:`gust_boundary`; Fig. 19).
+
+    Attributes
+    ----------
+    n_modes : int
+    t_end_s : float
+        Length of every run [s].
+    cases : list of GustCase
+        Sorted by (t_g, u_g); JSON: one dict per case (``u_g_m_s``, ``t_g_s``, ``outcome``,
+        ``status``, ``t_end_s``, ``max_attitude_change_deg``, ``settle_ratio``).
+    files : list of str
+        Written into ``out`` (empty without it); the CSV is written case by case.
+    """
+
+    n_modes: int
+    t_end_s: float
+    cases: list
+    files: list
+
+    def to_dict(self) -> dict:
+        out = super().to_dict()
+        out["cases"] = [jsonable(asdict(c)) for c in self.cases]
+        return out
+
+
+def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1.0, 2.0, 5.0, 10.0),
+                  t_end: float = 40.0, step: float = 0.02, attitude_limit_deg: float = 45.0,
+                  settle_fraction: float = 0.2, workers: int = 1, payload_kg: float | None = None,
+                  n_modes: int | None = None, out=None,
+                  on_case: Callable[[GustCase], None] | None = None) -> GustBoundaryReport:
+    """Every DARPA gust of the grid ``ug`` [m/s] x ``tg`` [s] through the closed loop, each
+    simulated over ``t_end`` [s] with the fixed ``step`` [s] and classified
+    (:data:`OUTCOMES`); ``workers`` > 1 runs the cases in worker processes.  With ``out``:
+    ``gust_boundary.csv`` (case by case) and ``gust_boundary.png``; ``on_case`` is called
+    with each finished case.
+
+    Raises
+    ------
+    InputError
+        Non-positive times, a settling window that would start before the longest gust,
+        ``settle_fraction`` outside (0, 1), a bad model or controller.
+    TrimFailed
+        If the trim does not converge.
+    """
+    from flexase.analyses.design import darpa_gust_loop
+
+    if t_end <= 0 or step <= 0 or min(tg) <= 0:
+        raise InputError("t_end, step and every t_g must be positive")
+    if not 0 < settle_fraction < 1 or attitude_limit_deg <= 0:
+        raise InputError("settle_fraction must lie in (0, 1) and attitude_limit_deg be positive")
+    settled_from = 1.0 - SETTLE_WINDOW
+    if max(tg) >= settled_from * t_end:
+        raise InputError(f"t_end = {t_end:g} s: the last {SETTLE_WINDOW:.0%} of the run must come after the "
+                         f"longest gust (t_g = {max(tg):g} s); use t_end > {max(tg) / settled_from:g}")
+    loop, controller_path = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+    n = loop.system.layout.n_modes
+    if workers > 1 and controller_path is None:
+        raise InputError("workers > 1 need the controller as a file (the workers load it)")
+    csv_path = None
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        csv_path = out / "gust_boundary.csv"
+    model_path = model.path if hasattr(model, "path") else model
+    cases = sweep(model_path, controller_path, ug, tg, n_modes=n, t_end=t_end, step=step, payload_kg=payload_kg,
+                  workers=workers, csv_path=csv_path, on_case=on_case, runner=GustCaseRunner(loop),
+                  attitude_limit_deg=attitude_limit_deg, settle_fraction=settle_fraction)
+    files = []
+    if out is not None:
+        from flexase.io import plots
+
+        plots.plot_gust_boundary(cases, title=f"{loop.system.structure.model.name}: closed loop, DARPA gusts, "
+                                              f"{n} modes, {t_end:g} s", path=out / "gust_boundary.png")
+        files = list(GUST_BOUNDARY_FILES)
+    return GustBoundaryReport(n_modes=n, t_end_s=t_end, cases=cases, files=files)

@@ -18,6 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from flexase.analyses.report import Report, detail
+from flexase.errors import InputError
+
 
 @dataclass(frozen=True)
 class GustResponse:
@@ -102,3 +105,86 @@ def write_csv(path, names, units, responses) -> Path:
             for i, t in enumerate(r.t):
                 writer.writerow([r.u_g_m_s, t, *r.per_unit[i], *r.linear[i]])
     return path
+
+
+GUST_RESPONSE_FILES = ("gust_response.csv", "gust_response.png")
+
+
+@dataclass
+class GustResponseReport(Report):
+    """Closed-loop DARPA gust responses per unit strength against the linearised loop
+    (:func:`closed_loop_gust_responses`; Fig. 14-17, 20).
+
+    Attributes
+    ----------
+    n_modes : int
+    gust_tg_s : float
+        Gust duration [s].
+    channels, units : list of str
+        The controller's measurements, its commands and the modal amplitudes asked for.
+    cases : list of dict
+        Per strength: ``u_g_m_s``, ``status``, ``t_end_s``, ``peak_per_unit`` and
+        ``nonlinearity`` (per channel: max departure from the linear loop / its peak).
+    files : list of str
+        Written into ``out`` (empty without it).
+    responses : list of GustResponse
+        The time histories (not a JSON key).
+    """
+
+    n_modes: int
+    gust_tg_s: float
+    channels: list
+    units: list
+    cases: list
+    files: list
+    responses: list = detail()
+
+    @property
+    def success(self) -> bool:
+        return all(r.status == "completed" for r in self.responses)
+
+
+def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gust_tg: float = 1.0,
+                               t_end: float = 20.0, step: float = 0.02, states: list[str] | None = None,
+                               payload_kg: float | None = None, n_modes: int | None = None,
+                               out=None) -> GustResponseReport:
+    """DARPA gusts of the strengths ``ug`` [m/s] (non-zero) and duration ``gust_tg`` [s]
+    through the closed loop (:func:`gust_responses`), over ``t_end`` [s] with the fixed
+    ``step`` [s]; ``states`` the modal amplitudes to follow (default: the forward
+    rigid-body mode and the first elastic mode's q2).  With ``out``: ``gust_response.csv``
+    and ``gust_response.png``.
+
+    Raises
+    ------
+    InputError
+        Non-positive times, a zero strength, a bad model or controller.
+    TrimFailed
+        If the trim does not converge.
+    """
+    from flexase.analyses.design import darpa_gust_loop
+
+    if not (t_end > 0 and step > 0 and gust_tg > 0):
+        raise InputError("t_end, step and gust_tg must be positive")
+    if any(u == 0.0 for u in ug):
+        raise InputError("ug: every gust strength must be non-zero (responses are divided by it)")
+    loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+    n = loop.system.layout.n_modes
+    if states is None:
+        states = ["q1_2", f"q2_{int(loop.system.modes.elastic[0]) + 1}"]
+    names, units, responses = gust_responses(loop, ug, gust_tg, t_end, step, states)
+    files = []
+    if out is not None:
+        from flexase.io import plots
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(out / "gust_response.csv", names, units, responses)
+        plots.plot_gust_responses(names, units, responses,
+                                  title=f"{loop.system.structure.model.name}: closed loop, DARPA gust "
+                                        f"t_g = {gust_tg:g} s, {n} modes", path=out / "gust_response.png")
+        files = list(GUST_RESPONSE_FILES)
+    cases = [{"u_g_m_s": r.u_g_m_s, "status": r.status, "t_end_s": float(r.t[-1]),
+              "peak_per_unit": dict(zip(names, map(float, np.abs(r.per_unit).max(axis=0)))),
+              "nonlinearity": dict(zip(names, map(float, r.nonlinearity)))} for r in responses]
+    return GustResponseReport(n_modes=n, gust_tg_s=gust_tg, channels=names, units=units, cases=cases, files=files,
+                              responses=responses)

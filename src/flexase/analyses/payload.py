@@ -1,4 +1,5 @@
-"""Payload sweeps of trim and stability (paper Fig. 5-7) and their CSV table."""
+"""Payload sweeps of trim and stability (paper Fig. 5-7), their CSV table and figures
+(``flexase figures``)."""
 
 from __future__ import annotations
 
@@ -8,13 +9,16 @@ from pathlib import Path
 
 import numpy as np
 
-from flexase.dynamics.system import AeroelasticSystem
-from flexase.model import Model, with_payload
+from flexase.analyses.report import Report, detail
 from flexase.analyses.stability import StabilityResult, stability
-from flexase.structure import build_structure
+from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError
+from flexase.modal.basis import choose_n_modes, modal_basis
+from flexase.model import Model, as_model, with_payload
 from flexase.solvers.trim import TrimResult, trim
+from flexase.structure import build_structure
 
-# Patil & Hodges (2006) as read off their figure (DESIGN.md): payload [kg] ->
+# Patil & Hodges (2006), Table 3 test case, as read off their trim figure: payload [kg] ->
 # (alpha [deg], flap [deg]); thrust about 37 N per propeller throughout.
 PATIL_FLEXIBLE = {0.0: (3.07, 5.96), 227.0: (4.92, 0.44)}
 PATIL_RIGID = {0.0: (3.12, 5.92), 227.0: (4.56, 4.54)}
@@ -77,7 +81,7 @@ def payload_sweep(model: Model, payloads, n_modes: int, *, with_stability: bool 
     start = None
     for payload in payloads:
         structure = build_structure(with_payload(model, float(payload)))
-        system = AeroelasticSystem(structure, structure.intrinsic(n_modes, symmetric_only=True))
+        system = AeroelasticSystem(structure, modal_basis(structure, n_modes))
         result = trim(system, initial=start)
         if not result.converged and start is not None:
             result = trim(system)
@@ -117,3 +121,76 @@ def write_sweep_csv(path, rigid: list[SweepPoint], flexible: list[SweepPoint]) -
                         str(p.trim.converged)]
             writer.writerow(row)
     return path
+
+
+FIGURE_FILES = ("root_locus.png", "trim_shapes.png", "trim_sweep.csv", "trim_vs_payload.png")
+
+
+@dataclass
+class PayloadReport(Report):
+    """Trim and phugoid over payload, rigid and flexible (:func:`payload_study`; Fig. 5-7).
+
+    Attributes
+    ----------
+    n_modes : int
+        Modes of the flexible aircraft.
+    payloads_kg : list of float
+    flexible_boundary_kg, rigid_boundary_kg : float or None
+        Payload above which the phugoid is unstable (None: stable throughout).
+    flexible_boundary_fraction : float or None
+        The flexible boundary as a fraction of the maximum payload.
+    files : list of str
+        Written into ``out`` (empty without it).
+    rigid, flexible : list of SweepPoint
+        Trim and stability per payload (not JSON keys).
+    """
+
+    n_modes: int
+    payloads_kg: list
+    flexible_boundary_kg: float | None
+    flexible_boundary_fraction: float | None
+    rigid_boundary_kg: float | None
+    files: list
+    rigid: list = detail()
+    flexible: list = detail()
+
+
+def payload_study(model, *, points: int = 11, n_modes: int | None = None, out=None) -> PayloadReport:
+    """Trim and linear stability at ``points`` payloads from 0 to the maximum, with the 6
+    rigid-body modes and with ``n_modes`` modes (the policy's ``flight`` basis by default);
+    with ``out`` (a folder) the table ``trim_sweep.csv`` and the figures
+    ``trim_vs_payload.png`` (Fig. 5), ``trim_shapes.png`` (Fig. 6) and ``root_locus.png``
+    (Fig. 7) are written there.
+
+    Raises
+    ------
+    InputError
+        A clamped model or one without a ``[payload]``; ``n_modes`` out of range.
+    """
+    loaded = as_model(model)
+    if loaded.boundary != "free" or loaded.payload is None:
+        raise InputError(f"{loaded.path}: 'figures' needs a free-flying model with a [payload]")
+    if points < 1:
+        raise InputError(f"points = {points}: must be >= 1")
+    structure = build_structure(loaded)
+    n = choose_n_modes(structure, n_modes, "flight")
+    payloads = np.linspace(0.0, loaded.payload.max_mass, points)
+    rigid = payload_sweep(loaded, payloads, 6)
+    flexible = payload_sweep(loaded, payloads, n)
+    boundary = stability_boundary(flexible)
+    files = []
+    if out is not None:
+        from flexase.io import plots
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_sweep_csv(out / "trim_sweep.csv", rigid, flexible)
+        plots.plot_trim_vs_payload(rigid, flexible, reference_thrust=PATIL_THRUST_PER_ENGINE,
+                                   reference_curves=PATIL_CURVES, path=out / "trim_vs_payload.png")
+        plots.plot_trim_shapes(flexible, structure.mesh.positions, plots.mesh_chains(structure.mesh),
+                               path=out / "trim_shapes.png")
+        plots.plot_root_locus(rigid, flexible, boundary, path=out / "root_locus.png")
+        files = list(FIGURE_FILES)
+    return PayloadReport(n_modes=n, payloads_kg=payloads.tolist(), flexible_boundary_kg=boundary,
+                         flexible_boundary_fraction=None if boundary is None else boundary / loaded.payload.max_mass,
+                         rigid_boundary_kg=stability_boundary(rigid), files=files, rigid=rigid, flexible=flexible)

@@ -61,15 +61,11 @@ __all__ = [
     "Link",
     "connect_by_name",
     "cosimulate",
-    "plot_result",
     "read_csv",
     "write_csv",
 ]
 
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
-_GROUPS = (("plant output", "plant_outputs"), ("controller output", "controller_outputs"),
-           ("exogenous input", "exogenous_inputs"), ("flag", "flags"))
-
 
 # --------------------------------------------------------------------------------------
 # result
@@ -185,48 +181,6 @@ def read_csv(path: str | PathLike) -> tuple[list[str], list[str], np.ndarray]:
     if values.size and values.shape[1] != len(names):
         raise ValueError(f"{path}: {values.shape[1]} columns but {len(names)} header names")
     return names, units, values.reshape(-1, len(names))
-
-
-def plot_result(result: CosimResult, out_dir: str | PathLike, *, prefix: str = "cosim",
-                per_figure: int = 6) -> list[Path]:
-    """Plot every signal against time into PNG files (matplotlib, Agg canvas).
-
-    One figure per group (plant outputs, controller outputs, exogenous inputs, flags) and
-    per ``per_figure`` signals, named ``<prefix>_<group>[_<k>].png``; the run status is in
-    the title.
-
-    Returns
-    -------
-    list of pathlib.Path
-        The files written.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-    t = result.time
-    for origin, tag in _GROUPS:
-        names = [n for n in result.names if result.origin.get(n) == origin]
-        chunks = [names[i:i + per_figure] for i in range(0, len(names), per_figure)]
-        for k, chunk in enumerate(chunks):
-            fig = Figure(figsize=(8.0, 1.9 * len(chunk) + 1.0))
-            FigureCanvasAgg(fig)
-            axes = fig.subplots(len(chunk), 1, sharex=True, squeeze=False)[:, 0]
-            for ax, name in zip(axes, chunk):
-                ax.plot(t, result[name], marker="." if len(t) < 3 else None)
-                unit = result.units.get(name, "")
-                ax.set_ylabel(f"{name} [{unit}]" if unit else name)
-                ax.grid(True, alpha=0.3)
-            axes[-1].set_xlabel("time [s]")
-            fig.suptitle(f"{origin}s -- {result.status}", fontsize=10)
-            fig.tight_layout()
-            suffix = f"_{k + 1}" if len(chunks) > 1 else ""
-            file = out_dir / f"{prefix}_{tag}{suffix}.png"
-            fig.savefig(file, dpi=100)
-            written.append(file)
-    return written
 
 
 # --------------------------------------------------------------------------------------
@@ -600,5 +554,7 @@ def cosimulate(
         out = Path(out_dir)
         write_csv(result, out / "cosim.csv")
         (out / "cosim_status.txt").write_text(result.status + "\n" + "\n".join(result.messages) + "\n")
-        plot_result(result, out)
+        from flexase.io.plots import plot_cosim_result
+
+        plot_cosim_result(result, out)
     return result

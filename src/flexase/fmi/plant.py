@@ -31,10 +31,9 @@ position ``x_ref_m``, ``y_ref_m``, ``z_ref_m`` [m], attitude ``pitch_deg``, ``ro
 ``yaw_deg`` [deg] relative to its undeformed frame, local angle of attack
 ``alpha_ref_deg`` [deg], and ``diverged`` (bool).
 
-Default modal basis (``n_modes=None``): a free-flying model gets its 6 rigid-body modes
-plus the 24 lowest symmetric elastic modes (:data:`DEFAULT_ELASTIC_MODES_FREE`; all
-elastic modes if the model has no symmetry, only symmetric ones otherwise); a clamped
-model gets its 12 lowest modes (:data:`DEFAULT_MODES_CLAMPED`).
+Default modal basis (``n_modes=None``): the ``plant`` basis of :mod:`flexase.modal.basis`
+(a free-flying model: its 6 rigid-body modes plus the lowest symmetric elastic modes, all
+elastic modes if the model has no symmetry; a clamped model: its lowest modes).
 """
 
 from __future__ import annotations
@@ -47,10 +46,11 @@ import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
 from flexase.dynamics.integrate import integrate
-from flexase.errors import PlantError
+from flexase.errors import PlantError, TrimFailed
+from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg, attitude_deg, reference_position
-from flexase.model import Model, flight_override, load_model, with_payload
+from flexase.model import Model, flight_override, load_model, values, with_payload
 from flexase.structure import build_structure
 
 try:  # imported eagerly: inside an FMU the bundled package may vanish once the FMU is freed
@@ -62,21 +62,14 @@ except ImportError as _exc:  # pragma: no cover - trim ships with flexase
 
 __all__ = [
     "AircraftPlant",
-    "DEFAULT_ELASTIC_MODES_FREE",
     "DEFAULT_MAX_STEP_S",
-    "DEFAULT_MODES_CLAMPED",
     "GUST_SHAPES",
     "PlantError",
     "PlantState",
     "RIGID_BODY_OUTPUTS",
-    "default_n_modes",
     "input_names",
 ]
 
-DEFAULT_ELASTIC_MODES_FREE = 24
-"""Elastic (symmetric) modes on top of the 6 rigid-body modes of a free-flying model."""
-DEFAULT_MODES_CLAMPED = 12
-"""Modes of a clamped model (all elastic, lowest first)."""
 DEFAULT_MAX_STEP_S = 0.01
 """Default largest internal integration step [s]."""
 GUST_SHAPES = ("cosine", "one_minus_cos", "uniform")
@@ -128,24 +121,12 @@ def input_names(model: Model) -> list[str]:
             + [f"{g.name}_N" for g in model.engine_groups] + [GUST_INPUT])
 
 
-def default_n_modes(model: Model) -> int:
-    """Default total number of modes (rigid-body modes included) for ``model``."""
-    return 6 + DEFAULT_ELASTIC_MODES_FREE if model.boundary == "free" else DEFAULT_MODES_CLAMPED
-
-
-def _check_number(value, name: str, minimum=None, maximum=None, exclusive_min=False) -> float:
+def _number(value, name: str, **limits) -> float:
+    """``value`` checked by :func:`flexase.model.values.number`; PlantError naming ``name``."""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise PlantError(f"{name} = {value!r} is not a number") from None
-    if not math.isfinite(v):
-        raise PlantError(f"{name} = {v!r} must be finite")
-    if minimum is not None and (v < minimum or (exclusive_min and v == minimum)):
-        op = ">" if exclusive_min else ">="
-        raise PlantError(f"{name} = {v:g} out of range: must be {op} {minimum:g}")
-    if maximum is not None and v > maximum:
-        raise PlantError(f"{name} = {v:g} out of range: must be <= {maximum:g}")
-    return v
+        return values.number(value, name, **limits)
+    except values.Invalid as exc:
+        raise PlantError(f"{name} = {value!r}: {exc.reason}") from None
 
 
 class AircraftPlant:
@@ -198,16 +179,11 @@ class AircraftPlant:
             mod = with_payload(mod, p["payload_kg"])
         self.model = mod
         self.structure = build_structure(mod)
-        free = self.structure.fe.free
-        symmetric = bool(np.any(self.structure.modes.symmetry != 0))
-        n_avail = self.structure.modes.n_modes
-        if free and symmetric:
-            n_avail = int(self.structure.modes.rigid.sum() + np.sum(
-                (self.structure.modes.symmetry == 1) & ~self.structure.modes.rigid))
-        if p["n_modes"] > n_avail:
-            raise PlantError(f"n_modes = {p['n_modes']} out of range: the model has "
-                             f"{n_avail} {'rigid + symmetric ' if free and symmetric else ''}modes")
-        modes = self.structure.intrinsic(p["n_modes"], symmetric_only=free and symmetric)
+        try:
+            choose_n_modes(self.structure, p["n_modes"], "plant")
+        except BasisError as exc:
+            raise PlantError(str(exc)) from None
+        modes = modal_basis(self.structure, p["n_modes"])
         shapes = [] if p["gust_shape"] is None else [getattr(GustShape, p["gust_shape"])()]
         self.system = AeroelasticSystem(self.structure, modes, gust_shapes=shapes)
         self.measurements = MeasurementSet(self.system)
@@ -233,11 +209,10 @@ class AircraftPlant:
                    start, max_step, modal_bound) -> dict:
         flight = model.flight
         p = {}
-        p["airspeed_m_s"] = _check_number(flight.airspeed if airspeed is None else airspeed,
-                                          "airspeed_m_s", minimum=0.0)
-        p["air_density_kg_m3"] = _check_number(
-            flight.air_density if air_density is None else air_density,
-            "air_density_kg_m3", minimum=0.0)
+        p["airspeed_m_s"] = _number(flight.airspeed if airspeed is None else airspeed, "airspeed_m_s",
+                                    minimum=0.0)
+        p["air_density_kg_m3"] = _number(flight.air_density if air_density is None else air_density,
+                                         "air_density_kg_m3", minimum=0.0)
         has_aero = bool(model.aero_surfaces) and p["air_density_kg_m3"] > 0.0
         if has_aero and p["airspeed_m_s"] <= 0.0:
             raise PlantError("airspeed_m_s = 0 out of range: must be > 0 for a model with "
@@ -247,29 +222,24 @@ class AircraftPlant:
                 raise PlantError(f"payload_kg = {payload_kg!r}: the model has no [payload]")
             p["payload_kg"] = 0.0
         else:
-            p["payload_kg"] = _check_number(model.payload.mass if payload_kg is None else payload_kg,
-                                            "payload_kg", minimum=0.0,
-                                            maximum=model.payload.max_mass)
-        n = default_n_modes(model) if n_modes is None else n_modes
+            p["payload_kg"] = _number(model.payload.mass if payload_kg is None else payload_kg, "payload_kg",
+                                      minimum=0.0, maximum=model.payload.max_mass)
+        n = default_n_modes(model, "plant") if n_modes is None else n_modes
         if isinstance(n, float) and n.is_integer():
             n = int(n)
         if not isinstance(n, (int, np.integer)) or isinstance(n, bool):
             raise PlantError(f"n_modes = {n_modes!r} is not an integer")
-        n_min = 6 if model.boundary == "free" else 1
-        if n < n_min:
-            raise PlantError(f"n_modes = {n} out of range: must be >= {n_min}"
-                             + (" (the 6 rigid-body modes)" if n_min == 6 else ""))
-        p["n_modes"] = int(n)
+        p["n_modes"] = int(n)  # its range is checked against the structure
         if gust_shape is not None and gust_shape not in GUST_SHAPES:
             raise PlantError(f"gust_shape = {gust_shape!r} out of range: one of {GUST_SHAPES} or None")
         p["gust_shape"] = gust_shape
-        p["darpa_u_g_m_s"] = _check_number(u_g, "darpa_u_g_m_s")
-        p["darpa_t_g_s"] = _check_number(t_g, "darpa_t_g_s", minimum=0.0, exclusive_min=True)
-        p["darpa_start_s"] = _check_number(start, "darpa_start_s")
+        p["darpa_u_g_m_s"] = _number(u_g, "darpa_u_g_m_s")
+        p["darpa_t_g_s"] = _number(t_g, "darpa_t_g_s", minimum=0.0, exclusive=True)
+        p["darpa_start_s"] = _number(start, "darpa_start_s")
         if gust_shape is None and p["darpa_u_g_m_s"] != 0.0:
             raise PlantError("darpa_u_g_m_s != 0 needs a gust_shape")
-        p["max_step_s"] = _check_number(max_step, "max_step_s", minimum=0.0, exclusive_min=True)
-        p["modal_bound"] = _check_number(modal_bound, "modal_bound", minimum=0.0, exclusive_min=True)
+        p["max_step_s"] = _number(max_step, "max_step_s", minimum=0.0, exclusive=True)
+        p["modal_bound"] = _number(modal_bound, "modal_bound", minimum=0.0, exclusive=True)
         return p
 
     # ---------------------------------------------------------------------- inputs
@@ -325,7 +295,9 @@ class AircraftPlant:
         Raises
         ------
         PlantError
-            If the trim is asked for a clamped model or does not converge.
+            If the trim is asked for a clamped model or cannot be set up.
+        TrimFailed
+            If the trim does not converge.
         """
         self.trim = None
         self._jacobian_cache = {}  # Jacobian and LU carried from one doStep to the next
@@ -341,7 +313,7 @@ class AircraftPlant:
             except ValueError as exc:
                 raise PlantError(f"start_at_trim: {exc}") from None
             if not result.converged:
-                raise PlantError(f"start_at_trim: {result.message}")
+                raise TrimFailed(f"start_at_trim: {result.message}")
             self.trim = result
             x0 = np.array(result.state, float)
             u = np.array(result.inputs, float)

@@ -1,32 +1,59 @@
 """Figures (matplotlib, Agg backend): trim vs payload (paper Fig. 5), trimmed
 shapes (Fig. 6), phugoid root locus (Fig. 7), time responses (Fig. 9-10),
 Hankel singular values, Bode plot and closed-loop poles of the control design
-(Fig. 11-13), gust stability boundary (Fig. 19)."""
+(Fig. 11-13), gust stability boundary (Fig. 19), flutter V-g (Fig. 3), co-simulation signals.
+
+
+Every function returns its :class:`matplotlib.figure.Figure` (made without pyplot, so
+nothing is kept open behind the caller's back; a notebook shows it) and writes it to a PNG
+only when given ``path``.
+"""
 
 from __future__ import annotations
 
+from os import PathLike
+from pathlib import Path
+
 import numpy as np
 
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+__all__ = ["mesh_chains", "plot_bode", "plot_cosim_result", "plot_flight_snapshots", "plot_gust_boundary",
+           "plot_gust_responses", "plot_hankel", "plot_poles", "plot_root_locus", "plot_time_series",
+           "plot_trim_shapes", "plot_trim_vs_payload", "plot_vg"]
 
 
-def plot_trim_vs_payload(path, rigid, flexible, reference_flexible=None, reference_rigid=None,
-                         reference_thrust=None, reference_curves=None):
+def _figure(**kwargs):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _colours(n: int):
+    from matplotlib import colormaps
+
+    return colormaps["viridis"](np.linspace(0, 0.9, n))
+
+
+def _finish(fig, path, dpi: int = 120):
+    """Lay out ``fig`` and write it to ``path`` (PNG) if given; returns ``fig``."""
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=dpi)
+    return fig
+
+
+def plot_trim_vs_payload(rigid, flexible, reference_flexible=None, reference_rigid=None,
+                         reference_thrust=None, reference_curves=None, path=None):
     """Angle of attack, thrust per engine and flap vs payload (Fig. 5).
 
     ``reference_flexible`` / ``reference_rigid``: {payload [kg]: (alpha,
     flap) [deg]} points; ``reference_curves``: {``alpha_flexible`` |
     ``flap_flexible`` | ``alpha_rigid`` | ``flap_rigid``: (payload [kg],
     value [deg])} digitised curves."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.5, 8))
+    fig = _figure(figsize=(6.5, 8))
+    axes = fig.subplots(3, 1, sharex=True)
     for points, style, label in ((rigid, "s--", "rigid"), (flexible, "o-", "flexible")):
         pay = [p.payload_kg for p in points]
         axes[0].plot(pay, [p.trim.alpha_deg for p in points], style, label=f"flexase {label}")
@@ -52,20 +79,18 @@ def plot_trim_vs_payload(path, rigid, flexible, reference_flexible=None, referen
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_trim_shapes(path, points, undeformed, chains):
+def plot_trim_shapes(points, undeformed, chains, path=None):
     """Front view (y-z) of the trimmed shapes (Fig. 6), relative to the
     reference node; ``chains`` are node-index sequences to draw as lines
     (the beams; rigid elements are drawn from their master)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(10, 5))
+    fig = _figure(figsize=(10, 5))
+    ax = fig.subplots()
     for k, chain in enumerate(chains):
         ax.plot(undeformed[chain, 1], undeformed[chain, 2], "k--", lw=1, label="undeformed" if k == 0 else None)
-    colours = plt.cm.viridis(np.linspace(0, 0.9, len(points)))
+    colours = _colours(len(points))
     for p, colour in zip(points, colours):
         pos = p.positions
         for k, chain in enumerate(chains):
@@ -76,15 +101,13 @@ def plot_trim_shapes(path, points, undeformed, chains):
     ax.set_aspect("equal")
     ax.legend(fontsize=7, loc="upper center", ncol=3)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_root_locus(path, rigid, flexible, boundary_kg=None):
+def plot_root_locus(rigid, flexible, boundary_kg=None, path=None):
     """Phugoid eigenvalue vs payload, flexible (left) and rigid (right) (Fig. 7)."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    fig = _figure(figsize=(10, 4.5))
+    axes = fig.subplots(1, 2)
     for ax, points, title in ((axes[0], flexible, "flexible"), (axes[1], rigid, "rigid")):
         lam = np.array([p.stability.phugoid.eigenvalue for p in points if p.stability])
         pay = np.array([p.payload_kg for p in points if p.stability])
@@ -97,16 +120,14 @@ def plot_root_locus(path, rigid, flexible, boundary_kg=None):
                                              if boundary_kg is not None and title == "flexible" else ""))
         ax.grid(alpha=0.3)
         fig.colorbar(sc, ax=ax, label="payload [kg]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_time_series(path, t, series: dict, title: str = ""):
+def plot_time_series(t, series: dict, title: str = "", path=None):
     """Stacked time histories: ``series`` maps a label (with unit) to (values,)
     or to {curve label: values}."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(len(series), 1, sharex=True, figsize=(7, 1.9 * len(series) + 0.6))
+    fig = _figure(figsize=(7, 1.9 * len(series) + 0.6))
+    axes = fig.subplots(len(series), 1, sharex=True)
     axes = np.atleast_1d(axes)
     for ax, (label, values) in zip(axes, series.items()):
         if isinstance(values, dict):
@@ -120,17 +141,15 @@ def plot_time_series(path, t, series: dict, title: str = ""):
     axes[-1].set_xlabel("time [s]")
     if title:
         axes[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_flight_snapshots(path, snapshots, times, chains):
+def plot_flight_snapshots(snapshots, times, chains, path=None):
     """Side (x-z) and front (y-z) views of the flying shape at several times
     (Fig. 10); ``chains`` are node-index sequences drawn as lines."""
-    plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
-    colours = plt.cm.viridis(np.linspace(0, 0.9, len(times)))
+    fig = _figure(figsize=(11, 4.5))
+    ax1, ax2 = fig.subplots(1, 2)
+    colours = _colours(len(times))
     for pos, t, colour in zip(snapshots, times, colours):
         for k, chain in enumerate(chains):
             label = f"t = {t:.0f} s" if k == 0 else None
@@ -146,9 +165,7 @@ def plot_flight_snapshots(path, snapshots, times, chains):
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3)
     ax2.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
 def mesh_chains(mesh) -> list:
@@ -157,12 +174,12 @@ def mesh_chains(mesh) -> list:
             + [[link.master, link.slave] for link in mesh.rigid_links])
 
 
-def plot_gust_boundary(path, cases, title: str = ""):
+def plot_gust_boundary(cases, title: str = "", path=None):
     """Outcome of closed-loop DARPA gust cases over duration and strength
     (Fig. 19): circles returned to trim, crosses diverged, triangles
     undecided.  ``cases``: :class:`flexase.analyses.gust_boundary.GustCase` list."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig = _figure(figsize=(6, 4.5))
+    ax = fig.subplots()
     for outcome, marker, colour in (("returned", "o", "tab:green"), ("diverged", "x", "tab:red"),
                                     ("undecided", "^", "tab:orange")):
         picked = [c for c in cases if c.outcome == outcome]
@@ -174,31 +191,27 @@ def plot_gust_boundary(path, cases, title: str = ""):
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_hankel(path, hsv, count: int = 40, title: str = ""):
+def plot_hankel(hsv, count: int = 40, title: str = "", path=None):
     """Largest Hankel singular values of the stable part (Fig. 11)."""
-    plt = _pyplot()
     hsv = np.asarray(hsv)[:count]
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    fig = _figure(figsize=(6.5, 3.8))
+    ax = fig.subplots()
     ax.semilogy(np.arange(1, len(hsv) + 1), hsv, "o")
     ax.set_xlabel("state (balanced, descending)")
     ax.set_ylabel("Hankel singular value")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_bode(path, omega, responses: dict, title: str = "", unit: str = ""):
+def plot_bode(omega, responses: dict, title: str = "", unit: str = "", path=None):
     """Magnitude and phase of complex frequency responses (Fig. 12):
     ``responses`` maps a label to an array (m,) at ``omega`` (m,) [rad/s]."""
-    plt = _pyplot()
-    fig, (mag, phase) = plt.subplots(2, 1, sharex=True, figsize=(6.5, 6))
+    fig = _figure(figsize=(6.5, 6))
+    mag, phase = fig.subplots(2, 1, sharex=True)
     for (label, values), style in zip(responses.items(), ("-", "--", ":", "-.")):
         values = np.asarray(values)
         mag.loglog(omega, np.abs(values), style, label=label)
@@ -210,15 +223,13 @@ def plot_bode(path, omega, responses: dict, title: str = "", unit: str = ""):
     for ax in (mag, phase):
         ax.grid(True, which="both", alpha=0.3)
     mag.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_poles(path, open_loop, closed_loop, radius: float = 2.0, title: str = ""):
+def plot_poles(open_loop, closed_loop, radius: float = 2.0, title: str = "", path=None):
     """Open- and closed-loop poles with |s| < ``radius`` [rad/s] (Fig. 13)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig = _figure(figsize=(6, 4.5))
+    ax = fig.subplots()
     for poles, marker, label in ((open_loop, "x", "open loop"), (closed_loop, "o", "closed loop")):
         poles = np.asarray(poles)
         near = poles[np.abs(poles) < radius]
@@ -229,16 +240,14 @@ def plot_poles(path, open_loop, closed_loop, radius: float = 2.0, title: str = "
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def plot_gust_responses(path, names, units, responses, title: str = ""):
+def plot_gust_responses(names, units, responses, title: str = "", path=None):
     """Responses per unit gust strength, one panel per channel, one curve per
     strength and the linearised loop dashed (Fig. 14-17, 20)."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.7 * len(names) + 0.8))
+    fig = _figure(figsize=(7, 1.7 * len(names) + 0.8))
+    axes = fig.subplots(len(names), 1, sharex=True)
     axes = np.atleast_1d(axes)
     for r in responses:
         for i, ax in enumerate(axes):
@@ -251,6 +260,67 @@ def plot_gust_responses(path, names, units, responses, title: str = ""):
     axes[0].legend(fontsize=7, ncol=2)
     axes[0].set_title(title)
     axes[-1].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    return _finish(fig, path)
+
+
+def plot_vg(result, max_frequency: float | None = None, path=None):
+    """V-g / V-f plot of a flutter sweep (:class:`flexase.analyses.flutter.FlutterResult`):
+    damping ratio and frequency [rad/s] of each branch against airspeed [m/s]; branches
+    whose lowest frequency is above ``max_frequency`` [rad/s] are left out."""
+    lam = result.branches
+    zeta = -lam.real / np.abs(lam)
+    freq = lam.imag
+    keep = np.nanmin(freq, axis=0) < (max_frequency if max_frequency else np.inf)
+    fig = _figure(figsize=(7, 7))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for k in np.flatnonzero(keep):
+        ax1.plot(result.speeds, zeta[:, k], ".-", ms=3)
+        ax2.plot(result.speeds, freq[:, k], ".-", ms=3)
+    ax1.axhline(0.0, color="k", lw=0.8)
+    ax1.set_ylabel("damping ratio  -Re/|lambda|")
+    ax2.set_ylabel("frequency [rad/s]")
+    ax2.set_xlabel("airspeed [m/s]")
+    if result.flutter_speed is not None:
+        for ax in (ax1, ax2):
+            ax.axvline(result.flutter_speed, color="r", ls="--", lw=0.8)
+        ax1.set_title(f"flutter: {result.flutter_speed:.1f} m/s, {result.flutter_frequency:.1f} rad/s "
+                      f"({result.n_modes} modes, rho = {result.air_density} kg/m^3)")
+    return _finish(fig, path)
+
+
+_COSIM_GROUPS = (("plant output", "plant_outputs"), ("controller output", "controller_outputs"),
+                 ("exogenous input", "exogenous_inputs"), ("flag", "flags"))
+
+
+def plot_cosim_result(result, out_dir: str | PathLike | None = None, *, prefix: str = "cosim",
+                      per_figure: int = 6) -> dict:
+    """Every signal of a co-simulation (:class:`flexase.fmi.cosim.CosimResult`) against time.
+
+    One figure per group (plant outputs, controller outputs, exogenous inputs, flags) and
+    per ``per_figure`` signals, named ``<prefix>_<group>[_<k>].png``; the run status is in
+    the title.
+
+    Returns
+    -------
+    dict of str to Figure
+        File name -> figure; the files are written into ``out_dir`` when it is given.
+    """
+    figures = {}
+    t = result.time
+    for origin, tag in _COSIM_GROUPS:
+        names = [n for n in result.names if result.origin.get(n) == origin]
+        chunks = [names[i:i + per_figure] for i in range(0, len(names), per_figure)]
+        for k, chunk in enumerate(chunks):
+            fig = _figure(figsize=(8.0, 1.9 * len(chunk) + 1.0))
+            axes = fig.subplots(len(chunk), 1, sharex=True, squeeze=False)[:, 0]
+            for ax, name in zip(axes, chunk):
+                ax.plot(t, result[name], marker="." if len(t) < 3 else None)
+                unit = result.units.get(name, "")
+                ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+                ax.grid(True, alpha=0.3)
+            axes[-1].set_xlabel("time [s]")
+            fig.suptitle(f"{origin}s -- {result.status}", fontsize=10)
+            suffix = f"_{k + 1}" if len(chunks) > 1 else ""
+            name = f"{prefix}_{tag}{suffix}.png"
+            figures[name] = _finish(fig, None if out_dir is None else Path(out_dir) / name, dpi=100)
+    return figures

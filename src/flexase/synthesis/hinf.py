@@ -9,7 +9,7 @@ with W_s = 1/y_max, W_u = 1/u_max (the allowed excursions), W_d the design
 gust and W_m the noise level.  The optimal gamma is found by slycot's
 ``sb10ad`` bisection; the central controller is then synthesised at
 gamma = (1 + margin) gamma_opt (at the optimum the controller is
-ill-conditioned, DESIGN.md), and checked: closed-loop poles with the reduced
+ill-conditioned: measured, ||A_K|| ~ 1e10), and checked: closed-loop poles with the reduced
 and with the full-order model, and the H-infinity norm by a frequency sweep.
 """
 
@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import DesignFailed, InputError, TrimFailed
 from flexase.solvers.linear import linearise
 from flexase.dynamics.measurements import output_matrix
 from flexase.synthesis.reduction import balanced_reduction, symmetric_states
@@ -192,7 +193,7 @@ def design_model(system: AeroelasticSystem, trim_result: TrimResult) -> DesignMo
     """Linearise about the trim (with the reference-node rotations) and keep
     the states of the symmetric motion (:func:`flexase.synthesis.reduction.symmetric_states`)."""
     if not trim_result.converged:
-        raise ValueError(f"design: the trim did not converge ({trim_result.message})")
+        raise TrimFailed(f"design: the trim did not converge ({trim_result.message})")
     linear = linearise(system, trim_result.state, trim_result.inputs, rotations=True)
     c_meas, names = output_matrix(system, linear)
     keep = symmetric_states(system, linear)
@@ -214,15 +215,16 @@ def design(system: AeroelasticSystem, trim_result: TrimResult, *, order: int = 2
 
     Raises
     ------
-    ValueError
-        If the trim did not converge or the controller does not stabilise the
-        full-order model.
+    TrimFailed
+        If the trim did not converge.
+    DesignFailed
+        If the controller does not stabilise the full-order model.
     """
     model = design_model(system, trim_result)
     a, b_u, b_w, c, names = model.a, model.b_u, model.b_w, model.c, model.measurement_names
     nu, nw, ny = b_u.shape[1], b_w.shape[1], c.shape[0]
     if nw == 0:
-        raise ValueError("design: the system needs gust shapes (disturbance inputs)")
+        raise InputError("design: the system needs gust shapes (disturbance inputs)")
     weights = default_weights(system, names, nw) if weights is None else weights
     reduced = balanced_reduction(model.statespace(), order)
     ar, br, cr = np.asarray(reduced.A), np.asarray(reduced.B), np.asarray(reduced.C)
@@ -242,32 +244,9 @@ def design(system: AeroelasticSystem, trim_result: TrimResult, *, order: int = 2
                         + [f"{n}_N" for n in system.engine_names], full_model=model, reduced_model=reduced)
     if not result.stable:
         worst = poles_full[np.argmax(poles_full.real)]
-        raise ValueError(f"design: the controller does not stabilise the full-order model "
+        raise DesignFailed(f"design: the controller does not stabilise the full-order model "
                          f"(pole {worst.real:+.4f}{worst.imag:+.4f}i)")
     return result
-
-
-UNITS = {"v": "m/s", "w": "rad/s", "f": "N", "M": "N.m", "P": "rad"}
-
-
-def save_design(path, design_result: HinfDesign, system: AeroelasticSystem, trim_result: TrimResult,
-                y0: dict) -> None:
-    """Write the controller file of the controller FMU: absolute measurements
-    in, absolute commands out (flaps in degrees, thrust in newtons)."""
-    from flexase.fmi.controller_file import save_controller
-
-    nc = len(system.control_names)
-    scale = np.ones(len(design_result.output_names))
-    scale[:nc] = np.degrees(1.0)  # rad -> deg on the flap commands
-    u0 = np.concatenate([np.degrees(trim_result.inputs[:nc]), trim_result.inputs[nc:]])
-    quantities = _quantities(system, design_result.input_names)
-    save_controller(
-        path, design_result.a, design_result.b, scale[:, None] * design_result.c,
-        scale[:, None] * design_result.d, u0, np.array([y0[n] for n in design_result.input_names]),
-        design_result.input_names, [UNITS[q[0]] for q in quantities], design_result.output_names,
-        ["deg" if n.endswith("_deg") else "N" for n in design_result.output_names],
-        description=(f"H-infinity controller of {system.structure.model.name}: gamma {design_result.gamma:.4g} "
-                     f"(optimum {design_result.gamma_opt:.4g}), {design_result.order}-state design model"))
 
 
 def design_for_structure(structure, n_modes: int, order: int = 20):
@@ -284,33 +263,3 @@ def design_for_structure(structure, n_modes: int, order: int = 20):
 
     system, result = trimmed_aircraft(structure, n_modes, [GustShape.one_minus_cos(), GustShape.uniform()])
     return system, result, design(system, result, order=order)
-
-
-def design_for_model(model_path, *, payload_kg: float | None = None, n_modes: int | None = None,
-                     order: int = 20):
-    """:func:`design_for_structure` of a model file, on the plant FMU's
-    default modal basis (:mod:`flexase.fmi.plant`) unless ``n_modes`` is given,
-    so that the controller is designed on the model the FMU simulates."""
-    from flexase.model import load_model, with_payload
-    from flexase.fmi.plant import DEFAULT_ELASTIC_MODES_FREE
-    from flexase.structure import build_structure
-
-    model = load_model(model_path)
-    if payload_kg is not None:
-        model = with_payload(model, payload_kg)
-    if model.boundary != "free":
-        raise ValueError(f"{model_path}: controller design needs a free-flying model")
-    n = 6 + DEFAULT_ELASTIC_MODES_FREE if n_modes is None else n_modes
-    return design_for_structure(build_structure(model), n, order)
-
-
-def design_controller_file(model_path, out_path, *, payload_kg: float | None = None,
-                           n_modes: int | None = None, order: int = 20) -> HinfDesign:
-    """Design the H-infinity controller of a model file at its trim
-    (:func:`design_for_model`) and write the controller FMU's file."""
-    from flexase.dynamics.measurements import measure
-
-    system, result, design_result = design_for_model(model_path, payload_kg=payload_kg, n_modes=n_modes,
-                                                     order=order)
-    save_design(out_path, design_result, system, result, measure(system, result.state, result.state))
-    return design_result

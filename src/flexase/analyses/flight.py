@@ -1,0 +1,314 @@
+"""Flight analyses of a free-flying model file: trim, linear stability (phugoid),
+linearisation and the open-loop nonlinear response to a flap pulse (``flexase trim``,
+``flexase stability``, ``flexase response``; paper Sec. IV.B).
+
+Each takes the model (file or :class:`flexase.model.Model`), the payload and the basis
+(:mod:`flexase.modal.basis`, ``flight``: 6 rigid + 144 symmetric modes unless told;
+``rigid=True`` for the 6 rigid-body modes) and returns a result object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from os import PathLike
+from pathlib import Path
+
+import numpy as np
+
+from flexase.analyses.report import Report, detail
+from flexase.analyses.response import FlapPulse, FlightHistory, open_loop_response
+from flexase.analyses.stability import StabilityResult
+from flexase.analyses.stability import stability as _stability
+from flexase.dynamics.integrate import IntegrationResult
+from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError, TrimFailed
+from flexase.modal.basis import choose_n_modes, modal_basis
+from flexase.model import as_model
+from flexase.solvers.linear import LinearModel
+from flexase.solvers.linear import linearise as _linearise
+from flexase.solvers.trim import TrimResult
+from flexase.solvers.trim import trim as _trim
+from flexase.structure import build_structure
+
+__all__ = ["Linearisation", "SimulationReport", "StabilityReport", "TrimReport", "aircraft", "linearise",
+           "simulate", "stability", "trim"]
+
+
+def aircraft(model, *, payload_kg: float | None = None, n_modes: int | None = None, rigid: bool = False,
+             purpose: str = "flight", gust_shapes=()) -> AeroelasticSystem:
+    """The aeroelastic system of a free-flying model on the policy's basis.
+
+    Raises
+    ------
+    InputError
+        A clamped model, or ``n_modes`` out of range.
+    """
+    loaded = as_model(model, payload_kg=payload_kg)
+    structure = build_structure(loaded)
+    if not structure.fe.free:
+        raise InputError(f"{loaded.path}: needs a free-flying model (boundary = \"free\")")
+    n = choose_n_modes(structure, n_modes, purpose, rigid=rigid)
+    return AeroelasticSystem(structure, modal_basis(structure, n), gust_shapes=list(gust_shapes))
+
+
+def _payload(system: AeroelasticSystem) -> float:
+    payload = system.structure.model.payload
+    return payload.mass if payload is not None else 0.0
+
+
+@dataclass
+class TrimReport(Report):
+    """Level-flight trim (:func:`trim`): angles in degrees, thrust in newtons.
+
+    Attributes
+    ----------
+    model : str
+    converged : bool
+    message : str
+    n_modes : int
+    payload_kg : float
+    alpha_deg : float
+        Local angle of attack at the reference node.
+    pitch_deg : float
+    thrust_N : float
+        Total thrust.
+    thrust_per_engine_N : float
+        The trim value of the thrust group input.
+    flap_deg : float
+    tip_deflection_m : float
+        Height of node set ``tip`` over the reference node, minus its undeformed value.
+    iterations : int
+    result : TrimResult
+        State and inputs of the trim (not a JSON key).
+    system : AeroelasticSystem
+        The system that was trimmed (not a JSON key).
+    """
+
+    model: str
+    converged: bool
+    message: str
+    n_modes: int
+    payload_kg: float
+    alpha_deg: float
+    pitch_deg: float
+    thrust_N: float
+    thrust_per_engine_N: float
+    flap_deg: float
+    tip_deflection_m: float
+    iterations: int
+    result: TrimResult = detail()
+    system: AeroelasticSystem = detail()
+
+    @classmethod
+    def of(cls, system: AeroelasticSystem, result: TrimResult) -> "TrimReport":
+        """The report of a trim ``result`` of ``system``."""
+        return cls(model=system.structure.model.name, converged=result.converged, message=result.message,
+                   n_modes=system.layout.n_modes, payload_kg=_payload(system), alpha_deg=result.alpha_deg,
+                   pitch_deg=result.pitch_deg, thrust_N=result.thrust_N,
+                   thrust_per_engine_N=result.thrust_per_engine_N, flap_deg=result.flap_deg,
+                   tip_deflection_m=result.tip_deflection_m, iterations=result.iterations, result=result,
+                   system=system)
+
+
+def trim(model, *, payload_kg: float | None = None, n_modes: int | None = None,
+         rigid: bool = False) -> TrimReport:
+    """Trim a free-flying model in steady level flight at its airspeed
+    (:func:`flexase.solvers.trim.trim`).  A trim that does not converge is returned with
+    ``converged`` False and the reason in ``message``."""
+    system = aircraft(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid)
+    return TrimReport.of(system, _trim(system))
+
+
+def _trimmed(model, payload_kg, n_modes, rigid) -> TrimReport:
+    report = trim(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid)
+    if not report.converged:
+        raise TrimFailed(f"trim did not converge: {report.message}")
+    return report
+
+
+@dataclass
+class StabilityReport(Report):
+    """Linear stability about the trim (:func:`stability`).
+
+    Attributes
+    ----------
+    model : str
+    n_modes : int
+    payload_kg : float
+    eigenvalues : ndarray (n,), complex
+        [1/s], sorted by real then imaginary part (JSON: ``[[re, im], ...]``).
+    phugoid : dict
+        ``real``, ``imag`` [1/s], ``frequency_rad_s``, ``damping_ratio``,
+        ``forward_velocity_participation``.
+    unstable : bool
+        Any eigenvalue with a real part above 1e-6 1/s.
+    trim : TrimReport
+    result : StabilityResult
+        With the linear model (not a JSON key).
+    """
+
+    model: str
+    n_modes: int
+    payload_kg: float
+    eigenvalues: np.ndarray
+    phugoid: dict
+    unstable: bool
+    trim: TrimReport
+    result: StabilityResult = detail()
+
+
+def stability(model, *, payload_kg: float | None = None, n_modes: int | None = None,
+              rigid: bool = False) -> StabilityReport:
+    """Trim, linearise (eq. 36) and find the phugoid.
+
+    Raises
+    ------
+    TrimFailed
+        If the trim does not converge.
+    """
+    trimmed = _trimmed(model, payload_kg, n_modes, rigid)
+    system = trimmed.system
+    st = _stability(system, trimmed.result)
+    return StabilityReport(model=trimmed.model, n_modes=trimmed.n_modes, payload_kg=trimmed.payload_kg,
+                           eigenvalues=st.eigenvalues, phugoid=st.phugoid.as_dict(), unstable=st.unstable,
+                           trim=trimmed, result=st)
+
+
+@dataclass
+class Linearisation(Report):
+    """The model linearised about its trim (:func:`linearise`; eq. 35-36).
+
+    Attributes
+    ----------
+    model : str
+    n_modes : int
+    payload_kg : float
+    state_names, input_names, gust_names : list of str
+        States ``[q1, q2, qa, Psi]``; inputs in rad (control groups) and N (engine groups);
+        gust intensities in m/s.
+    trim : TrimReport
+    linear : LinearModel
+        ``a``, ``b_u``, ``b_w`` (not a JSON key; :meth:`statespace`).
+    """
+
+    model: str
+    n_modes: int
+    payload_kg: float
+    state_names: list
+    input_names: list
+    gust_names: list
+    trim: TrimReport
+    linear: LinearModel = detail()
+
+    def statespace(self):
+        """``control.StateSpace`` with inputs [u, w] and every state as output."""
+        return self.linear.to_statespace()
+
+
+def linearise(model, *, payload_kg: float | None = None, n_modes: int | None = None, rigid: bool = False,
+              gust_shapes=(), rotations: bool = True) -> Linearisation:
+    """Trim a free-flying model and linearise it there, with the reference-node rotations
+    (``rotations``) and the gust shapes given (:class:`flexase.aero.gust.GustShape`).
+
+    Raises
+    ------
+    TrimFailed
+        If the trim does not converge.
+    """
+    system = aircraft(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid, gust_shapes=gust_shapes)
+    result = _trim(system)
+    if not result.converged:
+        raise TrimFailed(f"trim did not converge: {result.message}")
+    linear = _linearise(system, result.state, result.inputs, rotations=rotations)
+    report = TrimReport.of(system, result)
+    return Linearisation(model=report.model, n_modes=report.n_modes, payload_kg=report.payload_kg,
+                         state_names=list(linear.state_names), input_names=list(linear.input_names),
+                         gust_names=list(linear.gust_names), trim=report, linear=linear)
+
+
+RESPONSE_FILES = ("response.csv", "response.png", "snapshots.png")
+
+
+@dataclass
+class SimulationReport(Report):
+    """Open-loop nonlinear response from the trim to a symmetric-flap pulse (:func:`simulate`).
+
+    Attributes
+    ----------
+    status : str
+        ``completed`` or ``diverged at t = ... s: ...``.
+    t_end_s : float
+        Time reached [s].
+    n_modes : int
+    max_pitch_deg : float
+        Largest |pitch| [deg].
+    files : list of str
+        Written into ``out`` (empty without it).
+    integration : IntegrationResult
+        Time and states (not a JSON key).
+    history : FlightHistory
+        Flight quantities over time (not a JSON key).
+    trim : TrimReport
+        The start (not a JSON key).
+    """
+
+    status: str
+    t_end_s: float
+    n_modes: int
+    max_pitch_deg: float
+    files: list
+    integration: IntegrationResult = detail()
+    history: FlightHistory = detail()
+    trim: TrimReport = detail()
+
+    @property
+    def success(self) -> bool:
+        return self.integration.success
+
+
+def simulate(model, *, t_end: float = 30.0, step: float = 0.02, flap_pulse_deg: float = 2.0,
+             pulse_duration_s: float = 1.0, payload_kg: float | None = None, n_modes: int | None = None,
+             rigid: bool = False, out: str | PathLike | None = None) -> SimulationReport:
+    """Nonlinear response of the trimmed aircraft to a symmetric-flap pulse of
+    ``flap_pulse_deg`` [deg] over ``pulse_duration_s`` [s] (1 - cos shape), integrated over
+    ``t_end`` [s] with the fixed ``step`` [s] (paper Fig. 8-10).
+
+    With ``out`` (a folder) the history is written to ``response.csv`` and plotted in
+    ``response.png`` (time series) and ``snapshots.png`` (shapes).
+
+    Raises
+    ------
+    InputError
+        A non-positive ``t_end`` or ``step``.
+    TrimFailed
+        If the trim does not converge.
+    """
+    if not (t_end > 0 and step > 0):
+        raise InputError("t_end and step must be positive")
+    trimmed = _trimmed(model, payload_kg, n_modes, rigid)
+    system = trimmed.system
+    sim, hist = open_loop_response(system, trimmed.result, FlapPulse(flap_pulse_deg, pulse_duration_s), t_end, step)
+    files = []
+    if out is not None:
+        files = list(RESPONSE_FILES)
+        write_response_files(Path(out), system, sim, hist,
+                             title=f"{trimmed.model}: {trimmed.payload_kg:.0f} kg payload, {trimmed.n_modes} modes")
+    return SimulationReport(status=sim.status, t_end_s=float(sim.t[-1]), n_modes=trimmed.n_modes,
+                            max_pitch_deg=float(np.nanmax(np.abs(hist.pitch_deg))), files=files,
+                            integration=sim, history=hist, trim=trimmed)
+
+
+def write_response_files(out: Path, system: AeroelasticSystem, sim: IntegrationResult, hist: FlightHistory,
+                         title: str = "") -> None:
+    """``response.csv``, ``response.png`` and ``snapshots.png`` of a response in ``out``."""
+    from flexase.io import plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    hist.write_csv(out / "response.csv")
+    plots.plot_time_series(hist.t, {
+        "flap [deg]": hist.flap_deg, "forward speed u [m/s]": hist.u, "vertical speed w [m/s]": hist.w,
+        "pitch [deg]": hist.pitch_deg, "altitude [m]": hist.z, "tip height [m]": hist.tip_z},
+        title=title, path=out / "response.png")
+    picks = np.unique(np.searchsorted(sim.t, np.linspace(0.0, sim.t[-1], 6)).clip(0, len(sim.t) - 1))
+    plots.plot_flight_snapshots([system.shape(sim.x[i]).positions for i in picks], sim.t[picks],
+                                plots.mesh_chains(system.structure.mesh), path=out / "snapshots.png")

@@ -1,0 +1,60 @@
+"""What the command modules share: argument types, shared options, printing."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from flexase.errors import InputError
+from flexase.model import values
+
+__all__ = ["UsageError", "aircraft_arguments", "closed_loop_arguments", "finite_float", "positive_int",
+           "print_report"]
+
+
+class UsageError(InputError):
+    """A command-line value out of range (exit status 2)."""
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        return values.integer(int(text), "value", minimum=1)
+    except (ValueError, values.Invalid):
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}") from None
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite number."""
+    try:
+        return values.number(float(text), "value")
+    except (ValueError, values.Invalid):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}") from None
+
+
+def print_report(report, as_json: bool, summary: str) -> None:
+    """Print ``report.to_dict()`` as one JSON object, or the human ``summary``."""
+    print(json.dumps(report.to_dict()) if as_json else summary)
+
+
+def note(text: str) -> None:
+    """A progress remark on stderr (keeps stdout clean for ``--json``)."""
+    print(f"flexase: {text}", file=sys.stderr, flush=True)
+
+
+def aircraft_arguments(p, out: str) -> None:
+    """Options shared by the free-flying controller commands."""
+    p.add_argument("model", help="model file (TOML), free-flying")
+    p.add_argument("--payload-kg", type=finite_float, default=None)
+    p.add_argument("--n-modes", type=positive_int, default=None, help="default: the plant FMU's basis")
+    p.add_argument("--out", default=out)
+    p.add_argument("--json", action="store_true")
+
+
+def closed_loop_arguments(p, t_end: float, out: str) -> None:
+    """Options shared by the in-process closed-loop commands."""
+    aircraft_arguments(p, out)
+    p.add_argument("--controller", default=None, help="controller file (.npz); designed if omitted")
+    p.add_argument("--t-end", type=finite_float, default=t_end, help="[s]")
+    p.add_argument("--step", type=finite_float, default=0.02, help="time step [s]")

@@ -1,0 +1,121 @@
+"""``flexase design``, ``contributions``, ``gust-response``, ``gust-boundary``: the
+H-infinity controller and the closed-loop gust analyses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from flexase.analyses.contributions import closed_loop_contributions
+from flexase.analyses.design import design_hinf
+from flexase.analyses.gust_boundary import OUTCOMES, gust_boundary
+from flexase.analyses.gust_response import closed_loop_gust_responses
+from flexase.cli.common import (aircraft_arguments, closed_loop_arguments, finite_float, note, positive_int,
+                                print_report)
+
+__all__ = ["add_commands"]
+
+
+def _announce_design(args) -> None:
+    if args.controller is None:
+        note(f"designing the H-infinity controller into {Path(args.out) / 'controller.npz'} "
+             "(reuse it with --controller)")
+
+
+def cmd_design(args) -> int:
+    r = design_hinf(args.model, payload_kg=args.payload_kg, n_modes=args.n_modes, order=args.order, out=args.out)
+    print_report(r, args.json,
+                 f"gamma {r.gamma:.4g} (optimum {r.gamma_opt:.4g}), {r.order}-state design model of "
+                 f"{r.n_states_full}; full-order closed loop slowest decay {r.slowest_decay_1_s:.3f} 1/s; "
+                 f"Bode error (<= 10 rad/s) truncation {r.bode_error['truncate']:.2%}, residualisation "
+                 f"{r.bode_error['matchdc']:.2%}; wrote {', '.join(r.files)} to {args.out}")
+    return 0
+
+
+def cmd_contributions(args) -> int:
+    _announce_design(args)
+    r = closed_loop_contributions(args.model, controller=args.controller, gust_ug=args.gust_ug,
+                                  gust_tg=args.gust_tg, t_end=args.t_end, step=args.step, rows=args.rows,
+                                  top=args.top, payload_kg=args.payload_kg, n_modes=args.n_modes, out=args.out)
+    lines = [f"{r.status}; {r.n_modes} modes; largest energy changes (r.m.s., J):"]
+    for row in sorted(r.energy, key=lambda row: -row["q1_rms_J"])[:5]:
+        q2 = "-" if row["q2_rms_J"] is None else f"{row['q2_rms_J']:.3g}"
+        lines.append(f"  mode {row['mode']:3d} {row['type']:16s} q1 {row['q1_rms_J']:.3g}  q2 {q2}")
+    lines.append(f"wrote {', '.join(r.files)} to {args.out}")
+    print_report(r, args.json, "\n".join(lines))
+    return 0 if r.success else 1
+
+
+def cmd_gust_response(args) -> int:
+    _announce_design(args)
+    r = closed_loop_gust_responses(args.model, controller=args.controller, ug=args.ug, gust_tg=args.gust_tg,
+                                   t_end=args.t_end, step=args.step, states=args.states,
+                                   payload_kg=args.payload_kg, n_modes=args.n_modes, out=args.out)
+    lines = []
+    for case in r.cases:
+        worst = max(case["nonlinearity"], key=case["nonlinearity"].get)
+        lines.append(f"u_g {case['u_g_m_s']:g} m/s: {case['status']}; largest departure from the linear loop "
+                     f"{case['nonlinearity'][worst]:.1%} ({worst})")
+    lines.append(f"wrote {', '.join(r.files)} to {args.out}")
+    print_report(r, args.json, "\n".join(lines))
+    return 0 if r.success else 1
+
+
+def cmd_gust_boundary(args) -> int:
+    _announce_design(args)
+
+    def report(case):
+        if not args.json:
+            print(f"  u_g {case.u_g_m_s:6.3g} m/s  t_g {case.t_g_s:6.3g} s  {case.outcome:9s} {case.status}",
+                  flush=True)
+
+    r = gust_boundary(args.model, controller=args.controller, ug=args.ug, tg=args.tg, t_end=args.t_end,
+                      step=args.step, attitude_limit_deg=args.attitude_limit_deg,
+                      settle_fraction=args.settle_fraction, workers=args.workers, payload_kg=args.payload_kg,
+                      n_modes=args.n_modes, out=args.out, on_case=report)
+    counts = {o: sum(c.outcome == o for c in r.cases) for o in OUTCOMES}
+    print_report(r, args.json, f"{counts}; wrote {', '.join(r.files)} to {args.out}")
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("design", help="H-infinity design at the trim: controller file + Fig. 11-13")
+    aircraft_arguments(p, out="out/design")
+    p.add_argument("--order", type=positive_int, default=20, help="states of the reduced design model")
+    p.set_defaults(func=cmd_design)
+
+    p = sub.add_parser("contributions",
+                       help="modal energy and nonlinear-coupling contributions of a closed-loop DARPA gust "
+                            "response (Tables 4-5)")
+    closed_loop_arguments(p, t_end=20.0, out="out/contributions")
+    p.add_argument("--gust-ug", type=finite_float, default=2.0, help="DARPA gust strength u_g [m/s]")
+    p.add_argument("--gust-tg", type=finite_float, default=1.0, help="DARPA gust duration t_g [s]")
+    p.add_argument("--rows", nargs="+", default=None,
+                   help="rates to analyse, e.g. q1_2 q1_3 q1_7 q2_7 (default: the 3 most energetic q1 "
+                        "and the most energetic q2)")
+    p.add_argument("--top", type=positive_int, default=7,
+                   help="list the pairs among the K largest of each rate in Table 5")
+    p.set_defaults(func=cmd_contributions)
+
+    p = sub.add_parser("gust-response",
+                       help="closed-loop DARPA gust responses per unit strength vs the linear loop (Fig. 14-17, 20)")
+    closed_loop_arguments(p, t_end=20.0, out="out/gust_response")
+    p.add_argument("--ug", type=finite_float, nargs="+", default=[0.2, 1.0, 2.0], help="gust strengths u_g [m/s]")
+    p.add_argument("--gust-tg", type=finite_float, default=1.0, help="DARPA gust duration t_g [s]")
+    p.add_argument("--states", nargs="*", default=None,
+                   help="modal amplitudes to plot, e.g. q1_2 q2_7 (default: forward rigid-body mode and "
+                        "the first elastic mode's q2)")
+    p.set_defaults(func=cmd_gust_response)
+
+    p = sub.add_parser("gust-boundary",
+                       help="closed-loop DARPA gusts over strength and duration: returned or diverged (Fig. 19)")
+    closed_loop_arguments(p, t_end=40.0, out="out/gust_boundary")
+    p.add_argument("--ug", type=finite_float, nargs="+", default=[0.5, 1.0, 2.0, 4.0, 6.0],
+                   help="gust strengths u_g [m/s]")
+    p.add_argument("--tg", type=finite_float, nargs="+", default=[1.0, 2.0, 5.0, 10.0], help="gust durations t_g [s]")
+    p.add_argument("--attitude-limit-deg", type=finite_float, default=45.0,
+                   help="attitude change from the trim that counts as divergence [deg]")
+    p.add_argument("--settle-fraction", type=finite_float, default=0.2,
+                   help="returned: every measurement's deviation over the last 20%% of the run below this "
+                        "fraction of its peak")
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes")
+    p.set_defaults(func=cmd_gust_boundary)
