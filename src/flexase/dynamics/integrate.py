@@ -95,6 +95,8 @@ class IntegrationResult:
     n_rhs_evals, n_newton_iters, n_rejected : int
         Right-hand-side evaluations, Newton iterations, rejected or failed
         step attempts.
+    n_solves : int
+        Solutions with the factorised iteration matrix.
     """
 
     t: np.ndarray
@@ -107,6 +109,7 @@ class IntegrationResult:
     n_rhs_evals: int = 0
     n_newton_iters: int = 0
     n_rejected: int = 0
+    n_solves: int = 0
 
 
 def _stop(ret) -> bool:
@@ -121,8 +124,9 @@ class _Failure(Exception):
 class _Solver:
     """State shared by the steps of one run: counters, Jacobian, LU."""
 
-    def __init__(self, rhs, jac, inputs, rtol, atol, kappa, max_iter, theta_refresh):
+    def __init__(self, rhs, jac, inputs, rtol, atol, kappa, max_iter, theta_refresh, condense=None):
         self.rhs, self.jac, self.inputs = rhs, jac, inputs
+        self.condense = condense
         self.rtol, self.atol = rtol, atol
         self.kappa, self.max_iter, self.theta_refresh = kappa, max_iter, theta_refresh
         self.J = None
@@ -131,7 +135,7 @@ class _Solver:
         self.lu = None
         self.lu_dh = None
         self.eta = 1.0
-        self.n_f = self.n_J = self.n_lu = self.n_newton = 0
+        self.n_f = self.n_J = self.n_lu = self.n_newton = self.n_solve = 0
 
     # -- evaluations ---------------------------------------------------------
     def _args(self, t, x):
@@ -188,14 +192,17 @@ class _Solver:
                 self.lu = lu.solve
             else:
                 M = np.eye(n) - dh * self.J
-                fac = sla.lu_factor(M, check_finite=False)
-                self.lu = lambda r: sla.lu_solve(fac, r, check_finite=False)
+                self.lu = _condensed_solver(M, self.condense) if self.condense is not None else None
+                if self.lu is None:
+                    fac = sla.lu_factor(M, check_finite=False)
+                    self.lu = lambda r: sla.lu_solve(fac, r, check_finite=False)
         except _NUMERIC_ERRORS as exc:
             self.lu_dh = None
             raise _Failure(f"factorisation failed: {exc}")
         self.lu_dh = dh
 
     def solve(self, r):
+        self.n_solve += 1
         out = self.lu(r)
         if not np.all(np.isfinite(out)):
             raise _Failure("non-finite linear solve (singular iteration matrix?)")
@@ -235,7 +242,9 @@ class _Solver:
 
     # -- one step -----------------------------------------------------------
     def step(self, scheme, t, x, fx, h, want_error):
-        """One step from (t, x); returns (x_new, f_new, error_norm or None)."""
+        """One step from (t, x) with fx = f(t, x); returns (x_new, f_new, error_norm):
+        f_new and the error norm only with ``want_error`` (else None: the right-hand
+        side at the new state is evaluated when a next step needs it)."""
         if self.J_stale:
             self.refresh_jacobian(t, x)
         if scheme == "trapezoidal":
@@ -244,8 +253,7 @@ class _Solver:
             c = x + dh * fx
             z0 = x + self.solve(h * fx)
             x1, th = self.newton(t + h, c, dh, z0, x)
-            f1 = self.f(t + h, x1)
-            err = None
+            f1 = err = None
         else:
             dh = _D * h
             self.ensure_lu(dh)
@@ -256,10 +264,10 @@ class _Solver:
             c2 = _W1 * zg - _W0 * x
             y0 = zg + self.solve(c2 + dh * fg - zg)
             x1, th2 = self.newton(t + h, c2, dh, y0, zg)
-            f1 = self.f(t + h, x1)
             th = max(th1, th2)
-            err = None
+            f1 = err = None
             if want_error:
+                f1 = self.f(t + h, x1)
                 raw = 2.0 * LTE_CONSTANT * h * ((f1 - fg) / (1.0 - GAMMA)
                                                 - (fg - fx) / GAMMA)
                 est = self.solve(raw)  # filtered estimate (Hosea & Shampine)
@@ -280,6 +288,41 @@ class _Solver:
             self.eta = 1.0
             self.refresh_jacobian(t, x)
             return self.step(scheme, t, x, fx, h, want_error)
+
+
+def _condensed_solver(m: np.ndarray, condense: slice):
+    """Solver of m z = r eliminating the states ``condense``, whose block of m is
+    diagonal; None if it is not (or is empty)."""
+    n = m.shape[0]
+    cond = np.arange(n)[condense]
+    if not len(cond):
+        return None
+    keep = np.setdiff1d(np.arange(n), cond)
+    d = np.diagonal(m)[cond].copy()
+    m_dd = m[np.ix_(cond, cond)]
+    if np.count_nonzero(m_dd - np.diag(d)) or np.any(d == 0.0):
+        return None
+    m_kd = m[np.ix_(keep, cond)]
+    m_dk = m[np.ix_(cond, keep)]
+    rows = np.flatnonzero(np.any(m_kd != 0.0, axis=1))  # kept states the condensed ones act on
+    cols = np.flatnonzero(np.any(m_dk != 0.0, axis=0))  # kept states acting on the condensed ones
+    m_kd, m_dk = np.ascontiguousarray(m_kd[rows]), np.ascontiguousarray(m_dk[:, cols])
+    schur = m[np.ix_(keep, keep)]
+    schur[np.ix_(rows, cols)] -= m_kd @ (m_dk / d[:, None])
+    fac = sla.lu_factor(schur, check_finite=False)
+    inv_d = 1.0 / d
+
+    def solve(r):
+        y = r[cond] * inv_d
+        rk = r[keep]
+        rk[rows] -= m_kd @ y
+        zk = sla.lu_solve(fac, rk, check_finite=False)
+        out = np.empty(n)
+        out[keep] = zk
+        out[cond] = y - (m_dk @ zk[cols]) * inv_d
+        return out
+
+    return solve
 
 
 def integrate(
@@ -304,6 +347,7 @@ def integrate(
     theta_refresh: float = 0.3,
     save_every: int = 1,
     jacobian_cache: dict | None = None,
+    condense: slice | None = None,
 ) -> IntegrationResult:
     """Integrate ``dx/dt = f(t, x)`` with TR-BDF2 (or the trapezoidal rule).
 
@@ -354,6 +398,12 @@ def integrate(
         (a co-simulation step after step): read at the start, written at the
         end.  A stale cached Jacobian only slows Newton down; a failing step is
         retried with a fresh one.
+    condense : slice, optional
+        States whose block of the Jacobian is diagonal (e.g. aerodynamic lag
+        states): the dense iteration matrix is then solved by eliminating
+        them (a Schur complement of the other states), which reads about
+        half the memory of a full LU per solution.  Falls back to the full LU
+        when that block of J is not diagonal.
 
     Returns
     -------
@@ -374,7 +424,7 @@ def integrate(
     h_min = 1e-12 * span if h_min is None else h_min
     h_max = span if h_max is None else h_max
 
-    S = _Solver(rhs, jac, inputs, rtol, atol, newton_kappa, max_newton_iter, theta_refresh)
+    S = _Solver(rhs, jac, inputs, rtol, atol, newton_kappa, max_newton_iter, theta_refresh, condense)
     if jacobian_cache and jacobian_cache.get("J") is not None and jacobian_cache["J"].shape == (x.size, x.size):
         S.J, S.J_time, S.J_stale = jacobian_cache["J"], None, False
         S.lu, S.lu_dh = jacobian_cache.get("lu"), jacobian_cache.get("lu_dh")
@@ -389,7 +439,7 @@ def integrate(
             t=np.array(ts), x=np.array(xs).reshape(len(ts), x.size), status=status,
             success=success, n_steps=n_steps, n_jacobian_evals=S.n_J,
             n_factorisations=S.n_lu, n_rhs_evals=S.n_f, n_newton_iters=S.n_newton,
-            n_rejected=n_rejected)
+            n_rejected=n_rejected, n_solves=S.n_solve)
 
     def diverged(t_last, reason):
         return f"diverged at t = {t_last:.6g} s: {reason}"
@@ -407,8 +457,10 @@ def integrate(
         return result()
 
     def advance_fixed(t, x, fx, H, depth):
-        """Advance by H, halving on failure; returns (x, f) at t + H."""
+        """Advance by H, halving on failure; returns (x, f or None) at t + H."""
         nonlocal n_rejected
+        if fx is None:
+            fx = S.f(t, x)  # a failure here is the accepted state's: not retried
         try:
             x1, f1, _ = S.step_robust(scheme, t, x, fx, H, False)
             return x1, f1

@@ -192,6 +192,7 @@ class MeasurementSet:
             else:  # the loader only admits QUANTITIES
                 raise MeasurementError(f"measurement {m.name!r}: unknown quantity {m.quantity!r}")
         self._outputs = tuple(outputs)
+        self._reference = None  # (key of the reference state, its nodal quaternions)
         self.names = tuple(o.name for o in outputs)
         self.units = {o.name: QUANTITY_UNITS[o.quantity] for o in outputs}
         self.quantities = {o.name: o.quantity for o in outputs}
@@ -230,11 +231,20 @@ class MeasurementSet:
             else:
                 if rot is None:
                     rot = system.shape(x).rotations
-                    rot_ref = _reference_rotations(system, x_ref)
-                psi = rotation_vector(kin.quat_from_matrix(rot_ref[o.nodes]),
-                                      kin.quat_from_matrix(rot[o.nodes]))
+                    quat_ref = self._reference_quaternions(x_ref)
+                psi = rotation_vector(quat_ref[o.nodes], kin.quat_from_matrix(rot[o.nodes]))
                 out[o.name] = float(psi[:, o.component].mean())
         return out
+
+    def _reference_quaternions(self, x_ref) -> np.ndarray:
+        """Quaternions (n_nodes, 4) of the reference state's node frames, kept for
+        the last reference state asked (a plant's outputs refer to one state)."""
+        key = None if x_ref is None else np.asarray(x_ref, float).tobytes()
+        cached = self._reference
+        if cached is None or cached[0] != key:
+            cached = (key, kin.quat_from_matrix(_reference_rotations(self.system, x_ref)))
+            self._reference = cached
+        return cached[1]
 
     def output_matrix(self, linear_model) -> np.ndarray:
         """C (n_outputs, n_linear_states) of the linear model's states [q1, q2, qa, Psi].

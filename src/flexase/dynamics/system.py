@@ -42,15 +42,16 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from flexase.aero import strip as aero
 from flexase.aero.gust import GustShape
+from flexase.aero.pointwise import StripKernel
 from flexase.aero.surfaces import StripLayout, build_strips
 from flexase.dynamics import kinematics as kin
-from flexase.modal.couplings import (evaluate_field, gamma1_nodal, gamma2_nodal, gamma3_nodal,
-                                     l1_matrix, l2_by_strain, l2_matrix)
+from flexase.modal.couplings import NodalCouplings
 from flexase.structure import Structure
 from flexase.structure.fem import skew
 from flexase.structure.modes import IntrinsicModes
@@ -67,51 +68,31 @@ class StateLayout:
     n_aero: int
     n_nodes: int
 
-    @property
+    @cached_property
     def q1(self) -> slice:
         return slice(0, self.n_modes)
 
-    @property
+    @cached_property
     def q2(self) -> slice:
         return slice(self.q1.stop, self.q1.stop + self.n_elastic)
 
-    @property
+    @cached_property
     def qa(self) -> slice:
         return slice(self.q2.stop, self.q2.stop + self.n_lag * self.n_aero)
 
-    @property
+    @cached_property
     def quat(self) -> slice:
         """Quaternion of the reference node (4)."""
         return slice(self.qa.stop, self.qa.stop + 4)
 
-    @property
+    @cached_property
     def pos(self) -> slice:
         """Position of the reference node (3) [m]."""
         return slice(self.quat.stop, self.quat.stop + 3)
 
-    @property
+    @cached_property
     def size(self) -> int:
         return self.pos.stop
-
-
-def _l1_by_vector(p: np.ndarray) -> np.ndarray:
-    """Matrix of a -> L1(a) p, (..., 6, 6): [[0, -pv~], [-pv~, -pw~]]."""
-    out = np.zeros(p.shape[:-1] + (6, 6))
-    pv, pw = skew(p[..., :3]), skew(p[..., 3:])
-    out[..., :3, 3:] = -pv
-    out[..., 3:, :3] = -pv
-    out[..., 3:, 3:] = -pw
-    return out
-
-
-def _l1t_by_vector(y: np.ndarray) -> np.ndarray:
-    """Matrix of a -> L1(a)^T y, (..., 6, 6): [[yb~, ya~], [0, yb~]]."""
-    out = np.zeros(y.shape[:-1] + (6, 6))
-    ya, yb = skew(y[..., :3]), skew(y[..., 3:])
-    out[..., :3, :3] = yb
-    out[..., :3, 3:] = ya
-    out[..., 3:, 3:] = yb
-    return out
 
 
 class AeroelasticSystem:
@@ -164,8 +145,8 @@ class AeroelasticSystem:
             else:
                 reference_node = 0
         self.reference_node = int(reference_node)
-        self._steps = traversal(mesh, self.reference_node)
-        self._unit_strain = np.einsum("eab,jegb->jega", modes.compliance, modes.phi2)
+        self._path = traversal(mesh, self.reference_node)
+        self._unit_strain_mean = np.einsum("eab,jegb->jea", modes.compliance, modes.phi2) / 2.0  # (Ne, E, 6)
 
         self.layout_strips: StripLayout | None = None
         if aerodynamics and self.air_density > 0.0:
@@ -197,6 +178,8 @@ class AeroelasticSystem:
         self.thrust_matrix = thrust
 
         self.structural_modes = _with_freestream(structure, modes) if self.freestream else modes
+        self._couplings = NodalCouplings(self.structural_modes)
+        self._mass_translation = np.ascontiguousarray(modes.nodal_mass[:, :, :3])  # (nodes, 6, 3)
         if s is not None:
             st = s.strips
             rot6 = np.zeros((s.n, 6, 6))
@@ -226,6 +209,11 @@ class AeroelasticSystem:
             full = np.zeros((n, s.n, 6))
             full[:, :, used] = pinv
             self._gust_fit = full.reshape(n, -1)
+            self._gust_fit_v = np.ascontiguousarray(full[:, :, :3].reshape(n, -1))  # on -T^T v_g
+            self._strip_kernel = StripKernel(s, self.airspeed, nn)
+            # strip components v2, v3, w1 of the modes, point by point (S, 3, N), (S, 3, Na)
+            self._strip_modes = np.ascontiguousarray(self.phi1_strips[:, :, 1:4].transpose(1, 2, 0))
+            self._strip_aero_modes = np.ascontiguousarray(self.phi1_aero[:, :, 1:4].transpose(1, 2, 0))
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -261,10 +249,11 @@ class AeroelasticSystem:
             raise ValueError(f"{name!r}: mode {j + 1} is a rigid-body mode and has no q2")
         return lay.q2.start + elastic.index(j)
 
-    def shape(self, x: np.ndarray, derivatives: bool = False) -> DeformedShape:
+    def shape(self, x: np.ndarray, derivatives: bool = False, strain=None) -> DeformedShape:
         """Deformed positions and orientations of all nodes for state ``x``
         (eq. 5 from the reference node's pose), optionally with their
-        derivatives with respect to q2."""
+        derivatives with respect to q2.  ``strain`` (n_elements, 2, 6): the
+        Gauss-point strains of the state's q2, if already at hand."""
         _, q2, _, quat, pos = self.split(np.asarray(x, float))
         key = (q2.tobytes(), quat.tobytes(), pos.tobytes())
         cached = self._shapes.get(key) if self.shape_cache_size > 0 else None
@@ -272,11 +261,16 @@ class AeroelasticSystem:
             self._shapes.move_to_end(key)
             return cached
         mesh = self.structure.mesh
-        strain = (np.tensordot(q2, self._unit_strain, axes=(0, 0)) if self.layout.n_elastic
-                  else np.zeros((mesh.n_elements, 2, 6)))
-        shape = integrate_strains(mesh, strain, self.reference_node, root_position=pos,
-                                  root_rotation=kin.matrix_from_quat(quat), steps=self._steps,
-                                  dstrain_dq2=self._unit_strain if derivatives and self.layout.n_elastic else None)
+        if not self.layout.n_elastic:
+            mean = np.zeros((mesh.n_elements, 6))
+        elif strain is not None:
+            mean = 0.5 * (strain[:, 0] + strain[:, 1])
+        else:
+            mean = np.tensordot(q2, self._unit_strain_mean, axes=(0, 0))
+        shape = integrate_strains(mesh, None, self.reference_node, root_position=pos,
+                                  root_rotation=kin.matrix_from_quat(quat), steps=self._path, strain_mean=mean,
+                                  dstrain_mean=self._unit_strain_mean if derivatives and self.layout.n_elastic
+                                  else None)
         for array in (shape.positions, shape.rotations, shape.dpsi_dq2, shape.dpos_dq2):
             if array is not None:
                 array.setflags(write=False)
@@ -340,39 +334,33 @@ class AeroelasticSystem:
         nodes = s.nodes
         ref = self.reference_node
         rel = shape.positions[nodes] - shape.positions[ref]
-        t = np.einsum("sij,skj->sik", shape.rotations[nodes], s.rotation)  # strip axes -> global
-        q = np.zeros((n, ng))
-        d_q2 = d_quat = None
-        if derivatives:
-            ne = self.layout.n_elastic
-            d_q2 = np.zeros((n, ng, ne))
-            d_quat = np.zeros((n, ng, 4))
-            fit = self._gust_fit.reshape(n, s.n, 6)[:, :, :3]
-            t_ref = shape.rotations[ref]
-            dt_ref = kin.matrix_quat_derivative(quat)  # (3, 3, 4)
-            rel_local = rel @ t_ref  # positions in the reference frame
-            # T_s = T_ref (T_ref^T T_s): dT_s/dq = dT_ref/dq (T_ref^T T_s)
-            dt_s = np.einsum("abk,sbc->sack", dt_ref, np.einsum("ba,sbc->sac", t_ref, t))
-            drel = np.einsum("abk,sb->sak", dt_ref, rel_local)  # (S, 3, 4)
+        t = shape.rotations[nodes] @ np.swapaxes(s.rotation, -1, -2)  # strip axes -> global
+        fields = np.stack([shape_i.field(rel) for shape_i in self.gust_shapes])  # (n_gust, S, 3) global
+        local = -np.einsum("sai,gsa->gsi", t, fields)  # -T^T v_g per shape
+        q = (local.reshape(ng, -1) @ self._gust_fit_v.T).T
+        if not derivatives:
+            return q, None, None
+        ne = self.layout.n_elastic
+        d_q2 = np.zeros((n, ng, ne))
+        d_quat = np.zeros((n, ng, 4))
+        fit = self._gust_fit_v.reshape(n, s.n, 3)
+        t_ref = shape.rotations[ref]
+        dt_ref = kin.matrix_quat_derivative(quat)  # (3, 3, 4)
+        rel_local = rel @ t_ref  # positions in the reference frame
+        # T_s = T_ref (T_ref^T T_s): dT_s/dq = dT_ref/dq (T_ref^T T_s)
+        dt_s = np.einsum("abk,sbc->sack", dt_ref, np.einsum("ba,sbc->sac", t_ref, t))
+        drel = np.einsum("abk,sb->sak", dt_ref, rel_local)  # (S, 3, 4)
+        if ne:
+            dpsi = s.rotation @ shape.dpsi_dq2[nodes]  # rotation of the strip (node psi -> strip axes)
+            dpos = shape.dpos_dq2[nodes] - shape.dpos_dq2[ref][None]
         for i, shape_i in enumerate(self.gust_shapes):
-            vg = shape_i.field(rel)  # (S, 3) global
-            local = -np.einsum("sai,sa->si", t, vg)  # -T^T v_g
-            field = np.zeros((s.n, 6))
-            field[:, :3] = local
-            q[:, i] = self._gust_fit @ field.ravel()
-            if derivatives:
-                grad = _shape_gradient(shape_i, rel)  # (S, 3 vg, 3 r)
-                dlocal_drel = -np.einsum("sai,sab->sib", t, grad)
-                if ne:
-                    # rotation of the strip (node psi -> strip axes) and its position
-                    dpsi = np.einsum("sab,sbe->sae", s.rotation, shape.dpsi_dq2[nodes])
-                    dloc = (np.einsum("sab,sbe->sae", skew(local), dpsi)
-                            + np.einsum("sib,sbe->sie", dlocal_drel,
-                                        shape.dpos_dq2[nodes] - shape.dpos_dq2[ref][None]))
-                    d_q2[:, i] = np.einsum("jsi,sie->je", fit, dloc)
-                dloc_q = (-np.einsum("saik,sa->sik", dt_s, vg)
-                          + np.einsum("sib,sbk->sik", dlocal_drel, drel))
-                d_quat[:, i] = np.einsum("jsi,sik->jk", fit, dloc_q)
+            grad = _shape_gradient(shape_i, rel)  # (S, 3 vg, 3 r)
+            dlocal_drel = -np.einsum("sai,sab->sib", t, grad)
+            if ne:
+                dloc = skew(local[i]) @ dpsi + dlocal_drel @ dpos
+                d_q2[:, i] = fit.reshape(n, -1) @ dloc.reshape(-1, ne)
+            dloc_q = -np.einsum("saik,sa->sik", dt_s, fields[i]) + dlocal_drel @ drel
+            d_quat[:, i] = fit.reshape(n, -1) @ dloc_q.reshape(-1, 4)
         return q, d_q2, d_quat
 
     # ------------------------------------------------------------- rhs (nodal)
@@ -392,6 +380,10 @@ class AeroelasticSystem:
     def jacobian(self, x, u=None, w=None):
         """(df/dx (size, size), df/du (size, n_inputs), df/dw (size, n_gust))."""
         return self._evaluate(x, u, w, jacobian=True)[1:]
+
+    def rhs_and_jacobian(self, x, u=None, w=None):
+        """(dx/dt, df/dx, df/du, df/dw) of one evaluation (see :meth:`rhs`, :meth:`jacobian`)."""
+        return self._evaluate(x, u, w, jacobian=True)
 
     # ------------------------------------------------------ modal load terms
     def gravity_terms(self, shape: DeformedShape, quat: np.ndarray, jacobian: bool = False):
@@ -428,81 +420,65 @@ class AeroelasticSystem:
         jac[:, lay.quat] = phi_mass @ np.einsum("nbc,ck->nbk", rel_t, dg_ref).reshape(-1, 4)
         return eta, jac
 
-    def structural_terms(self, q1, q2, jacobian):
-        """Structural rates and, if asked, their Jacobian blocks (nodal path).
+    def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian):
+        """q1' and q2' of the structure, gravity and aerodynamics (nodal path:
+        every load is gathered at the nodes and projected on phi1 once);
+        ``qstar`` (Na,) the aerodynamic amplitudes, None when they are the
+        structure's own (no gust).
 
         Returns
         -------
-        dq1 (N,), dq2 (Ne,), and with ``jacobian`` the blocks
-        d dq1/dq1 (N, N), d dq1/dq2 (N, Ne), d dq2/dq1 (Ne, N), d dq2/dq2 (Ne, Ne)
-        (else None for each); also the field (for the kinematics).
+        dq1 (N,), dq2 (Ne,) and, with ``jacobian``, a dict of blocks: ``q1_q1``
+        (N, N), ``q1_q2`` (N, Ne), ``q2_q1`` (Ne, N), ``q2_q2`` (Ne, Ne) of the
+        structure, ``gravity`` (N, size), ``eta_qstar`` (N, Na), ``eta_qa``
+        (N, n_lag Na), ``eta_u`` (N, n_controls) of the loads (else None).
         """
         modes = self.structural_modes
-        n, ne = self.layout.n_modes, modes.n_elastic
+        couplings = self._couplings
+        n = self.layout.n_modes
         q1a = self._aero_amplitudes(q1) if self.freestream else q1
-        na = len(q1a)
-        field = evaluate_field(modes, q1a, q2)
-        dq1 = -gamma1_nodal(modes, field) - gamma2_nodal(modes, field)
-        dq1[modes.elastic] -= self.omega_e * q2
-        dq2 = self.omega_e * q1a[modes.elastic] + gamma3_nodal(modes, field)
-        if not jacobian:
-            return dq1[:n], dq2, None, None, None, None, field
-        phi1 = modes.phi1.reshape(na, -1)
-        # Gamma1: d/dx1 of L1(x1) M x1 = L1(x1) M + [a -> L1(a) M x1].
-        momentum = np.einsum("nab,nb->na", modes.nodal_mass, field.x1_nodes)
-        d1 = l1_matrix(field.x1_nodes) @ modes.nodal_mass + _l1_by_vector(momentum)
-        j11 = -phi1[:n] @ np.einsum("nab,knb->kna", d1, modes.phi1[:n]).reshape(n, -1).T
-        # Gamma2: d/dx2 of L2(x2) C x2.
-        wts = modes.gauss_weights[..., None, None]
-        d2 = (l2_matrix(field.x2_gauss) @ modes.compliance[:, None] + l2_by_strain(field.strain_gauss)) * wts
-        phi1g = modes.phi1_gauss[:n].reshape(n, -1)
-        npt = modes.phi1_gauss[0].size
-        phi2 = modes.phi2.reshape(ne, npt)
-        j12 = -phi1g @ np.einsum("egab,kegb->kega", d2, modes.phi2).reshape(ne, npt).T
-        j12[modes.elastic, np.arange(ne)] -= self.omega_e
-        # Gamma3: L1(x1)^T C x2, in x1 and in x2.
-        d3x = _l1t_by_vector(field.strain_gauss) * wts
-        j21 = phi2 @ np.einsum("egab,kegb->kega", d3x, modes.phi1_gauss[:n]).reshape(n, -1).T
-        j21[np.arange(ne), modes.elastic] += self.omega_e
-        d3q = np.swapaxes(l1_matrix(field.x1_gauss), -1, -2) @ modes.compliance[:, None] * wts
-        j22 = phi2 @ np.einsum("egab,kegb->kega", d3q, modes.phi2).reshape(ne, npt).T
-        return dq1[:n], dq2, j11, j12, j21, j22, field
-
-    def aero_terms(self, qstar, qa, u, jacobian):
-        """Modal aerodynamic load (eq. 23-24) by strip quadrature.
-
-        Parameters
-        ----------
-        qstar : ndarray (Na,)
-            Aerodynamic velocity amplitudes [q1 + q1g (, V)].
-        qa : ndarray (n_lag, Na)
-        u : ndarray (n_inputs,)
-
-        Returns
-        -------
-        eta (N,), and with ``jacobian``: d eta/d qstar (N, Na),
-        d eta/d qa (N, n_lag * Na), d eta/d controls (N, n_controls).
-        """
+        x2g, strain = couplings.strains(q2)
         s = self.layout_strips
-        x1s = (qstar @ self._phi1_aero_flat).reshape(s.n, 6)
-        lam = (qa @ self.kappa_phi).T  # (S, n_lag)
-        delta = self.control_deflections(u)
-        width = s.strips.width
-        f = aero.loads(x1s, lam, delta, self.airspeed, s.strips) * width[:, None]
-        eta = self._phi1_strips_flat @ f.ravel()
+        if s is not None and qstar is not None:
+            both = couplings.velocities(np.stack([q1a, qstar]))
+            x1n, x1n_air = both[0], both[1]
+        else:
+            x1n = x1n_air = couplings.velocities(q1a)
+        load, gamma3 = couplings.loads(x1n, x2g, strain)
+        load = self._gravity_nodal(shape) - load
+        if s is not None:
+            kernel = self._strip_kernel
+            x_strip = kernel.velocities(x1n_air)
+            lam = (qa @ self.kappa_phi).T  # (S, n_lag)
+            delta = self.control_deflections(u)
+            load += kernel.nodal(kernel.loads(x_strip, lam, delta))
+        dq1 = couplings.phi1[:n] @ load.ravel()
+        dq1[modes.elastic] -= self.omega_e * q2
+        dq2 = self.omega_e * q1a[modes.elastic] + gamma3
         if not jacobian:
-            return eta, None, None, None
-        df_dx, df_dlam, df_dd = aero.loads_jacobians(x1s, lam, delta, self.airspeed, s.strips)
-        # Contractions as matrix products (einsum without BLAS is 100x slower here).
-        df_dqs = np.einsum("sab,ksb->ksa", df_dx * width[:, None, None], self.phi1_aero)  # (Na, S, 6)
-        deta_dqs = self._phi1_strips_flat @ df_dqs.reshape(len(df_dqs), -1).T
-        per_lag = (df_dlam * width[:, None, None]).transpose(2, 0, 1)  # (n_lag, S, 6)
-        deta_dqa = np.concatenate([
-            self._phi1_strips_flat @ (per_lag[lag][None] * self.kappa_phi[:, :, None]).reshape(
-                len(self.kappa_phi), -1).T for lag in range(len(per_lag))], axis=1)
-        deta_du = self._phi1_strips_flat @ ((df_dd * width[:, None])[None] * s.control_map[:, :, None]).reshape(
-            len(s.control_map), 6 * s.n).T
-        return eta, deta_dqs, deta_dqa, deta_du
+            return dq1, dq2, None
+        field = couplings.field(q1a, q2)
+        j11, j12, j21, j22 = couplings.jacobian_blocks(field, n)
+        j12 = -j12
+        j12[modes.elastic, np.arange(len(q2))] -= self.omega_e
+        j21 = j21.copy()
+        j21[np.arange(len(q2)), modes.elastic] += self.omega_e
+        blocks = {"q1_q1": -j11, "q1_q2": j12, "q2_q1": j21, "q2_q2": j22,
+                  "gravity": self.gravity_terms(shape, quat, jacobian=True)[1]}
+        if s is not None:
+            d_x, d_lam, d_delta = kernel.jacobians(x_strip, lam, delta)
+            ps = self._strip_modes.reshape(-1, n).T  # (N, 3S)
+            blocks["eta_qstar"] = ps @ (d_x @ self._strip_aero_modes).reshape(ps.shape[1], -1)
+            blocks["eta_qa"] = np.concatenate([
+                ps @ (d_lam[:, :, lag, None] * self.kappa_phi.T[:, None, :]).reshape(ps.shape[1], -1)
+                for lag in range(d_lam.shape[2])], axis=1)
+            blocks["eta_u"] = ps @ (d_delta[:, :, None] * s.control_map.T[:, None, :]).reshape(ps.shape[1], -1)
+        return dq1, dq2, blocks
+
+    def _gravity_nodal(self, shape: DeformedShape) -> np.ndarray:
+        """Nodal loads (n_nodes, 6) of gravity: M_n [T_n^T g0; 0] (eq. 28)."""
+        local_g = self.g0 @ shape.rotations  # (nodes, 3) = T_n^T g0
+        return np.einsum("nab,nb->na", self._mass_translation, local_g)
 
     # --------------------------------------------------------------- assembly
     def _evaluate(self, x, u, w, jacobian):
@@ -512,24 +488,25 @@ class AeroelasticSystem:
         ref = self.reference_node
         u = np.zeros(self.n_inputs) if u is None else np.asarray(u, float)
         w = np.zeros(len(self.gust_shapes)) if w is None else np.asarray(w, float)
+        x = np.asarray(x, float)
         q1, q2, qa, quat, pos = self.split(x)
-        shape = self.shape(x, derivatives=jacobian)
+        strain = self._couplings.strains(q2)[1] if ne else None
+        shape = self.shape(x, derivatives=jacobian, strain=strain)
         rot = shape.rotations
-        dq1, dq2, j11, j12, j21, j22, _ = self.structural_terms(q1, q2, jacobian)
-        dx = np.zeros(lay.size)
-        # Gravity (dead load through the deformed orientations) and thrust.
-        eta_g, deta_g = self.gravity_terms(shape, quat, jacobian)
-        dq1 = dq1 + eta_g
-        nc = len(self.control_names)
-        dq1 += self.thrust_matrix @ u[nc:]
+        dx = np.empty(lay.size)
         s = self.layout_strips
+        qstar = q1g = None
         if s is not None:
-            q1g, dq1g_dq2, dq1g_dquat = self.gust_matrix(shape, quat, derivatives=jacobian)
-            qstar = self._aero_amplitudes(q1, q1g @ w)
-            eta, deta_dqs, deta_dqa, deta_du = self.aero_terms(qstar, qa, u, jacobian)
-            dq1 += eta
+            gusting = jacobian or np.any(w != 0.0)
+            q1g, dq1g_dq2, dq1g_dquat = (self.gust_matrix(shape, quat, derivatives=jacobian) if gusting
+                                         else (None, None, None))
+            qstar = self._aero_amplitudes(q1, None if q1g is None else q1g @ w)
             dx[lay.qa] = (qstar[None, :] - self.lag_rates[:, None] * qa).ravel()
-        dx[lay.q1] = dq1
+        gust_moves_air = q1g is not None and np.any(w != 0.0)
+        dq1, dq2, blocks = self._modal_terms(q1, q2, qstar if gust_moves_air else None, qa, u, shape, quat,
+                                             jacobian)
+        nc = len(self.control_names)
+        dx[lay.q1] = dq1 + self.thrust_matrix @ u[nc:]
         dx[lay.q2] = dq2
         v_ref = modes.phi1[:, ref, :3].T @ q1  # the structure's own motion
         w_ref = modes.phi1[:, ref, 3:].T @ q1
@@ -545,7 +522,9 @@ class AeroelasticSystem:
         ju = np.zeros((size, self.n_inputs))
         jw = np.zeros((size, len(w)))
         i1, i2, ia, iq, ir = lay.q1, lay.q2, lay.qa, lay.quat, lay.pos
-        jx[i1, i1], jx[i1, i2], jx[i2, i1], jx[i2, i2] = j11, j12, j21, j22
+        jx[i1, i1], jx[i1, i2], jx[i2, i1], jx[i2, i2] = (blocks["q1_q1"], blocks["q1_q2"],
+                                                          blocks["q2_q1"], blocks["q2_q2"])
+        deta_g = blocks["gravity"]
         jx[i1, i2] += deta_g[:, i2]
         jx[i1, iq] = deta_g[:, iq]
         dt_ref = kin.matrix_quat_derivative(quat)  # (3, 3, 4)
@@ -559,9 +538,10 @@ class AeroelasticSystem:
         if s is None:
             return dx, jx, ju, jw
         na = lay.n_aero
+        deta_dqs = blocks["eta_qstar"]
         jx[i1, i1] += deta_dqs[:, :n]
-        jx[i1, ia] = deta_dqa
-        ju[i1, :nc] = deta_du
+        jx[i1, ia] = blocks["eta_qa"]
+        ju[i1, :nc] = blocks["eta_u"]
         lag_block = np.zeros((lay.n_lag, na, n))
         lag_block[:, np.arange(n), np.arange(n)] = 1.0
         jx[ia, i1] = lag_block.reshape(-1, n)

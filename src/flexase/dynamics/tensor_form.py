@@ -69,6 +69,21 @@ class TensorSystem(AeroelasticSystem):
         self.h2 = np.einsum("jks,l,ms->jklm", per_strip, lagw, self.kappa_phi)
         self.h3 = h3
 
+    def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian):
+        """The modal rates and Jacobian blocks of
+        :meth:`AeroelasticSystem._modal_terms`, from the tensors."""
+        dq1, dq2, j11, j12, j21, j22, _ = self.structural_terms(q1, q2, jacobian)
+        eta_g, deta_g = self.gravity_terms(shape, quat, jacobian)
+        dq1 = dq1 + eta_g
+        blocks = {"q1_q1": j11, "q1_q2": j12, "q2_q1": j21, "q2_q2": j22, "gravity": deta_g} if jacobian else None
+        if self.layout_strips is not None:
+            qs = self._aero_amplitudes(q1) if qstar is None else qstar
+            eta, deta_dqs, deta_dqa, deta_du = self.aero_terms(qs, qa, u, jacobian)
+            dq1 = dq1 + eta
+            if jacobian:
+                blocks.update(eta_qstar=deta_dqs, eta_qa=deta_dqa, eta_u=deta_du)
+        return dq1, dq2, blocks
+
     def structural_terms(self, q1, q2, jacobian):
         ct = self.tensors
         n = self.layout.n_modes

@@ -202,6 +202,9 @@ class AircraftPlant:
         self.trim = None
         self.initialized = False
         self._outputs_cache = None
+        self.statistics = dict.fromkeys(("steps", "rhs_evaluations", "jacobians", "factorisations", "solves"), 0)
+        """Integrator work since construction: internal steps, right-hand sides,
+        Jacobians, LU factorisations and solutions."""
 
     # ------------------------------------------------------------------ parameters
     @staticmethod
@@ -395,7 +398,12 @@ class AircraftPlant:
         bound[lay.pos] = POSITION_BOUND
         n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
         res = integrate(rhs, jac, (t, t + h), self.x, h / n_sub, inputs=packed, x_bound=bound,
-                        save_every=n_sub, jacobian_cache=self._jacobian_cache)
+                        save_every=n_sub, jacobian_cache=self._jacobian_cache, condense=lay.qa)
+        stats = self.statistics
+        for key, value in (("steps", res.n_steps), ("rhs_evaluations", res.n_rhs_evals),
+                           ("jacobians", res.n_jacobian_evals), ("factorisations", res.n_factorisations),
+                           ("solves", res.n_solves)):
+            stats[key] += value
         self._outputs_cache = None
         if not res.success:
             self.x = np.array(res.x[-1], float) if np.all(np.isfinite(res.x[-1])) else self.x

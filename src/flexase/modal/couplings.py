@@ -211,3 +211,157 @@ def structural_rates(modes: IntrinsicModes, q1: np.ndarray, q2: np.ndarray, eta=
         dq1 = dq1 + eta
     dq2 = omega_e * q1[modes.elastic] + gamma3_nodal(modes, field)
     return dq1, dq2
+
+
+def _bilinear_tensor(apply, n_x: int) -> np.ndarray:
+    """T (n_x * 6, n_out) with ``apply(x, y) = (x outer y).ravel() @ T`` for a
+    bilinear ``apply`` of x (n_x,) and y (6,)."""
+    eye_x, eye_y = np.eye(n_x), np.eye(6)
+    return np.array([apply(eye_x[a], eye_y[b]) for a in range(n_x) for b in range(6)])
+
+
+def _both_gauss_terms(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """[L2(x2) y, L1(x1)^T y] for x = [x2; x1] (12,)."""
+    return np.concatenate([l2_apply(x[:6], y), l1t_apply(x[6:], y)])
+
+
+L1_TENSOR = _bilinear_tensor(l1_apply, 6)
+"""(36, 6): ``l1_apply(x1, y) = (x1 outer y).ravel() @ L1_TENSOR``."""
+GAUSS_TENSOR = _bilinear_tensor(_both_gauss_terms, 12)
+"""(72, 12): [L2(x2) y, L1(x1)^T y] = ([x2; x1] outer y).ravel() @ GAUSS_TENSOR."""
+
+
+def bilinear(x: np.ndarray, y: np.ndarray, tensor: np.ndarray) -> np.ndarray:
+    """Pointwise bilinear form (P, n_out) of x (P, n_x) and y (P, n_y):
+    ``(x outer y).ravel() @ tensor`` per point (one product and one matrix
+    product for all points, instead of cross products component by component)."""
+    return (x[:, :, None] * y[:, None, :]).reshape(len(x), -1) @ tensor
+
+
+def gauss_interpolation(modes: IntrinsicModes) -> np.ndarray:
+    """A (n_elements, 12, 12): x1 at an element's two Gauss points (element
+    frames) from x1 at its two nodes (nodal frames), ``x1_gauss[e] =
+    A[e] @ [x1(node0); x1(node1)]`` (the linear interpolation of the global
+    nodal motion that defines ``phi1_gauss``)."""
+    from flexase.structure.fem import GAUSS_POINTS
+
+    mesh = modes.modes.fe.mesh
+    ends = mesh.element_nodes
+    a = np.zeros((mesh.n_elements, 2, 6, 2, 6))
+    for k in range(2):
+        rot = np.einsum("eia,eib->eab", mesh.element_frames, mesh.node_frames[ends[:, k]])  # E^T N_k
+        for g, xi in enumerate(GAUSS_POINTS):
+            weight = xi if k == 1 else 1.0 - xi
+            a[:, g, :3, k, :3] = a[:, g, 3:, k, 3:] = weight * rot
+    return a.reshape(mesh.n_elements, 12, 12)
+
+
+class NodalCouplings:
+    """The quadratic structural terms of eq. 34 and their derivatives by
+    quadrature at nodes and Gauss points, with every map prepared once.
+
+    x1 at the Gauss points is interpolated from the nodes (the definition of
+    phi1_gauss, :func:`gauss_interpolation`), and Gauss-point loads go back to
+    the nodes by the transposed interpolation, so an evaluation needs one
+    product with phi1 each way (x1 at the nodes, and Gamma1 + Gamma2 together
+    with any other nodal load) and one with phi2 each way (x2 at the Gauss
+    points, Gamma3); the pointwise products are :func:`bilinear` forms.
+
+    Parameters
+    ----------
+    modes : IntrinsicModes
+        The basis (velocity modes may include a prescribed freestream mode).
+    """
+
+    def __init__(self, modes: IntrinsicModes):
+        import scipy.sparse as sp
+
+        self.modes = modes
+        mesh = modes.modes.fe.mesh
+        self.n_nodes, self.n_elements = mesh.n_nodes, mesh.n_elements
+        self.phi1 = modes.phi1_flat  # (Na, 6 n_nodes)
+        self.phi2 = modes.phi2_flat  # (Ne, 12 n_elements)
+        self.nodal_mass = modes.nodal_mass
+        self.compliance = np.ascontiguousarray(np.broadcast_to(
+            modes.compliance[:, None], (self.n_elements, 2, 6, 6)))
+        self.weights = modes.gauss_weights
+        interpolation = gauss_interpolation(modes)
+        ends = np.asarray(mesh.element_nodes)
+        cols = np.repeat((ends[:, :, None] * 6 + np.arange(6)).reshape(-1, 1, 12), 12, axis=1)
+        rows = np.repeat(np.arange(12 * self.n_elements).reshape(-1, 12, 1), 12, axis=2)
+        self.to_gauss = sp.csr_matrix((interpolation.ravel(), (rows.ravel(), cols.ravel())),
+                                      shape=(12 * self.n_elements, 6 * self.n_nodes))
+        self.to_nodes = self.to_gauss.T.tocsr()
+        # Mode shapes point by point, for the Jacobian blocks.
+        self.phi1_by_node = np.ascontiguousarray(modes.phi1.transpose(1, 2, 0))  # (n_nodes, 6, Na)
+        self.phi1_by_gauss = np.ascontiguousarray(modes.phi1_gauss.transpose(1, 2, 3, 0))  # (E, 2, 6, Na)
+        self.phi2_by_gauss = np.ascontiguousarray(modes.phi2.transpose(1, 2, 3, 0))  # (E, 2, 6, Ne)
+
+    def strains(self, q2: np.ndarray):
+        """x2 [f; m] and the strains C x2 at the Gauss points (n_elements, 2, 6)."""
+        e = self.n_elements
+        x2g = (q2 @ self.phi2).reshape(e, 2, 6) if len(q2) else np.zeros((e, 2, 6))
+        return x2g, np.einsum("egab,egb->ega", self.compliance, x2g)
+
+    def velocities(self, q1: np.ndarray) -> np.ndarray:
+        """x1 at the nodes (..., n_nodes, 6) of amplitudes q1 (..., Na)."""
+        return (q1 @ self.phi1).reshape(q1.shape[:-1] + (self.n_nodes, 6))
+
+    def field(self, q1: np.ndarray, q2: np.ndarray) -> StructuralField:
+        """The :class:`StructuralField` of q1 (Na,), q2 (Ne,)."""
+        x1n = self.velocities(q1)
+        x2g, strain = self.strains(q2)
+        return StructuralField(x1n, (self.to_gauss @ x1n.ravel()).reshape(x2g.shape), x2g, strain)
+
+    def loads(self, x1_nodes: np.ndarray, x2_gauss: np.ndarray, strain: np.ndarray):
+        """Nodal load (n_nodes, 6) whose projection ``phi1 @ load.ravel()`` is
+        Gamma1(q1, q1) + Gamma2(q2, q2), and Gamma3(q1, q2) (Ne,)."""
+        momentum = np.einsum("nab,nb->na", self.nodal_mass, x1_nodes)
+        gamma1 = bilinear(x1_nodes, momentum, L1_TENSOR)
+        x1g = (self.to_gauss @ x1_nodes.ravel()).reshape(x2_gauss.shape)
+        weighted = (strain * self.weights[..., None]).reshape(-1, 6)
+        both = bilinear(np.concatenate([x2_gauss, x1g], axis=-1).reshape(-1, 12), weighted, GAUSS_TENSOR)
+        gamma2 = (self.to_nodes @ np.ascontiguousarray(both[:, :6]).ravel()).reshape(self.n_nodes, 6)
+        gamma3 = self.phi2 @ both[:, 6:].ravel() if len(self.phi2) else np.zeros(0)
+        return gamma1 + gamma2, gamma3
+
+    def jacobian_blocks(self, field: StructuralField, n: int):
+        """Derivatives of the quadratic terms, for the first ``n`` velocity modes:
+        d(Gamma1 + Gamma2)/dq1 (n, n), /dq2 (n, Ne), dGamma3/dq1 (Ne, n), /dq2 (Ne, Ne)."""
+        ne = self.phi2.shape[0]
+        e = self.n_elements
+        # Gamma1: d/dx1 of L1(x1) M x1 = L1(x1) M + [a -> L1(a) M x1].
+        momentum = np.einsum("nab,nb->na", self.nodal_mass, field.x1_nodes)
+        d1 = l1_matrix(field.x1_nodes) @ self.nodal_mass + _l1_by_vector(momentum)
+        phi1 = self.phi1[:n]
+        j11 = phi1 @ (d1 @ self.phi1_by_node[:, :, :n]).reshape(-1, n)
+        phi1g = self.modes.phi1_gauss_flat[:n]
+        wts = self.weights[..., None, None]
+        # Gamma2: d/dx2 of L2(x2) C x2; Gamma3: L1(x1)^T C x2 in x1 and in x2.
+        d2 = (l2_matrix(field.x2_gauss) @ self.compliance + l2_by_strain(field.strain_gauss)) * wts
+        d3x = _l1t_by_vector(field.strain_gauss) * wts
+        d3q = np.swapaxes(l1_matrix(field.x1_gauss), -1, -2) @ self.compliance * wts
+        j12 = phi1g @ (d2 @ self.phi2_by_gauss).reshape(12 * e, ne)
+        j21 = self.phi2 @ (d3x @ self.phi1_by_gauss[..., :n]).reshape(12 * e, n)
+        j22 = self.phi2 @ (d3q @ self.phi2_by_gauss).reshape(12 * e, ne)
+        return j11, j12, j21, j22
+
+
+def _l1_by_vector(p: np.ndarray) -> np.ndarray:
+    """Matrix of a -> L1(a) p, (..., 6, 6): [[0, -pv~], [-pv~, -pw~]]."""
+    out = np.zeros(p.shape[:-1] + (6, 6))
+    pv, pw = _cross_matrix(p[..., :3]), _cross_matrix(p[..., 3:])
+    out[..., :3, 3:] = -pv
+    out[..., 3:, :3] = -pv
+    out[..., 3:, 3:] = -pw
+    return out
+
+
+def _l1t_by_vector(y: np.ndarray) -> np.ndarray:
+    """Matrix of a -> L1(a)^T y, (..., 6, 6): [[yb~, ya~], [0, yb~]]."""
+    out = np.zeros(y.shape[:-1] + (6, 6))
+    ya, yb = _cross_matrix(y[..., :3]), _cross_matrix(y[..., 3:])
+    out[..., :3, :3] = yb
+    out[..., :3, 3:] = ya
+    out[..., 3:, 3:] = yb
+    return out

@@ -85,8 +85,7 @@ def linearise(system: AeroelasticSystem, x0: np.ndarray, u0=None, w0=None,
     lay = system.layout
     if rotations is None:
         rotations = system.gravity > 0.0 or len(system.gust_shapes) > 0
-    f0 = system.rhs(x0, u0, w0)
-    jx, ju, jw = system.jacobian(x0, u0, w0)
+    f0, jx, ju, jw = system.rhs_and_jacobian(x0, u0, w0)
     dyn = np.arange(lay.q1.start, lay.qa.stop)
     scale = max(1.0, np.abs(jx[dyn][:, dyn] @ x0[dyn]).max())
     residual = np.abs(f0[dyn]).max()

@@ -15,7 +15,9 @@ def newton(residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], z0: 
     Parameters
     ----------
     residual : callable
-        ``residual(z) -> (r (n,), dr/dz (n, n))``.
+        ``residual(z, jacobian=True) -> (r (n,), dr/dz (n, n) or None)``; line-search
+        trials ask for the residual alone, the Jacobian is evaluated where a
+        trial is accepted and another iteration follows.
     z0 : ndarray (n,)
         Start.
     tol : float
@@ -46,12 +48,14 @@ def newton(residual: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], z0: 
         step = 1.0
         while step > 1e-4:
             trial = z + step * dz
-            res_t, jac_t = residual(trial)
+            res_t, _ = residual(trial, jacobian=False)
             norm_t = np.abs(res_t).max()
             if np.isfinite(norm_t) and norm_t < (1.0 - 1e-4 * step) * norm:
                 break
             step *= 0.5
         else:
             return z, False, it, norm
-        z, res, jac, norm = trial, res_t, jac_t, norm_t
+        z, res, norm = trial, res_t, norm_t
+        if norm > tol and it < max_iterations:
+            jac = residual(z)[1]
     return z, norm <= tol, max_iterations, norm

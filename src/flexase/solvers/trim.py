@@ -140,16 +140,18 @@ class TrimProblem:
         alpha, thrust, flap = z[-3:]
         return q1, q2, alpha, thrust, flap
 
-    def build(self, z):
-        """Full state, inputs and the deformed shape for unknowns ``z``."""
+    def build(self, z, with_shape: bool = True):
+        """Full state, inputs and (if asked, else None) the deformed shape for unknowns ``z``."""
         system = self.system
         lay = system.layout
         mesh = system.structure.mesh
         q1, q2, alpha, thrust, flap = self.unpack(z)
         t_ref = _rotation_y(-alpha) @ mesh.node_frames[self.root]
-        strain = np.tensordot(q2, self.unit_strain, axes=(0, 0)) if lay.n_elastic else \
-            np.zeros((mesh.n_elements, 2, 6))
-        shape = integrate_strains(mesh, strain, self.root, root_rotation=t_ref, steps=self.steps)
+        shape = None
+        if with_shape:
+            strain = np.tensordot(q2, self.unit_strain, axes=(0, 0)) if lay.n_elastic else \
+                np.zeros((mesh.n_elements, 2, 6))
+            shape = integrate_strains(mesh, strain, self.root, root_rotation=t_ref, steps=self.steps)
         x = np.zeros(lay.size)
         x[lay.q1] = q1
         x[lay.q2] = q2
@@ -165,14 +167,16 @@ class TrimProblem:
         system = self.system
         lay = system.layout
         modes = system.modes
-        x, u, shape, t_ref = self.build(z)
+        x, u, _, t_ref = self.build(z, with_shape=False)
         scaled = self.gravity_scale != 1.0
         if scaled:
             g_saved = system.g0
             system.g0 = g_saved * self.gravity_scale
         try:
-            f = system.rhs(x, u)
-            jac = system.jacobian(x, u) if jacobian else None
+            if jacobian:
+                f, *jac = system.rhs_and_jacobian(x, u)
+            else:
+                f, jac = system.rhs(x, u), None
         finally:
             if scaled:
                 system.g0 = g_saved
@@ -298,7 +302,7 @@ def trim(system: AeroelasticSystem, *, tol: float = 1e-8, max_iterations: int = 
     if ok:
         # The antisymmetric rigid-body equations were left out by symmetry; an
         # asymmetric engine or control layout would leave them unbalanced.
-        x, u, _, _ = problem.build(z)
+        x, u, _, _ = problem.build(z, with_shape=False)
         rates = system.rhs(x, u)[system.layout.q1]
         dropped = np.setdiff1d(np.arange(system.layout.n_modes), problem.free_q1)
         if len(dropped):
