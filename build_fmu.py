@@ -34,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from flexase.fmi.build import build_all
     from flexase.fmi.controller_file import ControllerFileError
+    from flexase.threads import limit_blas_threads
+
+    limit_blas_threads()
 
     try:
         controller = args.controller

@@ -14,6 +14,7 @@ import sys
 
 from flexase.cli import control, cosim, flight, structure
 from flexase.errors import InputError, SolverError
+from flexase.threads import limit_blas_threads
 
 __all__ = ["build_parser", "main"]
 
@@ -29,6 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Run one command; returns the exit status (0 ok, 1 solver failure, 2 bad input, 130 interrupted)."""
     args = build_parser().parse_args(argv)
+    limit_blas_threads()
     try:
         return args.func(args)
     except SolverError as err:

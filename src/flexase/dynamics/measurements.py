@@ -221,7 +221,7 @@ class MeasurementSet:
         if x.shape != (lay.size,):
             raise MeasurementError(f"state has shape {x.shape}, expected ({lay.size},)")
         q1, q2 = x[lay.q1], x[lay.q2]
-        rot = rot_ref = None
+        rot = quat_ref = None
         out = {}
         for o in self._outputs:
             if o.kind == "x1":

@@ -420,11 +420,12 @@ class AeroelasticSystem:
         jac[:, lay.quat] = phi_mass @ np.einsum("nbc,ck->nbk", rel_t, dg_ref).reshape(-1, 4)
         return eta, jac
 
-    def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian):
+    def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian, gauss=None):
         """q1' and q2' of the structure, gravity and aerodynamics (nodal path:
         every load is gathered at the nodes and projected on phi1 once);
         ``qstar`` (Na,) the aerodynamic amplitudes, None when they are the
-        structure's own (no gust).
+        structure's own (no gust); ``gauss`` the (x2, strain) Gauss-point
+        values of q2 if already at hand.
 
         Returns
         -------
@@ -437,7 +438,7 @@ class AeroelasticSystem:
         couplings = self._couplings
         n = self.layout.n_modes
         q1a = self._aero_amplitudes(q1) if self.freestream else q1
-        x2g, strain = couplings.strains(q2)
+        x2g, strain = couplings.strains(q2) if gauss is None else gauss
         s = self.layout_strips
         if s is not None and qstar is not None:
             both = couplings.velocities(np.stack([q1a, qstar]))
@@ -490,8 +491,8 @@ class AeroelasticSystem:
         w = np.zeros(len(self.gust_shapes)) if w is None else np.asarray(w, float)
         x = np.asarray(x, float)
         q1, q2, qa, quat, pos = self.split(x)
-        strain = self._couplings.strains(q2)[1] if ne else None
-        shape = self.shape(x, derivatives=jacobian, strain=strain)
+        gauss = self._couplings.strains(q2)  # x2 and strains at the Gauss points
+        shape = self.shape(x, derivatives=jacobian, strain=gauss[1] if ne else None)
         rot = shape.rotations
         dx = np.empty(lay.size)
         s = self.layout_strips
@@ -504,7 +505,7 @@ class AeroelasticSystem:
             dx[lay.qa] = (qstar[None, :] - self.lag_rates[:, None] * qa).ravel()
         gust_moves_air = q1g is not None and np.any(w != 0.0)
         dq1, dq2, blocks = self._modal_terms(q1, q2, qstar if gust_moves_air else None, qa, u, shape, quat,
-                                             jacobian)
+                                             jacobian, gauss)
         nc = len(self.control_names)
         dx[lay.q1] = dq1 + self.thrust_matrix @ u[nc:]
         dx[lay.q2] = dq2

@@ -69,7 +69,7 @@ class TensorSystem(AeroelasticSystem):
         self.h2 = np.einsum("jks,l,ms->jklm", per_strip, lagw, self.kappa_phi)
         self.h3 = h3
 
-    def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian):
+    def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian, gauss=None):
         """The modal rates and Jacobian blocks of
         :meth:`AeroelasticSystem._modal_terms`, from the tensors."""
         dq1, dq2, j11, j12, j21, j22, _ = self.structural_terms(q1, q2, jacobian)
