@@ -69,6 +69,7 @@ from flexase.model import ModelError, load_model
 from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS, AircraftPlant,
                                PlantError, PlantState, input_names)
 from flexase.modal.basis import default_n_modes
+from flexase.threads import limit_blas_threads
 
 MODEL_FILE_NAME = "model.toml"
 MODEL_FILE_ENV = "FLEXASE_PLANT_MODEL"
@@ -122,6 +123,7 @@ class FlexibleAircraft(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        limit_blas_threads()  # one BLAS thread measures fastest (flexase.threads)
         model = load_model(locate_model_file(self.resources))
         self._model = model
         self.description = (f"Nonlinear modal aeroelastic aircraft '{model.name}' "

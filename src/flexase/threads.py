@@ -28,12 +28,16 @@ def limit_blas_threads(threads: int | None = None) -> int:
     """Limit the BLAS libraries of numpy and scipy (each ships its own) and any
     other loaded in this process to ``threads`` threads (default
     :func:`blas_threads`; 0 leaves them alone).  Returns the limit applied (0
-    if none)."""
+    if none, also when threadpoolctl is not installed)."""
     n = blas_threads() if threads is None else int(threads)
-    if n > 0:
-        import numpy  # noqa: F401  (load both BLAS libraries, so that both are limited)
-        import scipy.linalg  # noqa: F401
+    if n <= 0:
+        return 0
+    try:
         from threadpoolctl import threadpool_limits
+    except ImportError:  # an FMU host's Python may not have it: the BLAS defaults stay
+        return 0
+    import numpy  # noqa: F401  (load both BLAS libraries, so that both are limited)
+    import scipy.linalg  # noqa: F401
 
-        threadpool_limits(limits=n, user_api="blas")
+    threadpool_limits(limits=n, user_api="blas")
     return n

@@ -269,7 +269,7 @@ def flexase_package_dir() -> Path:
     return Path(__file__).resolve().parents[1]
 
 
-PLANT_RUNTIME = ("__init__.py", "errors.py", "model", "structure", "modal", "aero", "dynamics", "solvers",
+PLANT_RUNTIME = ("__init__.py", "errors.py", "threads.py", "model", "structure", "modal", "aero", "dynamics", "solvers",
                  "fmi/__init__.py", "fmi/plant.py")
 """What the plant FMU bundles of the ``flexase`` package (paths relative to it): the model
 loader, the physics, the solvers and the plant runtime -- no analyses, control design,

@@ -52,7 +52,6 @@ from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg, attitude_deg, reference_position
 from flexase.model import Model, flight_override, load_model, values, with_payload
 from flexase.structure import build_structure
-from flexase.threads import limit_blas_threads
 
 try:  # imported eagerly: inside an FMU the bundled package may vanish once the FMU is freed
     from flexase.solvers.trim import trim as _trim
@@ -170,7 +169,6 @@ class AircraftPlant:
                  darpa_u_g_m_s: float = 0.0, darpa_t_g_s: float = 1.0,
                  darpa_start_s: float = 0.0, max_step_s: float = DEFAULT_MAX_STEP_S,
                  modal_bound: float = MODAL_BOUND):
-        limit_blas_threads()
         base = model if isinstance(model, Model) else load_model(model)
         self.parameters = self._validated(base, airspeed, air_density, payload_kg, n_modes,
                                           gust_shape, darpa_u_g_m_s, darpa_t_g_s, darpa_start_s,
