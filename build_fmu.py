@@ -4,12 +4,14 @@
 Usage::
 
     python build_fmu.py [--model models/flying_wing.toml] [--controller controller.npz]
-                        [--out dist/] [--plant-fmu FILE]
+                        [--out dist/] [--plant-fmu FILE] [--python-host-only]
 
 Writes ``HinfController.fmu``, ``FlexibleAircraft.fmu`` (the plant for ``--model``, unless
 ``--plant-fmu`` gives an existing one) and ``ClosedLoop.ssp``.  Without ``--controller`` the
 H-infinity controller is designed for the model at its trim (:func:`flexase.analyses.design.design_controller_file`)
-and written to ``OUT/controller.npz`` first.  Rebuilding from the same inputs gives byte-identical files.
+and written to ``OUT/controller.npz`` first.  The FMU binaries are linked to this Python's shared
+libpython so that C/C++ hosts can load them (``--python-host-only``: leave them as pythonfmu wrote
+them, for Python hosts only).  Rebuilding from the same inputs gives byte-identical files.
 The work is done by :mod:`flexase.fmi.build`.
 """
 
@@ -30,6 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="dist", help="output folder (default: %(default)s)")
     parser.add_argument("--plant-fmu", default=None,
                         help="use this existing plant FMU instead of building one")
+    parser.add_argument("--python-host-only", action="store_true",
+                        help="do not link the FMU binaries to this Python's libpython (the FMUs then "
+                             "run in Python hosts such as fmpy, or in C hosts with libpython preloaded)")
     args = parser.parse_args(argv)
 
     from flexase.fmi.build import build_all
@@ -53,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"designed H-infinity controller: gamma {result.gamma:.4g} (optimum {result.gamma_opt:.4g}), "
                   f"{result.order}-state design model; with the full-order model: closed-loop max Re "
                   f"{result.poles_full.real.max():.4f} 1/s, weighted norm {result.hinf_norm_full:.4g}")
-        report = build_all(args.model, controller, args.out, plant_fmu=args.plant_fmu)
+        report = build_all(args.model, controller, args.out, plant_fmu=args.plant_fmu,
+                           python_host_only=args.python_host_only)
     except (FileNotFoundError, ControllerFileError, ValueError) as exc:
         print(f"build_fmu: error: {exc}", file=sys.stderr)
         return 1

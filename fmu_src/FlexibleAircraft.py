@@ -42,12 +42,15 @@ or at the first read of an output or calculated parameter in initialisation mode
 Errors
 ------
 pythonfmu 0.7 turns a Python exception into ``fmi2Fatal`` (and releases the instance),
-``do_step`` returning ``False`` into ``fmi2Discard``.  So this slave never raises after
-instantiation: a parameter out of range, a non-finite value, a failed trim or a diverged
-integration is logged with status ``fmi2Error`` naming the variable (or the reason), and
-``doStep`` returns ``False`` (host sees ``fmi2Discard``); ``diverged`` turns true when the
-integration fails or an input is not finite.  The host survives and can free the
-instance and start a new one.
+``do_step`` returning ``False`` into ``fmi2Discard``; every other call returns ``fmi2OK``
+whatever the slave does.  So this slave never raises after instantiation: a parameter
+out of range, a non-finite value, a failed trim or a diverged integration is logged with
+status ``fmi2Error`` naming the variable (or the reason), and ``doStep`` returns ``False``
+(host sees ``fmi2Discard``); ``diverged`` turns true when the integration fails or an
+input is not finite.  Calls in the wrong FMI state, a bad step size or communication point
+and invalid FMU states are rejected by :class:`pyfmu_checks.CheckedSlave` (logged,
+no effect, the instance stays usable).  A ``doStep`` that would take more than
+:data:`MAX_INTERNAL_STEPS` internal steps of ``max_step_s`` is rejected before any work.
 
 All pythonfmu FMUs of a process share ``sys.modules``: this slave keeps no module-level
 state, so two FlexibleAircraft FMUs of different models run side by side.
@@ -55,27 +58,44 @@ state, so two FlexibleAircraft FMUs of different models run side by side.
 
 from __future__ import annotations
 
-import math
-import os
-from pathlib import Path
+try:  # first: makes libpython's symbols global before any extension module loads
+    import pyfmu_host
+except ModuleNotFoundError:  # imported from its file, not from an FMU: the helper is beside it
+    import os
+    import sys
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
-from pythonfmu.default_experiment import DefaultExperiment
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
-from pythonfmu.variables import Boolean, Integer, Real
+    sys.path.append(os.path.dirname(os.path.abspath(__file__)))
+    import pyfmu_host
 
-from flexase.dynamics.measurements import QUANTITY_UNITS
-from flexase.model import ModelError, load_model
-from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS, AircraftPlant,
-                               PlantError, PlantState, input_names)
-from flexase.modal.basis import default_n_modes
-from flexase.threads import limit_blas_threads
+import os  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+pyfmu_host.require(Path(__file__).resolve().parent, ("numpy", "scipy"), "FlexibleAircraft FMU")
+
+import math  # noqa: E402
+
+from pyfmu_checks import CheckedSlave  # noqa: E402
+from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
+from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
+from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
+from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
+
+from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
+from flexase.model import ModelError, load_model  # noqa: E402
+from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS,  # noqa: E402
+                               AircraftPlant, PlantError, PlantState, input_names)
+from flexase.modal.basis import default_n_modes  # noqa: E402
+from flexase.threads import limit_blas_threads  # noqa: E402
 
 MODEL_FILE_NAME = "model.toml"
 MODEL_FILE_ENV = "FLEXASE_PLANT_MODEL"
 GUST_CODES = {0: None, 1: GUST_SHAPES[0], 2: GUST_SHAPES[1], 3: GUST_SHAPES[2]}
 """``gust_shape`` parameter values -> plant gust shapes."""
 TRIM_OUTPUTS = {"alpha_deg": "deg", "thrust_per_engine_N": "N", "flap_deg": "deg"}
+MAX_INTERNAL_STEPS = 10_000
+"""Most internal integration steps one ``doStep`` may take (``ceil(h / max_step_s)``): a
+larger request is rejected at once instead of running for hours."""
+STATE_KEYS = ("params", "inputs", "calc", "plant", "sequence")
 
 _PARAMETER_INFO = {
     # name: (unit, description)
@@ -116,13 +136,14 @@ def locate_model_file(resources: str | None) -> Path:
         f"${MODEL_FILE_ENV}.")
 
 
-class FlexibleAircraft(Fmi2Slave):
+class FlexibleAircraft(CheckedSlave):
     """The nonlinear flexible aircraft of the bundled model file (see the module doc)."""
 
     author = "flexase"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        pyfmu_host.register_clean_exit(self.resources, type(self).__name__)
         limit_blas_threads()  # one BLAS thread measures fastest (flexase.threads)
         model = load_model(locate_model_file(self.resources))
         self._model = model
@@ -161,7 +182,6 @@ class FlexibleAircraft(Fmi2Slave):
         self._units.update({n: u for n, (u, _) in _PARAMETER_INFO.items()})
         self._plant: AircraftPlant | None = None
         self._dirty = True           # parameters changed since the plant was built
-        self._initialised = False    # past fmi2ExitInitializationMode
         self._problem: str | None = None
         self._calc = {n: float("nan") for n in TRIM_OUTPUTS}
 
@@ -241,9 +261,9 @@ class FlexibleAircraft(Fmi2Slave):
 
     # ---- setters --------------------------------------------------------------------
     def _set_parameter(self, name: str, value) -> None:
-        if self._initialised:
-            self.log(f"parameter '{name}' is fixed: the value {value!r} set after "
-                     "initialisation is ignored", Fmi2Status.warning)
+        if self.initialised:
+            self.error(f"parameter '{name}' is fixed: the value {value!r} set after "
+                       "initialisation is ignored")
             return
         problem = None
         if name == "start_at_trim":
@@ -323,43 +343,82 @@ class FlexibleAircraft(Fmi2Slave):
             return float("nan")
 
     # ---- FMI ------------------------------------------------------------------------
-    def exit_initialization_mode(self):
+    def initialise(self) -> None:
         self._ensure_plant()
-        self._initialised = True
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def step(self, current_time: float, step_size: float) -> bool:
+        max_step = self._params["max_step_s"]
+        n_sub = step_size / max_step if math.isfinite(max_step) and max_step > 0 else 1.0
+        if not n_sub - 1e-9 <= MAX_INTERNAL_STEPS:
+            self.error(f"doStep(t = {current_time:g} s, h = {step_size:g} s) rejected: it would take "
+                       f"{n_sub:.3g} internal steps of max_step_s = {max_step:g} s, "
+                       f"more than the {MAX_INTERNAL_STEPS} allowed per doStep; use a smaller "
+                       "communication step or a larger max_step_s")
+            return False
         if not self._ensure_plant():
-            self.log(f"doStep at t = {current_time:g} s rejected: initialisation failed: "
-                     f"{self._problem}", Fmi2Status.error)
+            self.error(f"doStep at t = {current_time:g} s rejected: initialisation failed: "
+                       f"{self._problem}")
             return False
         plant = self._plant
         if plant.diverged:
-            self.log(f"doStep at t = {current_time:g} s rejected: the plant has diverged "
-                     f"({plant.message})", Fmi2Status.error)
+            self.error(f"doStep at t = {current_time:g} s rejected: the plant has diverged "
+                       f"({plant.message})")
             return False
         try:
             plant.set_inputs(self._inputs)
-            ok = plant.do_step(float(current_time), float(step_size))
+            ok = plant.do_step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - an exception would be fmi2Fatal
             plant.diverged = True
             plant.message = f"internal error {type(exc).__name__}: {exc}"
             ok = False
         if not ok:
-            self.log(f"doStep at t = {current_time:g} s failed: {plant.message}", Fmi2Status.error)
+            self.error(f"doStep at t = {current_time:g} s failed: {plant.message}")
         return ok
 
     def _get_fmu_state(self) -> dict:
         state = {"params": dict(self._params), "inputs": dict(self._inputs),
-                 "calc": dict(self._calc), "initialised": self._initialised, "plant": None}
+                 "calc": dict(self._calc), "plant": None, "sequence": self.sequence_state()}
         if self._plant is not None and not self._dirty:
             s = self._plant.get_state()
             jac = s.extra.get("jacobian")
             state["plant"] = {"x": s.x.tolist(), "x_ref": s.x_ref.tolist(), "time": s.time,
                               "diverged": s.diverged, "message": s.message,
-                              "jacobian": None if jac is None else jac.tolist()}
+                              "jacobian": None if jac is None else jac.tolist(),
+                              "lu_dh": s.extra.get("lu_dh")}
         return state
 
+    def invalid_state(self, state) -> str | None:
+        problem = super().invalid_state(state)
+        if problem is None and not all(k in state for k in STATE_KEYS):
+            problem = "not an FMU state of FlexibleAircraft (keys " + ", ".join(sorted(state)) + ")"
+        if problem is None and (set(state["params"]) != set(self._params)
+                                or set(state["inputs"]) != set(self._inputs)):
+            problem = "an FMU state of a FlexibleAircraft with other variables"
+        if problem is None and state["plant"] is not None and self._plant is not None \
+                and len(state["plant"].get("x", ())) != self._plant.x.size \
+                and state["params"] == self._params:
+            problem = "the state vector does not match this plant"
+        return problem
+
     def _set_fmu_state(self, state: dict) -> None:
+        problem = self.invalid_state(state)
+        if problem is not None:
+            return self.refuse_state(problem)
+        kept = {k: getattr(self, k) for k in ("_params", "_inputs", "_calc", "_plant", "_dirty",
+                                              "_problem")}
+        kept_sequence = self.sequence_state()
+        try:
+            problem = self._restore(state)
+        except Exception as exc:  # noqa: BLE001 - an exception would be fmi2Fatal
+            problem = f"it could not be restored: {type(exc).__name__}: {exc}"
+        if problem is not None:
+            for k, v in kept.items():
+                setattr(self, k, v)
+            self.restore_sequence_state(kept_sequence)
+            self.refuse_state(problem)
+
+    def _restore(self, state: dict) -> str | None:
+        """Restore a validated state; returns why it failed, or None."""
         same = self._plant is not None and not self._dirty and state["params"] == self._params
         self._params = dict(state["params"])
         self._inputs = dict(state["inputs"])
@@ -373,17 +432,18 @@ class FlexibleAircraft(Fmi2Slave):
                 ok = self._ensure_plant()
                 self._params["start_at_trim"] = start
                 if not ok:
-                    return
+                    return f"its parameters do not build a plant: {self._problem}"
             self._plant.set_state(PlantState(
                 x=saved["x"], time=saved["time"], inputs=self._inputs, x_ref=saved["x_ref"],
                 diverged=saved["diverged"], message=saved["message"],
-                extra={"jacobian": saved.get("jacobian")}))
+                extra={"jacobian": saved.get("jacobian"), "lu_dh": saved.get("lu_dh")}))
             self._dirty = False
         else:
             self._plant = None
             self._dirty = True
         self._calc = dict(state["calc"])
-        self._initialised = bool(state["initialised"])
+        self.restore_sequence_state(state["sequence"])
+        return None
 
     # ---- modelDescription.xml -------------------------------------------------------
     def to_xml(self, model_options=dict()):

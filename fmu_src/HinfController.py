@@ -38,26 +38,42 @@ Variables (value references in this order)
 
 Errors
 ------
-pythonfmu 0.7 turns a Python exception into ``fmi2Fatal`` and then releases the Python
-instance (a later ``fmi2FreeInstance`` releases it again), and ``do_step`` returning
-``False`` into ``fmi2Discard``; ``fmi2Error`` cannot be produced from Python.  So this
-slave never raises after instantiation: a non-finite input or parameter is logged with
-status ``fmi2Error`` naming the variable, and the next ``doStep`` logs again and returns
-``False`` (host sees ``fmi2Discard``), leaving the state untouched.
+pythonfmu 0.7 turns a Python exception into ``fmi2Fatal`` (and releases the instance),
+``do_step`` returning ``False`` into ``fmi2Discard``; every other call returns ``fmi2OK``
+whatever the slave does, so ``fmi2Error`` cannot be produced from Python.  So this slave
+never raises after instantiation: a non-finite input or parameter is logged with status
+``fmi2Error`` naming the variable, and the next ``doStep`` logs again and returns
+``False`` (host sees ``fmi2Discard``), leaving the state untouched.  An operating-point
+parameter ``y0.*``/``u0.*`` set after initialisation is ignored (logged).  Calls in the
+wrong FMI state, a bad step size or communication point and invalid FMU states are
+rejected by :class:`pyfmu_checks.CheckedSlave` (logged, no effect).
 
-This module imports numpy and pythonfmu only -- never flexase or scipy: all pythonfmu FMUs
-of a process share ``sys.modules``.
+This module imports numpy, pythonfmu and its two bundled helpers (``pyfmu_host``,
+``pyfmu_checks``, standard library only) -- never flexase or scipy: all pythonfmu
+FMUs of a process share ``sys.modules``.
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
+try:  # first: makes libpython's symbols global before any extension module loads
+    import pyfmu_host
+except ModuleNotFoundError:  # imported from its file, not from an FMU: the helper is beside it
+    import os
+    import sys
 
-import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
-from pythonfmu.enums import Fmi2Initial, Fmi2Status
-from pythonfmu.variables import Boolean, Integer, Real
+    sys.path.append(os.path.dirname(os.path.abspath(__file__)))
+    import pyfmu_host
+
+import os  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+pyfmu_host.require(Path(__file__).resolve().parent, ("numpy",), "HinfController FMU")
+
+import numpy as np  # noqa: E402
+from pyfmu_checks import CheckedSlave  # noqa: E402
+from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
+from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
+from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 
 CONTROLLER_FILE_NAME = "controller.npz"
 CONTROLLER_FILE_ENV = "FLEXASE_CONTROLLER_NPZ"
@@ -231,13 +247,14 @@ def read_controller_file(path: Path) -> dict:
 # --------------------------------------------------------------------------------------
 # the slave
 # --------------------------------------------------------------------------------------
-class HinfController(Fmi2Slave):
+class HinfController(CheckedSlave):
     """Linear state-space controller from a bundled ``controller.npz`` (see module doc)."""
 
     author = "flexase"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        pyfmu_host.register_clean_exit(self.resources, type(self).__name__)
         data = read_controller_file(locate_controller_file(self.resources))
         self.description = data["description"] or (
             "Linear continuous-time state-space controller, exact ZOH per communication step")
@@ -279,7 +296,7 @@ class HinfController(Fmi2Slave):
                 initial=Fmi2Initial.exact,
                 description=f"operating-point value of input {name}",
                 getter=lambda i=i: self._y0[i],
-                setter=lambda v, i=i: self._set_vector(self._y0, i, v, f"y0.{self._input_names[i]}"),
+                setter=lambda v, i=i: self._set_fixed(self._y0, i, v, f"y0.{self._input_names[i]}"),
             ))
         for i, name in enumerate(self._output_names):
             self.register_variable(Real(
@@ -287,7 +304,7 @@ class HinfController(Fmi2Slave):
                 initial=Fmi2Initial.exact,
                 description=f"operating-point value of output {name}",
                 getter=lambda i=i: self._u0[i],
-                setter=lambda v, i=i: self._set_vector(self._u0, i, v, f"u0.{self._output_names[i]}"),
+                setter=lambda v, i=i: self._set_fixed(self._u0, i, v, f"u0.{self._output_names[i]}"),
             ))
         self.register_variable(Boolean(
             "enabled", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
@@ -308,6 +325,13 @@ class HinfController(Fmi2Slave):
         if not np.isfinite(value):
             self.log(f"variable '{name}' was set to {value!r}: non-finite values are rejected; "
                      f"the next doStep fails", Fmi2Status.error)
+
+    def _set_fixed(self, vector: np.ndarray, i: int, value, name: str) -> None:
+        if self.initialised:
+            self.error(f"parameter '{name}' is fixed: the value {value!r} set after initialisation "
+                       f"is ignored (it stays {float(vector[i])!r})")
+            return
+        self._set_vector(vector, i, value, name)
 
     def _set_enabled(self, value) -> None:
         self.enabled = bool(value)
@@ -335,23 +359,25 @@ class HinfController(Fmi2Slave):
         return self._zoh_cache[h]
 
     # ---- FMI ------------------------------------------------------------------------
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def step(self, current_time: float, step_size: float) -> bool:
         bad = self._non_finite()
         if bad:
-            self.log(f"doStep at t = {current_time:g} s rejected: non-finite variable(s) "
-                     f"{', '.join(bad)}; controller state kept", Fmi2Status.error)
-            return False
-        if not (step_size > 0.0 and np.isfinite(step_size)):
-            self.log(f"doStep at t = {current_time:g} s rejected: step size {step_size!r} "
-                     "must be positive and finite", Fmi2Status.error)
+            self.error(f"doStep at t = {current_time:g} s rejected: non-finite variable(s) "
+                       f"{', '.join(bad)}; controller state kept")
             return False
         if not self.enabled or self.nz == 0:
             return True
-        Ad, Bd = self._zoh(float(step_size))
-        z_new = Ad @ self._z + Bd @ (self._y - self._y0)
+        try:
+            Ad, Bd = self._zoh(step_size)
+            with np.errstate(over="ignore", invalid="ignore"):
+                z_new = Ad @ self._z + Bd @ (self._y - self._y0)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            self.error(f"doStep at t = {current_time:g} s, h = {step_size:g} s rejected: no "
+                       f"zero-order-hold discretisation for this step ({exc}); state kept")
+            return False
         if not np.all(np.isfinite(z_new)):
-            self.log(f"doStep at t = {current_time:g} s: controller state became non-finite; "
-                     "state kept", Fmi2Status.error)
+            self.error(f"doStep at t = {current_time:g} s: controller state became non-finite; "
+                       "state kept")
             return False
         self._z = z_new
         self._u_cache = None
@@ -359,15 +385,35 @@ class HinfController(Fmi2Slave):
 
     def _get_fmu_state(self) -> dict:
         return {"z": self._z.tolist(), "y": self._y.tolist(), "y0": self._y0.tolist(),
-                "u0": self._u0.tolist(), "enabled": bool(self.enabled)}
+                "u0": self._u0.tolist(), "enabled": bool(self.enabled),
+                "sequence": self.sequence_state()}
+
+    def invalid_state(self, state) -> str | None:
+        problem = super().invalid_state(state)
+        if problem is not None:
+            return problem
+        sizes = {"z": self.nz, "y": len(self._input_names), "y0": len(self._input_names),
+                 "u0": len(self._output_names)}
+        for key, n in sizes.items():
+            value = state.get(key)
+            if not (isinstance(value, list) and len(value) == n
+                    and all(isinstance(v, (int, float)) for v in value)):
+                return f"not an FMU state of this controller ('{key}' is not {n} numbers)"
+        if not isinstance(state.get("enabled"), bool):
+            return "not an FMU state of this controller (no 'enabled' flag)"
+        return None
 
     def _set_fmu_state(self, state: dict) -> None:
+        problem = self.invalid_state(state)
+        if problem is not None:
+            return self.refuse_state(problem)
         self._z = np.array(state["z"], dtype=float).reshape(self.nz)
         self._y = np.array(state["y"], dtype=float)
         self._y0 = np.array(state["y0"], dtype=float)
         self._u0 = np.array(state["u0"], dtype=float)
-        self.enabled = bool(state["enabled"])
+        self.enabled = state["enabled"]
         self._u_cache = None
+        self.restore_sequence_state(state["sequence"])
 
     # ---- modelDescription.xml -------------------------------------------------------
     def to_xml(self, model_options=dict()):

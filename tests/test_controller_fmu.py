@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import subprocess
+import sys
 import uuid
 import zipfile
 from pathlib import Path
@@ -117,10 +119,18 @@ def test_zoh_matches_cont2discrete():
 
 
 def test_controller_module_is_numpy_only():
-    src = (REPO / "fmu_src" / "HinfController.py").read_text()
-    imports = [ln.strip() for ln in src.splitlines() if ln.strip().startswith(("import ", "from "))]
-    for line in imports:
-        assert "flexase" not in line and "scipy" not in line, line
+    for name in ("HinfController.py", "pyfmu_host.py", "pyfmu_checks.py"):  # with its helpers
+        src = (REPO / "fmu_src" / name).read_text()
+        imports = [ln.strip() for ln in src.splitlines() if ln.strip().startswith(("import ", "from "))]
+        for line in imports:
+            assert "flexase" not in line and "scipy" not in line, (name, line)
+    # and what a fresh process holds after importing it
+    script = ("import sys; sys.path[:0] = [sys.argv[1]]; import HinfController; "
+              "print(sorted(m for m in sys.modules if m.split('.')[0] in ('flexase', 'scipy')))")
+    run = subprocess.run([sys.executable, "-c", script, str(REPO / "fmu_src")], capture_output=True,
+                         text=True, cwd=REPO / "fmu_src", timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]"
 
 
 # --------------------------------------------------------------------------------------
@@ -280,6 +290,71 @@ def test_fmu_state_get_set_and_serialize(controller_fmu):
     fmu.freeInstance()
 
 
+def _status(call, *args) -> int:
+    """The FMI status of an fmpy call (fmpy raises for discard, error and fatal)."""
+    try:
+        call(*args)
+    except FMICallException as exc:
+        return exc.status
+    return 0
+
+
+def test_fixed_operating_point_set_after_initialisation_is_ignored(controller_fmu):
+    """y0.* set after initialisation used to be accepted silently."""
+    host = _Host(controller_fmu)
+    fmu = host.new("fixed")
+    vr_y0, vr_out = host.vr["y0.v3_mid"], [host.vr[n] for n in OUT]
+    before = fmu.getReal(vr_out)
+    fmu.setReal([vr_y0], [Y0[0] + 5.0])
+    assert fmu.getReal([vr_y0]) == [Y0[0]]
+    assert "'y0.v3_mid' is fixed" in [m for s, m in host.messages if s == 3][-1]
+    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    assert fmu.getReal(vr_out) == before  # inputs at y0: no deviation, u = u0
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def test_controller_refuses_calls_out_of_sequence_and_stays_usable(controller_fmu):
+    """doStep before initialisation, h <= 0 and time jumps are refused (logged, fmi2Discard);
+    a garbage state is refused (it used to be fmi2Fatal)."""
+    host = _Host(controller_fmu)
+    fmu = FMU2Slave(guid=host.md.guid, unzipDirectory=host.dir,
+                    modelIdentifier=host.md.coSimulation.modelIdentifier, instanceName="seq")
+    fmu.instantiate(callbacks=host.callbacks, loggingOn=True)
+    fmu.setupExperiment(startTime=1.0)
+
+    def last_error():
+        return [m for s, m in host.messages if s == 3][-1]
+
+    assert _status(fmu.doStep, 1.0, 0.01) == 2 and "in instantiated" in last_error()
+    fmu.enterInitializationMode()
+    fmu.setReal([host.vr["y0.v3_mid"]], [Y0[0]])  # allowed in initialisation mode
+    fmu.exitInitializationMode()
+    vr_in, vr_out = [host.vr[n] for n in IN], [host.vr[n] for n in OUT]
+    fmu.setReal(vr_in, list(Y0 + [0.1, 1.0]))
+    for h in (0.0, -0.01, math.nan):
+        assert _status(fmu.doStep, 1.0, h) == 2 and "positive and finite" in last_error()
+    assert _status(fmu.doStep, 0.0, 0.01) == 2 and "t = 1.0 s" in last_error()
+    assert _status(fmu.doStep, 1.0, 0.01) == 0
+    good = fmu.getFMUstate()
+    # a huge step is bounded work (scaling and squaring) and reaches the steady state
+    assert _status(fmu.doStep, 1.01, 1e6) == 0
+    dy = np.array([0.1, 1.0])
+    z_ss = -np.linalg.solve(A_K, B_K @ dy)
+    np.testing.assert_allclose(fmu.getReal(vr_out), U0 + C_K @ z_ss + D_K @ dy, rtol=1e-9)
+    fmu.setFMUstate(good)
+    bad = fmu.deSerializeFMUstate(b"\x00 not a state")
+    fmu.setFMUstate(bad)
+    assert "fmi2SetFMUstate ignored" in last_error()
+    assert _status(fmu.doStep, 1.01, 0.01) == 2 and "invalid state" in last_error()
+    fmu.setFMUstate(good)
+    assert _status(fmu.doStep, 1.01, 0.01) == 0
+    for state in (good, bad):
+        fmu.freeFMUstate(state)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 def test_controller_fmu_is_reproducible(ctrl_npz, controller_fmu, tmp_path):
     os.utime(ctrl_npz, (1e9, 1e9))  # a different mtime must not matter
     again = build_controller_fmu(ctrl_npz, tmp_path)
@@ -292,3 +367,17 @@ def test_controller_fmu_is_reproducible(ctrl_npz, controller_fmu, tmp_path):
     # a different controller gives a different GUID
     other = build_controller_fmu(_save(tmp_path / "other" / "c.npz", u0=[0.0, 0.0]), tmp_path / "o")
     assert read_model_description(str(other)).guid != guid
+
+
+def test_a_build_after_an_fmu_ran_in_the_process_is_the_same(ctrl_npz, controller_fmu, tmp_path):
+    """Once an FMU has run, the imported pythonfmu is the FMU's bundled copy (shared
+    sys.modules) whose folder fmpy has removed: the build used to write an FMU without
+    binaries and without pythonfmu's Python files."""
+    script = (f"from fmpy import simulate_fmu\n"
+              f"simulate_fmu({str(controller_fmu)!r}, stop_time=0.02, step_size=0.01)\n"
+              f"from flexase.fmi.build import build_controller_fmu\n"
+              f"build_controller_fmu({str(ctrl_npz)!r}, {str(tmp_path)!r})\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "HinfController.fmu").read_bytes() == controller_fmu.read_bytes()

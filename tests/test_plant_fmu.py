@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
 import subprocess
 import sys
 import textwrap
@@ -14,7 +16,7 @@ import pytest
 from fmpy import calloc, extract, free, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Terminated)
 from fmpy.validation import validate_fmu
 
 from flexase.fmi.build import build_plant_fmu
@@ -331,3 +333,169 @@ def test_fresh_process_uses_the_bundled_package(goland_fmu, tmp_path):
                          cwd=tmp_path, timeout=120)
     assert run.returncode == 0, run.stderr
     assert "/resources/flexase/" in run.stdout.replace("\\", "/")
+
+
+# --------------------------------------------------------------- FMI call sequence, limits
+class _Deadline(BaseException):
+    """Raised by the alarm of :func:`_deadline` (not an Exception: the slave lets it through)."""
+
+
+@contextlib.contextmanager
+def _deadline(seconds: float):
+    """Turn a call that never returns into a failure (a generous guard, not a timing)."""
+    def alarm(signum, frame):
+        raise _Deadline(f"still running after {seconds} s")
+    previous = signal.signal(signal.SIGALRM, alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _status(call, *args) -> int:
+    """The FMI status of an fmpy call (fmpy raises for discard, error and fatal)."""
+    try:
+        call(*args)
+    except FMICallException as exc:
+        return exc.status
+    return 0
+
+
+def _bare(host: _Host, name: str, logging: bool = True) -> FMU2Slave:
+    fmu = FMU2Slave(guid=host.md.guid, unzipDirectory=host.dir,
+                    modelIdentifier=host.md.coSimulation.modelIdentifier, instanceName=name)
+    fmu.instantiate(callbacks=host.callbacks, loggingOn=logging)
+    return fmu
+
+
+def test_huge_steps_are_refused_at_once_and_the_instance_goes_on(wing_fmu):
+    """doStep(0, 1e6) and max_step_s = 1e-9 used to integrate for hours."""
+    host = _Host(wing_fmu)
+    fmu = host.new("big", FAST)
+    with _deadline(300):
+        assert _status(fmu.doStep, 0.0, 1e6) == 2
+    assert "1e+08 internal steps" in host.errors("big")[-1] and "max_step_s" in host.errors("big")[-1]
+    assert fmu.getBoolean(host.vr(["diverged"])) == [False]
+    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    _close(fmu)
+    fmu = host.new("tiny", {**FAST, "max_step_s": 1e-9})
+    with _deadline(300):
+        assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert "max_step_s = 1e-09" in host.errors("tiny")[-1]
+    assert fmu.getBoolean(host.vr(["diverged"])) == [False]
+    _close(fmu)
+
+
+def test_bad_step_sizes_are_refused_without_spoiling_the_instance(wing_fmu):
+    """h = 0 and h < 0 used to mark the plant diverged, refusing every later step."""
+    host = _Host(wing_fmu)
+    fmu = host.new("h", FAST)
+    for h in (0.0, -0.01, math.nan, math.inf):
+        assert _status(fmu.doStep, 0.0, h) == 2
+        assert "step size must be positive and finite" in host.errors("h")[-1]
+    assert fmu.getBoolean(host.vr(["diverged"])) == [False]
+    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    assert all(np.isfinite(fmu.getReal(host.vr(WING_OUTPUTS))))
+    _close(fmu)
+
+
+def test_calls_out_of_the_fmi_sequence_are_refused_and_logged(wing_fmu):
+    """doStep before or inside initialisation, and time jumping 0.01 -> 5 -> 0, used to be
+    accepted silently."""
+    host = _Host(wing_fmu)
+    fmu = _bare(host, "seq")
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setInteger(host.vr(["n_modes"]), [FAST["n_modes"]])
+    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert "in instantiated" in host.errors("seq")[-1]
+    fmu.enterInitializationMode()
+    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert "in initialisation mode" in host.errors("seq")[-1]
+    fmu.exitInitializationMode()
+    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    for t in (5.0, 0.0):
+        assert _status(fmu.doStep, t, 0.01) == 2
+        assert "must be where the previous step ended, t = 0.01 s" in host.errors("seq")[-1]
+    assert _status(fmu.doStep, 0.01, 0.01) == 0
+    payload = fmu.getReal(host.vr(["payload_kg"]))
+    fmu.setReal(host.vr(["payload_kg"]), [0.0])  # fixed after initialisation: ignored
+    assert fmu.getReal(host.vr(["payload_kg"])) == payload
+    assert "'payload_kg' is fixed" in host.errors("seq")[-1]
+    fmu.enterInitializationMode()  # a second initialisation: ignored
+    assert "fmi2EnterInitializationMode ignored" in host.errors("seq")[-1]
+    assert _status(fmu.doStep, 0.02, 0.01) == 0
+    fmu.terminate()
+    assert _status(fmu.doStep, 0.03, 0.01) == 2 and "terminated" in host.errors("seq")[-1]
+    fmu.freeInstance()
+
+
+def test_bad_parameter_gives_a_non_ok_first_step_with_logging_off(wing_fmu):
+    """Logging off: the status still reports it; pythonfmu then drops every message."""
+    host = _Host(wing_fmu)
+    fmu = _bare(host, "quiet", logging=False)
+    fmu.setDebugLogging(False, [])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.setReal(host.vr(["payload_kg"]), [1000.0])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()  # pythonfmu: fmi2OK (only an exception, fmi2Fatal, is non-OK)
+    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert fmu.getBooleanStatus(fmi2Terminated)
+    assert host.messages == []
+    fmu.setDebugLogging(True, [])
+    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert "payload_kg = 1000" in host.errors("quiet")[-1]
+    _close(fmu)
+
+
+def test_state_rollback_repeats_the_run_bit_for_bit(wing_fmu):
+    """30 modes, u_g = 1 m/s: getFMUstate/setFMUstate (and serialisation) used to differ
+    from the original run by ~1 ulp (3.6e-12)."""
+    host = _Host(wing_fmu)
+    fmu = host.new("rb", {"darpa_u_g_m_s": 1.0, "darpa_t_g_s": 1.0})
+    h = 0.01
+    for k in range(20):
+        fmu.doStep(k * h, h)
+    state = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(state)
+
+    def run():
+        rows = []
+        for k in range(20, 50):
+            fmu.doStep(k * h, h)
+            rows.append(fmu.getReal(host.vr(WING_OUTPUTS)))
+        return np.array(rows)
+
+    first = run()
+    fmu.setFMUstate(state)
+    again = run()
+    restored = fmu.deSerializeFMUstate(blob)
+    fmu.setFMUstate(restored)
+    third = run()
+    np.testing.assert_array_equal(again, first)
+    np.testing.assert_array_equal(third, first)
+    assert np.ptp(first[:, WING_OUTPUTS.index("M2_mid")]) > 1.0  # the gust moves the wing
+    fmu.freeFMUstate(state)
+    fmu.freeFMUstate(restored)
+    _close(fmu)
+
+
+def test_garbage_state_is_refused_and_the_instance_recovers(goland_fmu):
+    """Deserialising garbage used to be fmi2Fatal (the instance released)."""
+    host = _Host(goland_fmu)
+    fmu = host.new("g", {"n_modes": 4})
+    fmu.doStep(0.0, 0.01)
+    good = fmu.getFMUstate()
+    for blob in (b"\x00garbage", b'{"some": "json"}', b"[1, 2]"):
+        bad = fmu.deSerializeFMUstate(blob)  # fmi2OK: pythonfmu cannot give fmi2Error
+        fmu.setFMUstate(bad)
+        assert "fmi2SetFMUstate ignored" in host.errors("g")[-1]
+        assert _status(fmu.doStep, 0.01, 0.01) == 2
+        assert "invalid state" in host.errors("g")[-1]
+        fmu.freeFMUstate(bad)
+        fmu.setFMUstate(good)
+        assert _status(fmu.doStep, 0.01, 0.01) == 0
+        fmu.setFMUstate(good)
+    fmu.freeFMUstate(good)
+    _close(fmu)

@@ -184,18 +184,8 @@ class _Solver:
         if self.lu_dh is not None and abs(dh - self.lu_dh) <= 1e-12 * abs(dh):
             return
         self.n_lu += 1
-        n = self.J.shape[0]
         try:
-            if sp.issparse(self.J):
-                M = (sp.identity(n, format="csc") - dh * self.J).tocsc()
-                lu = spla.splu(M)
-                self.lu = lu.solve
-            else:
-                M = np.eye(n) - dh * self.J
-                self.lu = _condensed_solver(M, self.condense) if self.condense is not None else None
-                if self.lu is None:
-                    fac = sla.lu_factor(M, check_finite=False)
-                    self.lu = lambda r: sla.lu_solve(fac, r, check_finite=False)
+            self.lu = iteration_solver(self.J, dh, self.condense)
         except _NUMERIC_ERRORS as exc:
             self.lu_dh = None
             raise _Failure(f"factorisation failed: {exc}")
@@ -288,6 +278,36 @@ class _Solver:
             self.eta = 1.0
             self.refresh_jacobian(t, x)
             return self.step(scheme, t, x, fx, h, want_error)
+
+
+def iteration_solver(J, dh: float, condense: slice | None = None) -> Callable[[np.ndarray], np.ndarray]:
+    """Solver of ``(I - dh J) z = r``: the factorisation the Newton iterations reuse.
+
+    Parameters
+    ----------
+    J : numpy.ndarray or scipy.sparse matrix, shape (n, n)
+        Jacobian.
+    dh : float
+        Stage coefficient times step [s].
+    condense : slice, optional
+        States to eliminate first when their block is diagonal (see :func:`integrate`).
+
+    Returns
+    -------
+    callable
+        ``solve(r) -> z`` (sparse ``splu`` for a sparse ``J``; else the condensed solve,
+        or a dense LU).  The same arguments give bit-identical solutions, which is how a
+        restored plant state repeats the original run exactly.
+    """
+    n = J.shape[0]
+    if sp.issparse(J):
+        return spla.splu((sp.identity(n, format="csc") - dh * J).tocsc()).solve
+    M = np.eye(n) - dh * J
+    solve = _condensed_solver(M, condense) if condense is not None else None
+    if solve is None:
+        fac = sla.lu_factor(M, check_finite=False)
+        solve = lambda r: sla.lu_solve(fac, r, check_finite=False)  # noqa: E731
+    return solve
 
 
 def _condensed_solver(m: np.ndarray, condense: slice):

@@ -28,9 +28,10 @@ zlib and pythonfmu version).
 
 Hosts
 -----
-The FMUs' binary (pythonfmu's ``libpythonfmu-export``) is not linked against libpython: a
-Python host (fmpy) works directly, a C host must preload the Python library, e.g.
-``LD_PRELOAD=libpython3.11.so`` on Linux, with numpy importable by that interpreter.
+pythonfmu's binary is not linked to libpython; :func:`build_pythonfmu` links it to the
+build's shared libpython and records the Python and packages the slave needs
+(:mod:`flexase.fmi.pyhost`), so that the FMUs also run in C/C++ hosts without
+``LD_PRELOAD``; ``python_host_only=True`` leaves the binary as pythonfmu wrote it.
 """
 
 from __future__ import annotations
@@ -51,11 +52,13 @@ from typing import Iterable, Mapping
 
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
+from flexase.fmi.pyhost import prepare_fmu
 from flexase.fmi.ssp import SSP_NAME, build_ssp
 
 __all__ = [
     "BuildReport",
     "CONTROLLER_FMU_NAME",
+    "CONTROLLER_PACKAGES",
     "PLANT_FMU_NAME",
     "PLANT_MODEL_FILE_NAME",
     "PLANT_RUNTIME",
@@ -67,11 +70,21 @@ __all__ = [
     "flexase_package_dir",
     "fmu_src_dir",
     "normalise_fmu",
+    "PLANT_PACKAGES",
+    "read_fmu_entries",
+    "SUPPORT_MODULES",
     "stage_plant_runtime",
 ]
 
 CONTROLLER_FMU_NAME = "HinfController.fmu"
 PLANT_FMU_NAME = "FlexibleAircraft.fmu"
+SUPPORT_MODULES = ("pyfmu_host.py", "pyfmu_checks.py")
+"""Helper modules of the slaves (``fmu_src/``, standard library and pythonfmu only),
+bundled into every flexase FMU: host-process support and FMI call-sequence checks."""
+CONTROLLER_PACKAGES = ("numpy",)
+"""Packages the controller slave imports (recorded in its FMU)."""
+PLANT_PACKAGES = ("numpy", "scipy")
+"""Packages the plant slave and its bundled flexase import (recorded in its FMU)."""
 _FMU_SRC_ENV = "FLEXASE_FMU_SRC"
 _GUID_NAMESPACE = uuid.UUID("6f1c3b2e-5d0a-4c1e-9a57-0f1e2d3c4b5a")  # flexase FMU namespace
 
@@ -100,7 +113,20 @@ class BuildReport:
 # --------------------------------------------------------------------------------------
 # reproducible FMUs
 # --------------------------------------------------------------------------------------
-def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike) -> Path:
+def read_fmu_entries(fmu: str | PathLike) -> dict[str, bytes]:
+    """Member name -> content of an FMU archive, without ``__pycache__``/``*.pyc``."""
+    with zipfile.ZipFile(fmu) as zf:
+        return {
+            info.filename: zf.read(info)
+            for info in zf.infolist()
+            if not info.is_dir()
+            and "__pycache__" not in info.filename.split("/")
+            and not info.filename.endswith(".pyc")
+        }
+
+
+def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike,
+                  entries: Mapping[str, bytes] | None = None) -> Path:
     """Rewrite a pythonfmu-built FMU so that it depends on its content only.
 
     See the module docstring for what is changed.
@@ -108,23 +134,18 @@ def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike) -> Path:
     Parameters
     ----------
     raw_fmu : str or path-like
-        FMU as written by pythonfmu.
+        FMU as written by pythonfmu (named in error messages).
     dest : str or path-like
         Normalised FMU (may equal ``raw_fmu``).
+    entries : mapping of str to bytes, optional
+        The archive content to write (default: read from ``raw_fmu``).
 
     Returns
     -------
     pathlib.Path
         ``dest``.
     """
-    with zipfile.ZipFile(raw_fmu) as zf:
-        entries = {
-            info.filename: zf.read(info)
-            for info in zf.infolist()
-            if not info.is_dir()
-            and "__pycache__" not in info.filename.split("/")
-            and not info.filename.endswith(".pyc")
-        }
+    entries = dict(read_fmu_entries(raw_fmu) if entries is None else entries)
     if "modelDescription.xml" not in entries:
         raise ValueError(f"{raw_fmu}: no modelDescription.xml")
     xml = entries["modelDescription.xml"].decode("utf-8")
@@ -169,14 +190,55 @@ def fmu_src_dir() -> Path:
     return path
 
 
+def _with_pythonfmu(entries: dict[str, bytes], model_identifier: str) -> dict[str, bytes]:
+    """Add what pythonfmu's builder takes from its own package folder if it left it out:
+    its binaries (``binaries/<platform>/<model>.so|.dll``) and its Python files
+    (``resources/pythonfmu/*.py``).
+
+    Once an FMU has run in this process, the imported ``pythonfmu`` may be the copy
+    bundled in that FMU (all pythonfmu FMUs share ``sys.modules``), whose folder has no
+    binaries, or no longer exists; the installed distribution's files are used then.
+    """
+    has_binaries = any(name.startswith("binaries/") for name in entries)
+    has_package = any(name.startswith("resources/pythonfmu/") for name in entries)
+    if has_binaries and has_package:
+        return entries
+    from importlib.metadata import PackageNotFoundError, files
+
+    try:
+        installed = files("pythonfmu") or []
+    except PackageNotFoundError:
+        installed = []
+    out = dict(entries)
+    for f in installed:
+        parts = f.parts
+        if not has_binaries and "binaries" in parts and f.suffix in (".so", ".dll", ".dylib") \
+                and len(parts) > parts.index("binaries") + 2:
+            platform_dir = parts[parts.index("binaries") + 1]
+            out[f"binaries/{platform_dir}/{model_identifier}{f.suffix}"] = Path(f.locate()).read_bytes()
+        elif not has_package and len(parts) == 2 and parts[0] == "pythonfmu" and f.suffix == ".py":
+            out[f"resources/pythonfmu/{parts[1]}"] = Path(f.locate()).read_bytes()
+    if not any(name.startswith("binaries/") for name in out) \
+            or not any(name.startswith("resources/pythonfmu/") for name in out):
+        raise FileNotFoundError("pythonfmu's binaries or Python files not found: is pythonfmu installed?")
+    return out
+
+
+def _support_files() -> list[Path]:
+    return [fmu_src_dir() / name for name in SUPPORT_MODULES]
+
+
 def build_pythonfmu(
     script: str | PathLike,
     out_dir: str | PathLike,
     project_files: Iterable[str | PathLike] = (),
     *,
     options: Mapping[str, bool] | None = None,
+    packages: Iterable[str] = (),
+    python_host_only: bool = False,
 ) -> Path:
-    """Build a pythonfmu FMU in-process and normalise it (:func:`normalise_fmu`).
+    """Build a pythonfmu FMU in-process, prepare it for non-Python hosts
+    (:func:`flexase.fmi.pyhost.prepare_fmu`) and normalise it (:func:`normalise_fmu`).
 
     Parameters
     ----------
@@ -189,11 +251,22 @@ def build_pythonfmu(
         copied as ``resources/<folder name>/``; never pass the script's own folder).
     options : mapping of str to bool, optional
         pythonfmu CoSimulation flags (e.g. ``canHandleVariableCommunicationStepSize``).
+    packages : iterable of str
+        Packages the slave imports besides the standard library and its bundled files
+        (recorded in ``resources/python_env.json`` with their versions).
+    python_host_only : bool
+        Do not link the binary to libpython (the FMU then runs in Python hosts, or in a C
+        host with libpython preloaded).
 
     Returns
     -------
     pathlib.Path
         The normalised FMU.
+
+    Raises
+    ------
+    flexase.fmi.pyhost.LinkError
+        If the binary cannot be linked (no shared libpython, no patchelf).
 
     Notes
     -----
@@ -220,14 +293,17 @@ def build_pythonfmu(
     try:
         with tempfile.TemporaryDirectory(prefix="flexase_fmu_") as tmp:
             raw = FmuBuilder.build_FMU(script, dest=tmp, project_files=files, **dict(options or {}))
-            return normalise_fmu(raw, out_dir / Path(raw).name)
+            entries = _with_pythonfmu(read_fmu_entries(raw), Path(raw).stem)
+            entries = prepare_fmu(entries, tuple(packages), link=not python_host_only)
+            return normalise_fmu(raw, out_dir / Path(raw).name, entries)
     finally:
         sys.path[:] = saved_path
         if not had_module:
             sys.modules.pop(module, None)
 
 
-def build_controller_fmu(controller_file: str | PathLike, out_dir: str | PathLike) -> Path:
+def build_controller_fmu(controller_file: str | PathLike, out_dir: str | PathLike, *,
+                         python_host_only: bool = False) -> Path:
     """Build ``HinfController.fmu`` around a controller file.
 
     Parameters
@@ -237,6 +313,8 @@ def build_controller_fmu(controller_file: str | PathLike, out_dir: str | PathLik
         bundled as ``resources/controller.npz``.
     out_dir : str or path-like
         Destination folder.
+    python_host_only : bool
+        See :func:`build_pythonfmu`.
 
     Returns
     -------
@@ -249,8 +327,9 @@ def build_controller_fmu(controller_file: str | PathLike, out_dir: str | PathLik
         bundled = Path(stage) / CONTROLLER_FILE_NAME
         bundled.write_bytes(controller_file.read_bytes())
         fmu = build_pythonfmu(
-            fmu_src_dir() / "HinfController.py", out_dir, [bundled],
+            fmu_src_dir() / "HinfController.py", out_dir, [bundled, *_support_files()],
             options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
+            packages=CONTROLLER_PACKAGES, python_host_only=python_host_only,
         )
     if fmu.name != CONTROLLER_FMU_NAME:
         raise RuntimeError(f"pythonfmu produced {fmu.name}, expected {CONTROLLER_FMU_NAME}")
@@ -296,7 +375,8 @@ def stage_plant_runtime(dest: str | PathLike) -> Path:
     return package
 
 
-def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike) -> Path:
+def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
+                    python_host_only: bool = False) -> Path:
     """Build ``FlexibleAircraft.fmu`` for a model file.
 
     ``fmu_src/FlexibleAircraft.py`` is built with two project files: the runtime part of the
@@ -312,6 +392,8 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike) -> Path
         Aircraft model file (TOML).
     out_dir : str or path-like
         Destination folder.
+    python_host_only : bool
+        See :func:`build_pythonfmu`.
 
     Returns
     -------
@@ -332,8 +414,9 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike) -> Path
         bundled.write_bytes(model_path.read_bytes())
         package = stage_plant_runtime(stage)
         fmu = build_pythonfmu(
-            fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled],
+            fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *_support_files()],
             options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
+            packages=PLANT_PACKAGES, python_host_only=python_host_only,
         )
     if fmu.name != PLANT_FMU_NAME:
         raise RuntimeError(f"pythonfmu produced {fmu.name}, expected {PLANT_FMU_NAME}")
@@ -353,6 +436,7 @@ def build_all(
     out_dir: str | PathLike,
     *,
     plant_fmu: str | PathLike | None = None,
+    python_host_only: bool = False,
 ) -> BuildReport:
     """Build controller FMU, plant FMU (if possible) and the SSP into ``out_dir``.
 
@@ -367,6 +451,8 @@ def build_all(
     plant_fmu : str or path-like, optional
         Use this existing plant FMU instead of building one (copied to ``out_dir`` if it is
         elsewhere).
+    python_host_only : bool
+        See :func:`build_pythonfmu`.
 
     Returns
     -------
@@ -377,7 +463,7 @@ def build_all(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     notices: list[str] = []
-    controller = build_controller_fmu(controller_file, out_dir)
+    controller = build_controller_fmu(controller_file, out_dir, python_host_only=python_host_only)
     plant: Path | None
     if plant_fmu is not None:
         plant = Path(plant_fmu)
@@ -385,7 +471,7 @@ def build_all(
             plant = Path(shutil.copyfile(plant, out_dir / plant.name))
     else:
         try:
-            plant = build_plant_fmu(model_path, out_dir)
+            plant = build_plant_fmu(model_path, out_dir, python_host_only=python_host_only)
         except NotImplementedError as exc:
             plant = None
             notices.append(f"plant FMU skipped: {exc}")

@@ -45,7 +45,7 @@ from os import PathLike
 import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
-from flexase.dynamics.integrate import integrate
+from flexase.dynamics.integrate import integrate, iteration_solver
 from flexase.errors import PlantError, TrimFailed
 from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
 from flexase.dynamics.system import AeroelasticSystem
@@ -440,13 +440,16 @@ class AircraftPlant:
     # ----------------------------------------------------------------------- state
     def get_state(self) -> PlantState:
         """A copy of the plant's state (state vector, time, inputs, flags)."""
+        cache = self._jacobian_cache or {}
         return PlantState(x=self.x.copy(), time=float(self.time), inputs=self.inputs,
                           x_ref=self.x_ref.copy(), diverged=bool(self.diverged),
                           message=self.message,
                           extra={"initialized": self.initialized, "trim": self.trim,
-                                 # the integrator's Jacobian: a restored run repeats the
-                                 # original bit for bit (its LU is refactorised identically)
-                                 "jacobian": (self._jacobian_cache or {}).get("J")})
+                                 # the integrator's Jacobian and the step coefficient of its
+                                 # factorisation: a restored run refactorises identically
+                                 # and repeats the original bit for bit
+                                 "jacobian": cache.get("J"),
+                                 "lu_dh": cache.get("lu_dh") if cache.get("lu") is not None else None})
 
     def set_state(self, state: PlantState) -> None:
         """Restore a state from :meth:`get_state` (of a plant with the same parameters).
@@ -460,8 +463,11 @@ class AircraftPlant:
         if x.shape != self.x.shape:
             raise PlantError(f"state vector has {x.size} entries, this plant has {self.x.size}")
         self.x = x.copy()
-        jac = state.extra.get("jacobian")
+        jac, lu_dh = state.extra.get("jacobian"), state.extra.get("lu_dh")
         self._jacobian_cache = {} if jac is None else {"J": np.array(jac, float)}
+        if jac is not None and lu_dh is not None:
+            self._jacobian_cache.update(lu_dh=float(lu_dh), lu=iteration_solver(
+                self._jacobian_cache["J"], float(lu_dh), self.system.layout.qa))
         self.x_ref = np.asarray(state.x_ref, float).copy()
         self.time = float(state.time)
         self.set_inputs(state.inputs)

@@ -1,0 +1,167 @@
+"""FMI 2.0 call-sequence and argument checks for the flexase pythonfmu slaves (bundled).
+
+:class:`CheckedSlave` is the base class of both slaves.  It follows the FMI 2.0
+co-simulation state machine (instantiated -> initialisation mode -> stepping ->
+terminated) and rejects, with a logged ``fmi2Error`` message, what a host may not do:
+
+* ``fmi2DoStep`` before ``fmi2ExitInitializationMode`` (or after ``fmi2Terminate``);
+* a step size that is not positive and finite;
+* a current communication point that is not where the previous step ended (the start
+  time of ``fmi2SetupExperiment`` for the first step; only ``fmi2SetFMUstate`` may move
+  it);
+* a state from ``fmi2DeSerializeFMUstate`` that is not one of this FMU's states;
+* mode changes out of order (``fmi2EnterInitializationMode`` twice, ...).
+
+What the host sees (pythonfmu 0.7; see the README, "Using the FMUs from a non-Python
+host"): a rejected ``fmi2DoStep`` returns ``fmi2Discard`` (the only non-OK status a slave
+can give without killing the instance: a Python exception becomes ``fmi2Fatal`` and
+pythonfmu releases the instance); any other rejected call returns ``fmi2OK`` and has no
+effect, and its message is logged with status ``fmi2Error``.  A garbage state passed to
+``fmi2DeSerializeFMUstate`` is kept as an invalid state; ``fmi2SetFMUstate`` with it logs
+an error, and every ``fmi2DoStep`` is then refused until a valid state is set or the
+instance is reset.  In every case the instance stays usable for valid calls.
+
+Subclasses implement :meth:`CheckedSlave.step` instead of ``do_step`` and call
+:meth:`CheckedSlave.sequence_state` / :meth:`CheckedSlave.restore_sequence_state` in their
+FMU-state methods.  Standard library and pythonfmu only.
+"""
+
+import json
+import math
+from abc import abstractmethod
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+
+INSTANTIATED = "instantiated"
+INITIALISATION = "initialisation mode"
+STEPPING = "stepping"
+TERMINATED = "terminated"
+INVALID_STATE_KEY = "invalid FMU state"
+"""Key of the placeholder that :meth:`CheckedSlave._fmu_state_from_bytes` returns for bytes
+that are not a serialised state."""
+
+
+def _time_tolerance(t: float) -> float:
+    """How far a communication point may be from the expected one [s] (round-off of a
+    host that sums its steps, or multiplies them)."""
+    return 1e-9 * max(1.0, abs(t))
+
+
+class CheckedSlave(Fmi2Slave):
+    """pythonfmu slave base with FMI 2.0 call-sequence checks (see the module doc)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._phase = INSTANTIATED
+        self._time = 0.0                 # where the next doStep must start [s]
+        self._refusal: str | None = None  # set by an invalid fmi2SetFMUstate
+
+    # ---- helpers ----------------------------------------------------------------------
+    def error(self, message: str) -> None:
+        """Log ``message`` with status fmi2Error."""
+        self.log(message, Fmi2Status.error)
+
+    @property
+    def initialised(self) -> bool:
+        """Past ``fmi2ExitInitializationMode`` (stepping or terminated)."""
+        return self._phase in (STEPPING, TERMINATED)
+
+    def _wrong_mode(self, call: str, allowed: str) -> None:
+        self.error(f"{call} ignored: not allowed in {self._phase} (only {allowed})")
+
+    # ---- mode changes -----------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        if self._phase != INSTANTIATED:
+            return self._wrong_mode("fmi2SetupExperiment", "after fmi2Instantiate")
+        start = float(start_time)
+        if not math.isfinite(start):
+            return self.error(f"fmi2SetupExperiment ignored: start time {start!r} is not finite")
+        self._time = start
+
+    def enter_initialization_mode(self):
+        if self._phase != INSTANTIATED:
+            return self._wrong_mode("fmi2EnterInitializationMode", "after fmi2Instantiate")
+        self._phase = INITIALISATION
+
+    def exit_initialization_mode(self):
+        if self._phase != INITIALISATION:
+            return self._wrong_mode("fmi2ExitInitializationMode", "in initialisation mode")
+        self.initialise()
+        self._phase = STEPPING
+
+    def terminate(self):
+        self._phase = TERMINATED
+
+    def initialise(self) -> None:
+        """Hook: leave initialisation mode (log problems; never raise)."""
+
+    # ---- stepping ---------------------------------------------------------------------
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        t, h = float(current_time), float(step_size)
+        where = f"doStep(t = {t!r} s, h = {h!r} s) rejected"
+        if self._phase != STEPPING:
+            hint = ("call fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
+                    if self._phase != TERMINATED else "the instance is terminated")
+            self.error(f"{where}: the instance is in {self._phase} ({hint})")
+            return False
+        if not (math.isfinite(h) and h > 0.0):
+            self.error(f"{where}: the step size must be positive and finite")
+            return False
+        if not (math.isfinite(t) and abs(t - self._time) <= _time_tolerance(self._time)):
+            self.error(f"{where}: the current communication point must be where the previous "
+                       f"step ended, t = {self._time!r} s (only fmi2SetFMUstate may move it)")
+            return False
+        if self._refusal is not None:
+            self.error(f"{where}: {self._refusal}; set a valid FMU state or reset the instance")
+            return False
+        ok = bool(self.step(t, h))
+        if ok:
+            self._time = t + h
+        return ok
+
+    @abstractmethod
+    def step(self, current_time: float, step_size: float) -> bool:
+        """Advance from ``current_time`` by ``step_size`` (both checked); log and return
+        False on failure; never raise."""
+
+    # ---- FMU state --------------------------------------------------------------------
+    def sequence_state(self) -> dict:
+        """The call-sequence part of an FMU state (JSON-serialisable)."""
+        return {"phase": self._phase, "time": self._time}
+
+    def restore_sequence_state(self, state: dict) -> None:
+        self._phase = state["phase"]
+        self._time = float(state["time"])
+        self._refusal = None
+
+    def invalid_state(self, state) -> str | None:
+        """Why ``state`` (from getFMUstate or deserialisation) is not a state of this FMU,
+        or None.  Subclasses extend the check with their own keys."""
+        if not isinstance(state, dict):
+            return f"not an FMU state of this model (a {type(state).__name__})"
+        if INVALID_STATE_KEY in state:
+            return str(state[INVALID_STATE_KEY])
+        seq = state.get("sequence")
+        if not (isinstance(seq, dict) and seq.get("phase") in (INSTANTIATED, INITIALISATION, STEPPING,
+                                                                 TERMINATED)
+                and isinstance(seq.get("time"), (int, float))):
+            return "not an FMU state of this model (no call-sequence record)"
+        return None
+
+    def refuse_state(self, reason: str) -> None:
+        """fmi2SetFMUstate with an invalid state: log it and refuse steps until a valid
+        state is set (the state of the instance is left as it was)."""
+        self._refusal = f"fmi2SetFMUstate was given an invalid state ({reason})"
+        self.error(f"fmi2SetFMUstate ignored: {reason}; doStep is refused until a valid state is "
+                   "set or the instance is reset")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        """Deserialise; bytes that are not a state give an invalid-state placeholder (an
+        exception here would be fmi2Fatal and release the instance)."""
+        try:
+            return json.loads(bytes(state).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError, TypeError) as exc:
+            return {INVALID_STATE_KEY: f"fmi2DeSerializeFMUstate was given {len(state)} bytes that "
+                                       f"are not a serialised state of this FMU ({type(exc).__name__})"}
