@@ -1,4 +1,6 @@
-"""The pythonfmu slave scripts of the two FMUs (``FlexibleAircraft.py``, ``HinfController.py``).
+"""The pythonfmu slave scripts of the two FMUs (``FlexibleAircraft.py``, ``HinfController.py``)
+and their helpers (``pyfmu_host.py``: libpython, the Python environment, a clean exit;
+``pyfmu_checks.py``: FMI call-sequence checks), which both FMUs bundle.
 
 In an installed flexase this folder is the package ``flexase.fmi.slaves``, so that
 :mod:`flexase.fmi.build` finds the scripts without the repository.  pythonfmu imports
