@@ -8,6 +8,7 @@
   * :class:`PlantError` -- a plant parameter out of range;
   * :class:`ControllerFileError` -- a controller file is malformed;
   * :class:`BasisError` -- a number of modes outside the admissible range;
+  * :class:`SpecError` -- a campaign spec file is malformed (file, key, reason);
 
 * :class:`SolverError` -- a solver that did not converge or failed on valid input (a trim,
   an H-infinity design that does not stabilise): exit status 1;
@@ -22,7 +23,7 @@ existed), so ``except ValueError`` keeps catching them.
 from __future__ import annotations
 
 __all__ = ["BasisError", "ControllerFileError", "DesignFailed", "FlexaseError", "InputError", "ModelError",
-           "PlantError", "SolverError", "TrimFailed"]
+           "PlantError", "SolverError", "SpecError", "TrimFailed"]
 
 
 class FlexaseError(ValueError):
@@ -68,6 +69,26 @@ class ControllerFileError(InputError):
 
 class BasisError(InputError):
     """A number of modes outside the admissible range (the message gives the range)."""
+
+
+class SpecError(InputError):
+    """A spec file (a campaign's TOML file) is malformed.
+
+    Parameters
+    ----------
+    path : str
+        The spec file.
+    where : str
+        The key, e.g. ``"grid.gust[1].t_g_s"``.
+    reason : str
+        What is wrong.
+    """
+
+    def __init__(self, path: str, where: str, reason: str):
+        self.path = str(path)
+        self.where = where
+        self.reason = reason
+        super().__init__(f"{self.path}: {where}: {reason}" if where else f"{self.path}: {reason}")
 
 
 class TrimFailed(SolverError):

@@ -74,6 +74,37 @@ def darpa_intensity(t, t_g: float, u_g: float):
     return np.where(inside, -0.5 * (1.0 - np.cos(2 * np.pi * t / t_g)) * u_g, 0.0)
 
 
+def one_minus_cosine_intensity(t, gradient_length_m: float, airspeed_m_s: float, u_g: float):
+    """Time factor of a discrete "1-cos" gust of gradient length ``H`` met at airspeed ``V``:
+    ``-1/2 (1 - cos(pi V t / H)) u_g`` on ``0 < t < 2 H / V``.
+
+    The gust field is uniform along the flight direction (no penetration delay along the
+    chord or the sweep), so the gust is the time profile of eq. 45 with the duration
+    ``t_g = 2 H / V`` of its full length ``2 H``; the sign follows :func:`darpa_intensity`
+    (``u_g > 0`` blows down, the intensity peaks at ``-u_g`` at ``t = H / V``).
+
+    Parameters
+    ----------
+    t : float or array_like
+        Time since the gust onset [s].
+    gradient_length_m : float
+        Gradient length H [m] (distance to the peak), > 0.
+    airspeed_m_s : float
+        Flight speed V [m/s], > 0.
+    u_g : float
+        Gust strength [m/s].
+
+    Returns
+    -------
+    ndarray, same shape as ``t`` [m/s]
+    """
+    if gradient_length_m <= 0 or airspeed_m_s <= 0:
+        raise ValueError("gradient length and airspeed must be positive")
+    t = np.asarray(t, float)
+    inside = (t > 0) & (t < 2.0 * gradient_length_m / airspeed_m_s)
+    return np.where(inside, -0.5 * (1.0 - np.cos(np.pi * airspeed_m_s * t / gradient_length_m)) * u_g, 0.0)
+
+
 def _vertical(s: np.ndarray) -> np.ndarray:
     out = np.zeros(s.shape + (3,))
     out[..., 2] = s

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from flexase.cli import control, cosim, flight, structure
+from flexase.cli import campaign, control, cosim, flight, structure
 from flexase.errors import InputError, SolverError
 from flexase.threads import limit_blas_threads
 
@@ -22,7 +22,7 @@ __all__ = ["build_parser", "main"]
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flexase", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (structure, flight, cosim, control):
+    for group in (structure, flight, cosim, control, campaign):
         group.add_commands(sub)
     return parser
 

@@ -23,7 +23,10 @@ Initialisation handshake
    parameters ``y0.<name>`` are set to the plant's initial outputs ``y(0)`` (so the run
    starts with zero deviation even if the plant's trim differs slightly from the design
    point -- the difference is reported in ``CosimResult.messages``); otherwise the
-   controller keeps the ``y0`` of its controller file and sees ``y(0) - y0``.  Its inputs
+   controller keeps the ``y0`` of its controller file and sees ``y(0) - y0``.  With
+   ``align_commands`` (and ``start_at_trim``) its command operating point ``u0.<name>`` is
+   set to the plant's inputs after initialisation (the trim's), so a controller designed
+   at another payload or airspeed holds this trim without an initial step.  Its inputs
    are set to ``y(0)``, it exits initialisation, and its outputs ``u(0)`` are set as plant
    inputs.
 
@@ -359,6 +362,7 @@ def cosimulate(
     gust: Mapping[str, float | Callable[[float], float]] | None = None,
     input_csv: str | PathLike | None = None,
     start_at_trim: bool = True,
+    align_commands: bool = False,
     progress: Callable[[float, float], bool | None] | None = None,
     out_dir: str | PathLike | None = None,
 ) -> CosimResult:
@@ -382,6 +386,9 @@ def cosimulate(
     start_at_trim : bool, optional
         Set the plant's ``start_at_trim`` parameter (if any) and align the controller's
         operating point ``y0`` with the plant's initial outputs (handshake).
+    align_commands : bool, optional
+        With ``start_at_trim``: also set the controller's command operating point ``u0`` to
+        the plant's inputs after its initialisation (its trim).
     progress : callable, optional
         ``progress(t, t_end)`` after every step; returning ``False`` cancels the run.
     out_dir : str or path-like, optional
@@ -493,6 +500,11 @@ def cosimulate(
                 ctrl.set_real(y0_names, y_init)
             elif start_at_trim:
                 messages.append("[handshake] controller has no y0.* parameters: design point kept")
+            u0_names = [f"u0.{n}" for n in ctrl_out]
+            if start_at_trim and align_commands:
+                if not all(n in ctrl.vars and ctrl.vars[n].causality == "parameter" for n in u0_names):
+                    raise ValueError("align_commands: the controller FMU has no u0.* parameters")
+                ctrl.set_real(u0_names, plant.get_real(ctrl_out))
             ctrl.set_real(ctrl_in, y_init)
             ctrl.call("fmi2ExitInitializationMode", ctrl.fmu.exitInitializationMode)
             ctrl.initialised = True

@@ -1,7 +1,8 @@
 """Figures (matplotlib, Agg backend): trim vs payload (paper Fig. 5), trimmed
 shapes (Fig. 6), phugoid root locus (Fig. 7), time responses (Fig. 9-10),
 Hankel singular values, Bode plot and closed-loop poles of the control design
-(Fig. 11-13), gust stability boundary (Fig. 19), flutter V-g (Fig. 3), co-simulation signals.
+(Fig. 11-13), gust stability boundary (Fig. 19), flutter V-g (Fig. 3), co-simulation signals,
+a campaign's loads envelope and gust map (Fig. 19 over payloads and airspeeds).
 
 
 Every function returns its :class:`matplotlib.figure.Figure` (made without pyplot, so
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["mesh_chains", "plot_bode", "plot_cosim_result", "plot_flight_snapshots", "plot_gust_boundary",
-           "plot_gust_responses", "plot_hankel", "plot_poles", "plot_root_locus", "plot_time_series",
+           "plot_gust_map", "plot_gust_responses", "plot_hankel", "plot_loads_envelope", "plot_poles", "plot_root_locus", "plot_time_series",
            "plot_trim_shapes", "plot_trim_vs_payload", "plot_vg"]
 
 
@@ -191,6 +192,76 @@ def plot_gust_boundary(cases, title: str = "", path=None):
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
+    return _finish(fig, path)
+
+
+OUTCOME_MARKERS = (("returned", "o", "tab:green"), ("diverged", "x", "tab:red"), ("undecided", "^", "tab:orange"),
+                   ("", "s", "tab:gray"))
+"""(outcome, marker, colour) of the gust maps; ``""`` is a case that failed (status error)."""
+
+
+def _flight_points(rows) -> list:
+    return sorted({(r["payload_kg"], r["airspeed_m_s"]) for r in rows})
+
+
+def plot_loads_envelope(rows, title: str = "", path=None):
+    """A campaign's loads envelope: peak |root bending moment change| and peak attitude
+    change against gust length, one line per gust strength (and kind, shape, payload,
+    airspeed where the campaign has several); diverged cases marked x, failed cases left
+    out.  ``rows``: dicts with the columns of a campaign's ``results.csv``."""
+    rows = [r for r in rows if r["status"] != "error"]
+    fig = _figure(figsize=(7, 6))
+    moment, attitude = fig.subplots(2, 1, sharex=True)
+    varying = [k for k in ("gust_kind", "gust_shape", "payload_kg", "airspeed_m_s") if len({r[k] for r in rows}) > 1]
+    groups = sorted({(r["u_g_m_s"], *(r[k] for k in varying)) for r in rows}, key=str)
+    for group, colour in zip(groups, _colours(len(groups))):
+        picked = sorted((r for r in rows if (r["u_g_m_s"], *(r[k] for k in varying)) == group),
+                        key=lambda r: r["gust_length_m"])
+        length = [r["gust_length_m"] for r in picked]
+        label = ", ".join([f"u_g {group[0]:g} m/s"] + [f"{k} {v}" if isinstance(v, str) else f"{k} {v:g}"
+                                                        for k, v in zip(varying, group[1:])])
+        for ax, key in ((moment, "peak_M2_change_N_m"), (attitude, "peak_attitude_change_deg")):
+            value = np.abs([r[key] for r in picked])
+            ax.plot(length, value, "o-", color=colour, label=label if ax is moment else None)
+            gone = [i for i, r in enumerate(picked) if r["status"] == "diverged"]
+            if gone:
+                ax.plot(np.take(length, gone), value[gone], "x", color="tab:red", ms=10)
+    moment.set_ylabel("peak |root M2 change| [N m]")
+    attitude.set_ylabel("peak attitude change [deg]")
+    attitude.set_xlabel("gust length [m]")
+    moment.set_title(title)
+    for ax in (moment, attitude):
+        ax.grid(True, alpha=0.3)
+    if groups:
+        moment.legend(loc="best", fontsize="small")
+    return _finish(fig, path)
+
+
+def plot_gust_map(rows, title: str = "", path=None):
+    """Fig. 19 of a campaign: the outcome of every case over gust duration and strength,
+    one panel per (payload, airspeed): circles returned to trim, crosses diverged,
+    triangles undecided, grey squares failed.  ``rows`` as for :func:`plot_loads_envelope`."""
+    points = _flight_points(rows)
+    columns = min(3, max(1, len(points)))
+    lines = -(-max(1, len(points)) // columns)
+    fig = _figure(figsize=(5 * columns, 4 * lines))
+    axes = np.atleast_1d(fig.subplots(lines, columns, squeeze=False)).ravel()
+    for ax, (payload, airspeed) in zip(axes, points):
+        here = [r for r in rows if (r["payload_kg"], r["airspeed_m_s"]) == (payload, airspeed)]
+        for outcome, marker, colour in OUTCOME_MARKERS:
+            picked = [r for r in here if r["outcome"] == outcome]
+            if picked:
+                ax.scatter([r["gust_duration_s"] for r in picked], [r["u_g_m_s"] for r in picked], marker=marker,
+                           s=70, color=colour, facecolors="none" if marker != "x" else None,
+                           label=outcome or "error")
+        ax.set_title(f"{title}\npayload {payload:g} kg, {airspeed:g} m/s" if title else
+                     f"payload {payload:g} kg, {airspeed:g} m/s")
+        ax.set_xlabel("gust duration [s]")
+        ax.set_ylabel("gust strength u_g [m/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    for ax in axes[len(points):]:
+        ax.set_visible(False)
     return _finish(fig, path)
 
 

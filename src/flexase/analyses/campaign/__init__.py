@@ -1,0 +1,18 @@
+"""Gust-load campaigns on Dask: sweeps over payload, airspeed and gusts, resumable and
+fault-tolerant, with loads envelopes and the paper's Fig. 19 map (``flexase campaign``).
+
+* :mod:`~flexase.analyses.campaign.spec` -- the TOML spec file and its grid;
+* :mod:`~flexase.analyses.campaign.case` -- one case as a worker runs it (in-process route);
+* :mod:`~flexase.analyses.campaign.fmu_route` -- one case through the built FMUs (fmpy);
+* :mod:`~flexase.analyses.campaign.preparation` -- the controller design and FMU build a
+  worker does once per campaign;
+* :mod:`~flexase.analyses.campaign.results` -- ``results.csv``;
+* :mod:`~flexase.analyses.campaign.engine` -- the Dask run: submission, resume, failures.
+"""
+
+from flexase.analyses.campaign.case import CaseParameters, CaseResult, CaseSettings, run_case
+from flexase.analyses.campaign.engine import CampaignReport, run_campaign, start_client
+from flexase.analyses.campaign.spec import CampaignSpec, case_id, load_spec, spec_from_dict
+
+__all__ = ["CampaignReport", "CampaignSpec", "CaseParameters", "CaseResult", "CaseSettings", "case_id",
+           "load_spec", "run_campaign", "run_case", "spec_from_dict", "start_client"]

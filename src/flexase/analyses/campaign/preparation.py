@@ -1,0 +1,40 @@
+"""What a worker builds once for a whole campaign: the H-infinity controller of
+``controller = "design"`` and the FMUs of the ``fmu`` route.
+
+Both take and return file contents (bytes), not paths, so they run on any worker of a
+cluster whether or not it shares a file system with the process that runs the campaign;
+that process writes what they return into the campaign folder.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from flexase.analyses.campaign.case import materialise
+
+__all__ = ["build_fmus", "design_controller"]
+
+
+def design_controller(model_file: bytes, model_name: str, *, n_modes: int | None = None,
+                      payload_kg: float | None = None, order: int = 20) -> bytes:
+    """The controller file (bytes) of the H-infinity design of the model at its trim
+    (:func:`flexase.analyses.design.design_controller_file`)."""
+    from flexase.analyses.design import design_controller_file
+
+    with tempfile.TemporaryDirectory(prefix="flexase-design-") as folder:
+        path = Path(folder) / "controller.npz"
+        design_controller_file(materialise(model_file, model_name), path, payload_kg=payload_kg,
+                               n_modes=n_modes, order=order)
+        return path.read_bytes()
+
+
+def build_fmus(model_file: bytes, model_name: str, controller_file: bytes) -> tuple[bytes, bytes]:
+    """(plant FMU, controller FMU) contents built from a model file and a controller file
+    (:mod:`flexase.fmi.build`)."""
+    from flexase.fmi.build import build_controller_fmu, build_plant_fmu
+
+    with tempfile.TemporaryDirectory(prefix="flexase-fmus-") as folder:
+        plant = build_plant_fmu(materialise(model_file, model_name), folder)
+        controller = build_controller_fmu(materialise(controller_file, "controller.npz"), folder)
+        return plant.read_bytes(), controller.read_bytes()

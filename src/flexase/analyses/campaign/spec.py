@@ -1,0 +1,280 @@
+"""Campaign spec files: the TOML file ``flexase campaign`` reads, validated, and its grid.
+
+A spec names the model, the controller (a file, or ``"design"``), the basis, the step and
+run length, the route, and the grid: payloads x airspeeds x every ``[[grid.gust]]`` table's
+own product of strengths and durations (or gradient lengths).  Relative paths are relative
+to the spec file.  Every problem raises one :class:`flexase.errors.SpecError` naming the
+file, the key and the reason; unknown keys are errors.  The tables are documented in the
+README ("Campaign spec files")::
+
+    [campaign]
+    model = "flying_wing.toml"
+    controller = "design"            # or a controller file (.npz)
+    route = "in-process"             # or "fmu"
+    n_modes = 16
+    step_s = 0.05
+    t_end_s = 5.0
+
+    [grid]
+    payload_kg = [227.0]
+    airspeed_m_s = [12.2]
+
+    [[grid.gust]]
+    kind = "darpa"
+    u_g_m_s = [1.0, 2.0]
+    t_g_s = [1.0]
+
+Each case gets a stable ``case_id`` (:func:`case_id`): a hash of its parameters and of
+everything else its result depends on (model and controller file contents, basis, step,
+run length, route, limits, options), so a rerun into the same folder recognises the cases
+it has already recorded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import asdict, dataclass, field
+from itertools import product
+from pathlib import Path
+
+from flexase.analyses.campaign.case import GUST_KINDS, SETTLE_WINDOW, CaseParameters
+from flexase.errors import ModelError, SpecError
+from flexase.fmi.plant import GUST_SHAPES
+from flexase.model import load_model, values
+
+__all__ = ["CampaignSpec", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
+
+ROUTES = ("in-process", "fmu")
+SPEC_TABLES = {
+    "campaign": (("model", "controller", "t_end_s"),
+                 ("route", "n_modes", "step_s", "attitude_limit_deg", "settle_fraction", "bending_moment")),
+    "grid": (("gust",), ("payload_kg", "airspeed_m_s")),
+    "grid.gust": (("kind", "u_g_m_s"), ("t_g_s", "gradient_length_m", "shape")),
+    "design": ((), ("payload_kg", "order")),
+    "fmu": (("plant", "controller"), ()),
+}
+"""(required, optional) keys of every table of a spec file."""
+
+
+@dataclass(frozen=True)
+class GustAxes:
+    """One ``[[grid.gust]]`` table: its kind, shape and value lists."""
+
+    kind: str
+    shape: str
+    u_g_m_s: tuple
+    t_g_s: tuple = ()
+    gradient_length_m: tuple = ()
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """A validated campaign spec (:func:`load_spec`).
+
+    Attributes
+    ----------
+    path : Path
+        The spec file (where messages point).
+    model_path : Path
+    controller_path : Path or None
+        None: designed by a worker at the start (``controller = "design"``) with the
+        ``design`` options (``payload_kg``, ``order``).
+    route : {"in-process", "fmu"}
+    n_modes : int or None
+    step_s, t_end_s, attitude_limit_deg, settle_fraction : float
+    bending_moment : str or None
+    payloads_kg, airspeeds_m_s : tuple of float
+    gusts : tuple of GustAxes
+    plant_fmu, controller_fmu : Path or None
+        Prebuilt FMUs of the ``fmu`` route (None: a worker builds them).
+    options : dict
+        Plant and closed-loop options handed to every case (none defined yet).
+    """
+
+    path: Path
+    model_path: Path
+    controller_path: Path | None
+    route: str
+    n_modes: int | None
+    step_s: float
+    t_end_s: float
+    attitude_limit_deg: float
+    settle_fraction: float
+    bending_moment: str | None
+    payloads_kg: tuple
+    airspeeds_m_s: tuple
+    gusts: tuple
+    design: dict = field(default_factory=dict)
+    plant_fmu: Path | None = None
+    controller_fmu: Path | None = None
+    options: dict = field(default_factory=dict)
+
+    def cases(self) -> list[CaseParameters]:
+        """Every case of the grid, payload outermost (cases sharing a plant are adjacent)."""
+        cases, seen = [], set()
+        for payload, airspeed in product(self.payloads_kg, self.airspeeds_m_s):
+            for gust in self.gusts:
+                for u_g, length in product(gust.u_g_m_s, gust.t_g_s or gust.gradient_length_m):
+                    timing = {"t_g_s": length} if gust.kind == "darpa" else {"gradient_length_m": length}
+                    case = CaseParameters(payload, airspeed, gust.kind, gust.shape, u_g, **timing)
+                    if case not in seen:
+                        seen.add(case)
+                        cases.append(case)
+        return cases
+
+
+def case_id(case: CaseParameters, identity: dict) -> str:
+    """A stable 16-hex-digit id of ``case`` under the campaign ``identity`` (a JSON-able dict
+    of everything else the result depends on)."""
+    text = json.dumps({"case": asdict(case), "campaign": identity}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def load_spec(path) -> CampaignSpec:
+    """Read and validate a campaign spec file (see the module docstring).
+
+    Raises
+    ------
+    SpecError
+        A missing or unreadable file, bad TOML, an unknown or missing key, a value out of
+        range, a model or controller file that does not exist, a bad model file.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SpecError(path, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(path, "", f"cannot read it: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(path, "", f"not valid TOML: {exc}") from None
+    return spec_from_dict(data, path)
+
+
+def _values(value, where: str, *, minimum=None, exclusive=False) -> tuple:
+    """A number or a non-empty array of numbers, as a tuple of floats."""
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise values.Invalid(where, "must list at least one value")
+    return tuple(values.number(v, f"{where}[{i}]" if isinstance(value, list) else where, minimum=minimum,
+                               exclusive=exclusive) for i, v in enumerate(items))
+
+
+def _file(value, where: str, base: Path) -> Path:
+    target = Path(values.name(value, where))
+    target = target if target.is_absolute() else base / target
+    if not target.is_file():
+        raise values.Invalid(where, f"no such file: {target}")
+    return target
+
+
+def spec_from_dict(data: dict, path, base: Path | None = None) -> CampaignSpec:
+    """Validate a spec given as its TOML tables (``path`` names it in messages; relative
+    file names are relative to ``base``, default the spec file's folder).
+
+    Raises
+    ------
+    SpecError
+    """
+    path = Path(path)
+    base = path.parent if base is None else Path(base)
+    try:
+        return _validated(data, path, base)
+    except values.Invalid as exc:
+        raise SpecError(path, exc.where, exc.reason) from None
+
+
+def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
+    values.table(data, "", required=("campaign", "grid"), optional=("design", "fmu"))
+    top = values.table(data["campaign"], "campaign", *SPEC_TABLES["campaign"])
+    model_path = _file(top["model"], "campaign.model", base)
+    try:
+        model = load_model(model_path)
+    except ModelError as exc:
+        raise values.Invalid("campaign.model", str(exc)) from None
+    if model.boundary != "free":
+        raise values.Invalid("campaign.model", f"{model_path}: a gust campaign needs a free-flying model "
+                                               "(boundary = \"free\")")
+    controller = values.name(top["controller"], "campaign.controller")
+    controller_path = None if controller == "design" else _file(controller, "campaign.controller", base)
+    if controller_path is not None and controller_path.suffix.lower() == ".fmu":
+        raise values.Invalid("campaign.controller", f"{controller_path}: give the controller file (.npz) the FMU "
+                                                    "was built from, not the FMU")
+    route = values.choice(top.get("route", "in-process"), "campaign.route", ROUTES)
+    n_modes = values.integer(top["n_modes"], "campaign.n_modes", minimum=7) if "n_modes" in top else None
+    step = values.number(top.get("step_s", 0.02), "campaign.step_s", minimum=0.0, exclusive=True)
+    t_end = values.number(top["t_end_s"], "campaign.t_end_s", minimum=0.0, exclusive=True)
+    limit = values.number(top.get("attitude_limit_deg", 45.0), "campaign.attitude_limit_deg", minimum=0.0,
+                          exclusive=True)
+    settle = values.number(top.get("settle_fraction", 0.2), "campaign.settle_fraction", minimum=0.0,
+                           maximum=1.0, exclusive=True)
+    moment = top.get("bending_moment")
+    if moment is not None:
+        moment = values.lookup(moment, "campaign.bending_moment", [m.name for m in model.measurements],
+                               "measurement")
+    elif not any(m.quantity == "M2" for m in model.measurements):
+        raise values.Invalid("campaign.bending_moment", f"{model_path} has no M2 measurement: name the root "
+                                                        "bending moment measurement")
+    if route == "fmu":
+        steps = t_end / step
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+            raise values.Invalid("campaign.t_end_s", f"must be a multiple of step_s = {step:g} s on the fmu route")
+
+    grid = values.table(data["grid"], "grid", *SPEC_TABLES["grid"])
+    if "payload_kg" in grid:
+        if model.payload is None:
+            raise values.Invalid("grid.payload_kg", f"{model_path} has no [payload] table")
+        payloads = _values(grid["payload_kg"], "grid.payload_kg", minimum=0.0)
+        heavy = [p for p in payloads if p > model.payload.max_mass]
+        if heavy:
+            raise values.Invalid("grid.payload_kg", f"{heavy[0]:g} kg is above the model's max_mass_kg = "
+                                                    f"{model.payload.max_mass:g}")
+    else:
+        payloads = (float(model.payload.mass) if model.payload is not None else 0.0,)
+    airspeeds = _values(grid.get("airspeed_m_s", model.flight.airspeed), "grid.airspeed_m_s", minimum=0.0,
+                        exclusive=True)
+    gusts = []
+    for i, entry in enumerate(values.tables(grid["gust"], "grid.gust", nonempty=True)):
+        where = f"grid.gust[{i}]"
+        values.table(entry, where, *SPEC_TABLES["grid.gust"])
+        kind = values.choice(entry["kind"], f"{where}.kind", GUST_KINDS)
+        timing = "t_g_s" if kind == "darpa" else "gradient_length_m"
+        other = "gradient_length_m" if kind == "darpa" else "t_g_s"
+        if other in entry:
+            raise values.Invalid(f"{where}.{other}", f"not a key of a {kind!r} gust (give {timing})")
+        if timing not in entry:
+            raise values.Invalid(f"{where}.{timing}", f"missing required key '{timing}' of a {kind!r} gust")
+        lengths = _values(entry[timing], f"{where}.{timing}", minimum=0.0, exclusive=True)
+        axes = GustAxes(kind, values.choice(entry.get("shape", "cosine"), f"{where}.shape", GUST_SHAPES),
+                        _values(entry["u_g_m_s"], f"{where}.u_g_m_s"), **{timing: lengths})
+        longest = max(lengths) if kind == "darpa" else 2.0 * max(lengths) / min(airspeeds)
+        if longest >= (1.0 - SETTLE_WINDOW) * t_end:
+            raise values.Invalid(f"{where}.{timing}", f"the longest gust lasts {longest:g} s: the last "
+                                 f"{SETTLE_WINDOW:.0%} of the run (t_end_s = {t_end:g}) must come after it")
+        gusts.append(axes)
+
+    design = {}
+    if "design" in data:
+        if controller_path is not None:
+            raise values.Invalid("design", "only with campaign.controller = \"design\"")
+        table = values.table(data["design"], "design", *SPEC_TABLES["design"])
+        if "payload_kg" in table:
+            if model.payload is None:
+                raise values.Invalid("design.payload_kg", f"{model_path} has no [payload] table")
+            design["payload_kg"] = values.number(table["payload_kg"], "design.payload_kg", minimum=0.0,
+                                                 maximum=model.payload.max_mass)
+        if "order" in table:
+            design["order"] = values.integer(table["order"], "design.order", minimum=2)
+    plant_fmu = controller_fmu = None
+    if "fmu" in data:
+        if route != "fmu":
+            raise values.Invalid("fmu", "only with campaign.route = \"fmu\"")
+        fmus = values.table(data["fmu"], "fmu", *SPEC_TABLES["fmu"])
+        plant_fmu = _file(fmus["plant"], "fmu.plant", base)
+        controller_fmu = _file(fmus["controller"], "fmu.controller", base)
+    return CampaignSpec(path=path, model_path=model_path, controller_path=controller_path, route=route,
+                        n_modes=n_modes, step_s=step, t_end_s=t_end, attitude_limit_deg=limit, settle_fraction=settle,
+                        bending_moment=moment, payloads_kg=payloads, airspeeds_m_s=airspeeds, gusts=tuple(gusts),
+                        design=design, plant_fmu=plant_fmu, controller_fmu=controller_fmu)
