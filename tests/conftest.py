@@ -35,3 +35,14 @@ def flying_wing():
 @pytest.fixture(scope="session")
 def elastica():
     return build_structure(load_model(MODELS / "elastica.toml"))
+
+
+@pytest.fixture(scope="session")
+def controller16(tmp_path_factory):
+    """The H-infinity controller file of the flying wing on a 16-mode basis (6 rigid-body +
+    10 symmetric elastic modes): the closed-loop gust tests' controller."""
+    from flexase.analyses.design import design_controller_file
+
+    path = tmp_path_factory.mktemp("controller16") / "controller.npz"
+    design_controller_file(MODELS / "flying_wing.toml", path, n_modes=16)
+    return path

@@ -61,7 +61,9 @@ def cmd_gust_response(args) -> int:
 
 
 def cmd_gust_boundary(args) -> int:
-    _announce_design(args)
+    if args.controller is None:
+        note(f"a worker designs the H-infinity controller into {Path(args.out) / 'controller.npz'} "
+             "(reuse it with --controller)")
 
     def report(case):
         if not args.json:
@@ -117,5 +119,5 @@ def add_commands(sub) -> None:
     p.add_argument("--settle-fraction", type=finite_float, default=0.2,
                    help="returned: every measurement's deviation over the last 20%% of the run below this "
                         "fraction of its peak")
-    p.add_argument("--workers", type=positive_int, default=1, help="worker processes")
+    p.add_argument("--workers", type=positive_int, default=1, help="worker processes (a local Dask cluster)")
     p.set_defaults(func=cmd_gust_boundary)

@@ -330,24 +330,19 @@ def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
     loop = ClosedLoop(system, trim.state, trim.inputs, controller)
     moment = bending_moment_name(model, settings.bending_moment)
     chosen = [m for m in model.measurements if m.name == moment]
-    if not chosen:
+    if moment is not None and not chosen:
         raise InputError(f"bending_moment = {moment!r}: not a measurement of {model.name}")
     tip = structure.mesh.node(model.node_sets["tip"][0]) if "tip" in model.node_sets else None
     flaps = [j for j, name in enumerate(controller.output_names) if name.endswith("_deg")]
-    return _Plant(loop, MeasurementSet(system, chosen), tip, flaps)
+    return _Plant(loop, MeasurementSet(system, chosen) if chosen else None, tip, flaps)
 
 
-def bending_moment_name(model, asked: str | None) -> str:
-    """The root bending moment measurement: ``asked``, else the model's first ``M2`` one."""
-    from flexase.errors import InputError
-
+def bending_moment_name(model, asked: str | None) -> str | None:
+    """The root bending moment measurement: ``asked``, else the model's first ``M2`` one
+    (None if it has none: the peak is NaN)."""
     if asked is not None:
         return asked
-    for m in model.measurements:
-        if m.quantity == "M2":
-            return m.name
-    raise InputError(f"{model.name}: no M2 measurement for the root bending moment (name one with "
-                     "campaign.bending_moment)")
+    return next((m.name for m in model.measurements if m.quantity == "M2"), None)
 
 
 def tip_height(system, x: np.ndarray, tip: int) -> float:
@@ -376,7 +371,8 @@ def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant)
     run = sim.integration
     states = run.x[:, :loop.n_plant]
     attitude = attitude_change_deg(states[:, lay.quat], quat_trim)
-    moment = np.array([next(iter(plant.bending_moment.evaluate(x, loop.x_trim).values())) for x in states])
+    moment = np.full(len(states), math.nan) if plant.bending_moment is None else \
+        np.array([next(iter(plant.bending_moment.evaluate(x, loop.x_trim).values())) for x in states])
     tip = math.nan
     if plant.tip_node is not None:
         heights = np.array([tip_height(system, x, plant.tip_node) for x in states])

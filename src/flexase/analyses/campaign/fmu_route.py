@@ -89,7 +89,7 @@ def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> C
     ratio = settle_ratio(t, measured - measured[0], SETTLE_WINDOW) if completed else math.nan
     status, outcome = classify(completed, result.completed or bool(beyond.size), float(attitude[:rows].max()),
                                ratio, settings)
-    m2 = result[moment][:rows]
+    m2 = result[moment][:rows] if moment is not None else np.full(rows, math.nan)
     return CaseResult(
         status=status, outcome=outcome, message=message, t_end_s=float(t[-1]),
         peak_M2_change_N_m=peak(m2 - m2[0]), peak_attitude_change_deg=float(attitude[:rows].max()),

@@ -40,7 +40,8 @@ from itertools import product
 from pathlib import Path
 
 from flexase.analyses.campaign.case import GUST_KINDS, SETTLE_WINDOW, CaseParameters
-from flexase.errors import ModelError, SpecError
+from flexase.errors import InputError, ModelError, SpecError
+from flexase.fmi.controller_file import load_controller
 from flexase.fmi.plant import GUST_SHAPES
 from flexase.model import load_model, values
 
@@ -202,6 +203,11 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     if controller_path is not None and controller_path.suffix.lower() == ".fmu":
         raise values.Invalid("campaign.controller", f"{controller_path}: give the controller file (.npz) the FMU "
                                                     "was built from, not the FMU")
+    if controller_path is not None:
+        try:
+            load_controller(controller_path)
+        except InputError as exc:
+            raise values.Invalid("campaign.controller", str(exc)) from None
     route = values.choice(top.get("route", "in-process"), "campaign.route", ROUTES)
     n_modes = values.integer(top["n_modes"], "campaign.n_modes", minimum=7) if "n_modes" in top else None
     step = values.number(top.get("step_s", 0.02), "campaign.step_s", minimum=0.0, exclusive=True)
@@ -214,9 +220,6 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     if moment is not None:
         moment = values.lookup(moment, "campaign.bending_moment", [m.name for m in model.measurements],
                                "measurement")
-    elif not any(m.quantity == "M2" for m in model.measurements):
-        raise values.Invalid("campaign.bending_moment", f"{model_path} has no M2 measurement: name the root "
-                                                        "bending moment measurement")
     if route == "fmu":
         steps = t_end / step
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
