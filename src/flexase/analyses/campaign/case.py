@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS", "OUTCOMES",
+__all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "FileRef", "GUST_KINDS", "OUTCOMES",
            "PLANT_CACHE_SIZE", "SETTLE_WINDOW", "attitude_change_deg", "run_case", "settle_ratio"]
 
 GUST_KINDS = ("darpa", "one_minus_cosine")
@@ -135,8 +135,10 @@ class CaseSettings:
         Classification (see :func:`run_case`).
     bending_moment : str or None
         Measurement of the root bending moment (None: the first ``M2`` measurement).
-    plant_fmu, controller_fmu : bytes or None
-        The FMUs of the ``fmu`` route.
+    plant_fmu, controller_fmu : FileRef or None
+        The FMUs of the ``fmu`` route, stored in the worker process (:func:`materialise`;
+        the campaign engine installs them on every worker with a worker plugin, so the
+        tasks stay small).
     options : dict
         Plant and closed-loop options, handed to the loop builder untouched (none yet).
     """
@@ -151,8 +153,8 @@ class CaseSettings:
     attitude_limit_deg: float = 45.0
     settle_fraction: float = 0.2
     bending_moment: str | None = None
-    plant_fmu: bytes | None = field(default=None, repr=False)
-    controller_fmu: bytes | None = field(default=None, repr=False)
+    plant_fmu: "FileRef | None" = None
+    controller_fmu: "FileRef | None" = None
     options: dict = field(default_factory=dict)
 
 
@@ -247,13 +249,43 @@ def digest(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def materialise(data: bytes, name: str) -> Path:
-    """``data`` as a file named ``name`` in this process's scratch folder (one per content)."""
+@dataclass(frozen=True)
+class FileRef:
+    """A file stored in a worker process by :func:`materialise`: its content's digest and name."""
+
+    digest: str
+    name: str
+
+    @classmethod
+    def of(cls, data: bytes, name: str) -> "FileRef":
+        return cls(digest(data), name)
+
+
+def _stored_path(sha: str, name: str) -> Path:
     global _scratch
     if _scratch is None:
         _scratch = Path(tempfile.mkdtemp(prefix="flexase-campaign-"))
         atexit.register(shutil.rmtree, _scratch, True)
-    path = _scratch / digest(data)[:20] / name
+    return _scratch / sha[:20] / name
+
+
+def stored(ref: FileRef) -> Path:
+    """The path of a file :func:`materialise` stored in this process.
+
+    Raises
+    ------
+    FileNotFoundError
+        If this process has not stored it.
+    """
+    path = _stored_path(ref.digest, ref.name)
+    if not path.is_file():
+        raise FileNotFoundError(f"{ref.name} ({ref.digest[:12]}) is not stored in this worker process")
+    return path
+
+
+def materialise(data: bytes, name: str) -> Path:
+    """``data`` as a file named ``name`` in this process's scratch folder (one per content)."""
+    path = _stored_path(digest(data), name)
     if not path.is_file():
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(path.suffix + ".part")
@@ -407,8 +439,7 @@ def run_case(case: CaseParameters, settings: CaseSettings) -> CaseResult:
             from flexase.analyses.campaign.fmu_route import prepare_fmus, run_fmu_case
 
             start = time.perf_counter()
-            fmus, built = cached(("fmu", digest(settings.plant_fmu), digest(settings.controller_fmu)),
-                                 lambda: prepare_fmus(settings))
+            fmus, built = cached(("fmu", settings.plant_fmu, settings.controller_fmu), lambda: prepare_fmus(settings))
             setup = time.perf_counter() - start if built else 0.0
             result = run_fmu_case(case, settings, fmus)
         else:

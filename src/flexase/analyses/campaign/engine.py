@@ -26,11 +26,12 @@ import json
 import logging
 import os
 import uuid
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from flexase.analyses.campaign.case import CaseResult, CaseSettings, digest, plant_key, run_case
+from flexase.analyses.campaign.case import CaseResult, CaseSettings, FileRef, digest, plant_key, run_case
 from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.report import Report, detail
@@ -101,7 +102,7 @@ def start_client(workers: int | None = None, scheduler: str | None = None):
 
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
         try:
@@ -113,6 +114,7 @@ def start_client(workers: int | None = None, scheduler: str | None = None):
     if n < 1:
         raise InputError(f"workers = {n}: need at least one")
     with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
+                          "distributed.scheduler.worker-saturation": 1.0,
                           "distributed.nanny.pre-spawn-environ": WORKER_ENV}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.CRITICAL, env=WORKER_ENV)
@@ -259,20 +261,41 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
 
     if controller_file is None:
         controller_file = _designed_controller(spec, client, out, model_file)
-    fmus = _fmus(spec, client, out, model_file, controller_file) if spec.route == "fmu" else (None, None)
+    run = uuid.uuid4().hex[:8]
+    refs, plugin = (None, None), None
+    if spec.route == "fmu":
+        from flexase.analyses.campaign.fmu_route import FmuFiles
+        from flexase.fmi.build import CONTROLLER_FMU_NAME, PLANT_FMU_NAME
+
+        fmus = _fmus(spec, client, out, model_file, controller_file)
+        refs = FileRef.of(fmus[0], PLANT_FMU_NAME), FileRef.of(fmus[1], CONTROLLER_FMU_NAME)
+        plugin = f"flexase-fmus-{run}"
+        client.register_plugin(FmuFiles([(PLANT_FMU_NAME, fmus[0]), (CONTROLLER_FMU_NAME, fmus[1])]), name=plugin)
     settings = CaseSettings(model_file=model_file, model_name=spec.model_path.name, controller_file=controller_file,
                             n_modes=spec.n_modes, step_s=spec.step_s, t_end_s=spec.t_end_s, route=spec.route,
                             attitude_limit_deg=spec.attitude_limit_deg, settle_fraction=spec.settle_fraction,
-                            bending_moment=spec.bending_moment, plant_fmu=fmus[0], controller_fmu=fmus[1],
+                            bending_moment=spec.bending_moment, plant_fmu=refs[0], controller_fmu=refs[1],
                             options=dict(spec.options))
-    shared = client.scatter(settings, broadcast=True, hash=False)
-    ordered = sorted(pending, key=lambda item: repr(plant_key(item[1], settings)[4:]))
-    run = uuid.uuid4().hex[:8]
-    futures = {client.submit(run_case, case, shared, key=f"case-{cid}-{run}", pure=False): (cid, case)
-               for cid, case in ordered}
+    # Each task carries its settings (the model and controller files, ~10 kB; the FMUs go by
+    # the plugin).  No more cases are submitted than the cluster has worker threads: each
+    # worker holds the one case it runs, so a worker that dies is charged with that case only,
+    # and the scheduler never holds the whole grid.
+    queue = deque(sorted(pending, key=lambda item: repr(plant_key(item[1], settings)[4:])))
+    futures: dict = {}
+    finished = as_completed()
+
+    def submit_more():
+        capacity = max(1, sum(client.nthreads().values()))
+        while queue and len(futures) < capacity:
+            cid, case = queue.popleft()
+            future = client.submit(run_case, case, settings, key=f"case-{cid}-{run}", pure=False)
+            futures[future] = (cid, case)
+            finished.add(future)
+
     try:
-        for future in as_completed(futures):
-            cid, case = futures[future]
+        submit_more()
+        for future in finished:
+            cid, case = futures.pop(future)
             try:
                 result = future.result()
             except Exception as exc:  # noqa: BLE001 - the case is recorded as an error
@@ -280,5 +303,9 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
             row = results.append(cid, case, result)
             if on_case is not None:
                 on_case(row, False)
+            submit_more()
     finally:
         client.cancel(list(futures), force=True)
+        if plugin is not None:
+            with contextlib.suppress(Exception):
+                client.unregister_worker_plugin(plugin)

@@ -20,23 +20,35 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from distributed.diagnostics.plugin import WorkerPlugin
 
 from flexase.analyses.campaign.case import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
                                             bending_moment_name, case_model, classify, materialise, peak,
-                                            settle_ratio)
+                                            settle_ratio, stored)
 
-__all__ = ["GUST_SHAPE_CODES", "attitude_change_from_euler_deg", "prepare_fmus", "run_fmu_case"]
+__all__ = ["FmuFiles", "GUST_SHAPE_CODES", "attitude_change_from_euler_deg", "prepare_fmus", "run_fmu_case"]
 
 GUST_SHAPE_CODES = {"cosine": 1, "one_minus_cos": 2, "uniform": 3}
 """The plant FMU's ``gust_shape`` parameter values."""
+
+
+class FmuFiles(WorkerPlugin):
+    """A worker plugin storing the FMUs of a campaign in every worker process, those that
+    join or restart later included (:func:`flexase.analyses.campaign.case.materialise`)."""
+
+    def __init__(self, files: list):
+        self.files = files  # [(name, bytes)]
+
+    def setup(self, worker=None):
+        for name, data in self.files:
+            materialise(data, name)
 
 
 def prepare_fmus(settings: CaseSettings) -> tuple:
     """The FMUs of ``settings`` as files of this worker process: (plant path, controller path)."""
     if settings.plant_fmu is None or settings.controller_fmu is None:
         raise ValueError("route = 'fmu' needs the plant and controller FMUs")
-    return (materialise(settings.plant_fmu, "FlexibleAircraft.fmu"),
-            materialise(settings.controller_fmu, "HinfController.fmu"))
+    return stored(settings.plant_fmu), stored(settings.controller_fmu)
 
 
 def _rotation(pitch, roll, yaw) -> np.ndarray:
