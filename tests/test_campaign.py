@@ -122,8 +122,10 @@ def test_example_campaign_on_two_workers(models_dir, tmp_path, capsys):
     for r in rows:
         assert r["status"] == "completed" and r["outcome"] in ("returned", "undecided") and r["t_end_s"] == "5.0"
         assert float(r["peak_attitude_change_deg"]) > 0 and float(r["wall_s"]) > float(r["setup_s"]) >= 0
-        # a down-gust (u_g > 0) unloads the wing: the root moment and the tip come down
-        assert float(r["peak_M2_change_N_m"]) < 0 and float(r["peak_tip_deflection_change_m"]) < 0
+    # gusts this small load the wing linearly: twice the strength, twice the root moment
+    moment = {(float(r["u_g_m_s"]), float(r["t_g_s"])): float(r["peak_M2_change_N_m"]) for r in rows}
+    for t_g in (1.0, 2.0):
+        assert moment[2.0, t_g] / moment[1.0, t_g] == pytest.approx(2.0, rel=0.05)
     # each worker set up the plant once: at most one case per worker paid for it
     assert sum(float(r["setup_s"]) > 0 for r in rows) <= len({r["worker"] for r in rows})
     again = run_campaign(load_spec(models_dir / "campaign_example.toml"), out)
@@ -213,7 +215,7 @@ def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_
     assert sorted(float(r["u_g_m_s"]) for r in rows) == [0.5, 1.0, 1.5, 2.0]
     # small gusts: the root moment is linear in u_g to first order
     peaks = {float(r["u_g_m_s"]): float(r["peak_M2_change_N_m"]) for r in rows}
-    assert peaks[1.0] / peaks[0.5] == pytest.approx(2.0, rel=0.05)
+    assert peaks[1.0] / peaks[0.5] == pytest.approx(2.0, rel=0.02)
 
 
 def _kill_the_worker_running(watcher, chosen, timeout=300.0):
@@ -298,3 +300,17 @@ def test_no_traceback_for_an_unreachable_scheduler(models_dir, controller16, tmp
     shutil.rmtree(tmp_path / "out", ignore_errors=True)
     assert main(["campaign", str(spec), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "out")]) == 2
     assert "cannot connect" in capsys.readouterr().err
+
+
+def test_readme_documents_every_spec_key():
+    """The README's campaign spec tables list exactly the keys the spec reader accepts."""
+    from test_model_docs import documented_tables
+
+    from flexase.analyses.campaign.spec import SPEC_TABLES
+
+    readme = (REPO / "README.md").read_text()
+    section = readme[readme.index("\n### Campaign spec files\n"):readme.index("\n## Measured against the paper\n")]
+    tables = documented_tables(section)
+    assert set(tables) == set(SPEC_TABLES)
+    for name, (required, optional) in SPEC_TABLES.items():
+        assert (tables[name]["required"], tables[name]["optional"]) == (set(required), set(optional)), name

@@ -1,0 +1,110 @@
+"""Campaign throughput on a local Dask cluster: cases per minute with 1 and 2 workers, side
+by side in one run, and the per-case overhead beyond the simulation.
+
+A small grid (default 6 closed-loop DARPA gusts of 3 s, 16 modes, one controller designed
+first) runs into a fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
+``--repeat`` times each; the best run of each is reported.  Figures:
+
+* cases per minute: cases / wall-clock time of :func:`run_campaign` (cluster start-up
+  excluded, reported apart), and their ratio;
+* per case, from the rows the workers report: the simulation (``wall_s - setup_s``), the
+  plant set-up (build and trim, once per worker), and the rest of the workers' wall time
+  (``workers x campaign wall / cases - simulation - set-up``: scheduling, transfers, idle);
+* CPU: the workers' CPU seconds per case and the share of their wall time that was CPU
+  (below 1 when the machine's other processes take the cores), and this process's CPU
+  seconds (it reads the spec and writes rows: it does not build, trim or simulate).
+
+    python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def measure(spec, workers: int, folder: Path) -> dict:
+    from flexase.analyses.campaign import run_campaign, start_client
+
+    out = folder / f"w{workers}-{time.monotonic_ns()}"
+    start = time.perf_counter()
+    with start_client(workers) as client:
+        client.wait_for_workers(workers)
+        started = time.perf_counter() - start
+        cpu, wall = time.process_time(), time.perf_counter()
+        report = run_campaign(spec, out, client=client, plots=False)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    rows = report.rows
+    n = len(rows)
+    simulation = sum(r["wall_s"] - r["setup_s"] for r in rows) / n
+    setup = sum(r["setup_s"] for r in rows) / n
+    worker_cpu = sum(r["cpu_s"] for r in rows) / n
+    shutil.rmtree(out, ignore_errors=True)
+    return {"workers": workers, "cases": n, "errors": report.errors, "start_s": started, "wall_s": wall,
+            "cases_per_min": 60.0 * n / wall, "simulation_s": simulation, "setup_s": setup,
+            "rest_s": workers * wall / n - simulation - setup, "worker_cpu_s": worker_cpu,
+            "cpu_share": worker_cpu * n / (workers * wall), "parent_cpu_s": cpu,
+            "case_walls": sorted(round(r["wall_s"] - r["setup_s"], 1) for r in rows)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--t-end", type=float, default=3.0)
+    parser.add_argument("--cases", type=int, default=6, help="cases of the grid (strengths x 2 durations)")
+    args = parser.parse_args()
+
+    from flexase.analyses.campaign import spec_from_dict
+    from flexase.analyses.design import design_controller_file
+
+    folder = Path(tempfile.mkdtemp(prefix="flexase-bench-campaign-"))
+    try:
+        controller = folder / "controller.npz"
+        design_controller_file(REPO / "models" / "flying_wing.toml", controller, n_modes=16)
+        strengths = [0.5 * (i + 1) for i in range((args.cases + 1) // 2)]
+        spec = spec_from_dict({"campaign": {"model": str(REPO / "models" / "flying_wing.toml"),
+                                            "controller": str(controller), "n_modes": 16, "step_s": 0.05,
+                                            "t_end_s": args.t_end},
+                               "grid": {"gust": [{"kind": "darpa", "u_g_m_s": strengths, "t_g_s": [1.0, 1.5]}]}},
+                              folder / "bench")
+        print(f"{len(spec.cases())} cases of {args.t_end:g} s (16 modes, step 0.05 s); {os.cpu_count()} cores, "
+              f"load average {os.getloadavg()[0]:.1f}")
+        runs = {1: [], 2: []}
+        for _ in range(args.repeat):
+            for workers in (1, 2):
+                run = measure(spec, workers, folder)
+                runs[workers].append(run)
+                print(f"  workers {workers}: {run['wall_s']:6.1f} s wall, {run['cases_per_min']:5.2f} cases/min, "
+                      f"worker CPU share {run['cpu_share']:.2f}, case simulations {run['case_walls']} s, "
+                      f"load average {os.getloadavg()[0]:.1f}", flush=True)
+        best = {w: max(rs, key=lambda r: r["cases_per_min"]) for w, rs in runs.items()}
+        print()
+        print(f"{'':32s}{'1 worker':>12s}{'2 workers':>12s}")
+        for label, key, fmt in (("cases per minute", "cases_per_min", "{:12.2f}"),
+                                ("campaign wall [s]", "wall_s", "{:12.1f}"),
+                                ("cluster start-up [s]", "start_s", "{:12.1f}"),
+                                ("per case: simulation [s]", "simulation_s", "{:12.2f}"),
+                                ("per case: plant set-up [s]", "setup_s", "{:12.2f}"),
+                                ("per case: rest of worker wall [s]", "rest_s", "{:12.2f}"),
+                                ("per case: worker CPU [s]", "worker_cpu_s", "{:12.2f}"),
+                                ("worker CPU / worker wall", "cpu_share", "{:12.2f}"),
+                                ("this process's CPU [s]", "parent_cpu_s", "{:12.2f}")):
+            print(f"{label:32s}" + "".join(fmt.format(best[w][key]) for w in (1, 2)))
+        ratio = best[2]["cases_per_min"] / best[1]["cases_per_min"]
+        cpu_bound = min(2.0, best[2]["cpu_share"] * 2 / max(best[1]["cpu_share"], 1e-9))
+        print(f"\n2 workers / 1 worker: {ratio:.2f}x cases per minute (target >= 1.7x on 2 idle cores); "
+              f"the CPU the workers got allowed {cpu_bound:.2f}x")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
