@@ -242,6 +242,18 @@ def classify(completed: bool, success: bool, attitude_deg: float, ratio: float,
 # --------------------------------------------------------------------------------------
 _scratch: Path | None = None
 _plants: OrderedDict = OrderedDict()
+_pinned = False
+
+
+def pin_blas_threads() -> None:
+    """Limit this worker process's BLAS to :func:`flexase.threads.blas_threads` (one) threads,
+    once: a worker of any cluster, not only of the ones the campaign starts."""
+    global _pinned
+    if not _pinned:
+        from flexase.threads import limit_blas_threads
+
+        limit_blas_threads()
+        _pinned = True
 
 
 def digest(data: bytes) -> str:
@@ -432,6 +444,7 @@ def run_case(case: CaseParameters, settings: CaseSettings) -> CaseResult:
     deviation over the last :data:`SETTLE_WINDOW` of the run stays within
     ``settings.settle_fraction`` of its peak, else ``undecided``.
     """
+    pin_blas_threads()
     wall, cpu = time.perf_counter(), time.process_time()
     setup = 0.0
     try:

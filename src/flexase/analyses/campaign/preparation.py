@@ -11,7 +11,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from flexase.analyses.campaign.case import materialise
+from flexase.analyses.campaign.case import materialise, pin_blas_threads
 
 __all__ = ["build_fmus", "design_controller"]
 
@@ -22,6 +22,7 @@ def design_controller(model_file: bytes, model_name: str, *, n_modes: int | None
     (:func:`flexase.analyses.design.design_controller_file`)."""
     from flexase.analyses.design import design_controller_file
 
+    pin_blas_threads()
     with tempfile.TemporaryDirectory(prefix="flexase-design-") as folder:
         path = Path(folder) / "controller.npz"
         design_controller_file(materialise(model_file, model_name), path, payload_kg=payload_kg,
@@ -34,6 +35,7 @@ def build_fmus(model_file: bytes, model_name: str, controller_file: bytes) -> tu
     (:mod:`flexase.fmi.build`)."""
     from flexase.fmi.build import build_controller_fmu, build_plant_fmu
 
+    pin_blas_threads()
     with tempfile.TemporaryDirectory(prefix="flexase-fmus-") as folder:
         plant = build_plant_fmu(materialise(model_file, model_name), folder)
         controller = build_controller_fmu(materialise(controller_file, "controller.npz"), folder)
