@@ -33,17 +33,16 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from flexase.aero.gust import darpa_intensity
-    from flexase.analyses.gust_boundary import GustCaseRunner
-    from flexase.analyses.design import design_controller_file
+    from flexase.analyses.design import darpa_gust_loop, design_controller_file
 
     controller = Path(tempfile.mkdtemp(prefix="flexase-bench-")) / "controller.npz"
     design_controller_file(MODEL, controller, n_modes=args.modes)
-    runner = GustCaseRunner.from_files(MODEL, controller, args.modes)
+    loop, _ = darpa_gust_loop(MODEL, controller, n_modes=args.modes)
     seconds, states = {}, {}
     for label, size in (("uncached", 0), ("cached", 4)):
-        runner.system.shape_cache_size = size  # 0: no lookup, nothing kept
+        loop.system.shape_cache_size = size  # 0: no lookup, nothing kept
         start = time.perf_counter()
-        sim = runner.loop.simulate(args.t_end, args.step, gust=lambda t: [darpa_intensity(t, 1.0, 2.0)])
+        sim = loop.simulate(args.t_end, args.step, gust=lambda t: [darpa_intensity(t, 1.0, 2.0)])
         seconds[label] = time.perf_counter() - start
         states[label] = sim.integration.x
     record = {"n_modes": args.modes, "t_end_s": args.t_end, "uncached_seconds": seconds["uncached"],

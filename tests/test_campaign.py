@@ -273,11 +273,24 @@ def test_a_killed_worker_case_is_retried_then_recorded_as_error(models_dir, cont
 # --------------------------------------------------------------------------------------
 # the fmu route
 # --------------------------------------------------------------------------------------
-def test_fmu_route_agrees_with_the_in_process_route(models_dir, controller16, scheduler, tmp_path):
+def test_fmu_route_agrees_with_the_in_process_route(models_dir, controller16, scheduler, tmp_path, monkeypatch):
     """The same case through the built FMUs (fmpy) and in process: the co-simulation holds
     the controller's commands over each 0.02 s step, the in-process loop does not; the
-    peaks agree within that (the README's co-simulation study: 5.5% at 0.02 s)."""
+    peaks agree within that (the README's co-simulation study: 5.5% at 0.02 s).  This
+    process builds, trims and designs nothing: the workers do."""
+    import flexase.analyses.design
+    import flexase.fmi.build
+    import flexase.solvers.trim
+    import flexase.structure
     from distributed import Client
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the campaign's own process built or trimmed a plant")
+
+    for module, name in ((flexase.structure, "build_structure"), (flexase.solvers.trim, "trim"),
+                         (flexase.solvers.trim, "trimmed_aircraft"), (flexase.analyses.design, "design_controller_file"),
+                         (flexase.fmi.build, "build_plant_fmu"), (flexase.fmi.build, "build_controller_fmu")):
+        monkeypatch.setattr(module, name, forbidden)
 
     data = _spec(models_dir, controller16, u_g=(2.0,), t_end=2.0, step_s=0.02)
     with Client(scheduler, timeout="60s") as client:

@@ -8,18 +8,15 @@ import numpy as np
 import pytest
 
 from flexase.cli import main
-from flexase.analyses.gust_boundary import GustCaseRunner
 from flexase.analyses.gust_response import gust_responses
-from flexase.analyses.design import design_controller_file
+from flexase.analyses.design import darpa_gust_loop
 
 MODES = 16
 
 
 @pytest.fixture(scope="module")
-def loop(models_dir, tmp_path_factory):
-    path = tmp_path_factory.mktemp("response") / "controller.npz"
-    design_controller_file(models_dir / "flying_wing.toml", path, n_modes=MODES)
-    return GustCaseRunner.from_files(models_dir / "flying_wing.toml", path, MODES).loop, path
+def loop(models_dir, controller16):
+    return darpa_gust_loop(models_dir / "flying_wing.toml", controller16, n_modes=MODES)
 
 
 def test_small_gusts_follow_the_linear_loop_and_depart_in_proportion(loop):
