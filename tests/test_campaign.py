@@ -288,7 +288,8 @@ def test_fmu_route_agrees_with_the_in_process_route(models_dir, controller16, sc
         raise AssertionError("the campaign's own process built or trimmed a plant")
 
     for module, name in ((flexase.structure, "build_structure"), (flexase.solvers.trim, "trim"),
-                         (flexase.solvers.trim, "trimmed_aircraft"), (flexase.analyses.design, "design_controller_file"),
+                         (flexase.solvers.trim, "trimmed_aircraft"),
+                         (flexase.analyses.design, "design_controller_file"),
                          (flexase.fmi.build, "build_plant_fmu"), (flexase.fmi.build, "build_controller_fmu")):
         monkeypatch.setattr(module, name, forbidden)
 

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["mesh_chains", "plot_bode", "plot_cosim_result", "plot_flight_snapshots", "plot_gust_boundary",
-           "plot_gust_map", "plot_gust_responses", "plot_hankel", "plot_loads_envelope", "plot_poles", "plot_root_locus", "plot_time_series",
-           "plot_trim_shapes", "plot_trim_vs_payload", "plot_vg"]
+           "plot_gust_map", "plot_gust_responses", "plot_hankel", "plot_loads_envelope", "plot_poles",
+           "plot_root_locus", "plot_time_series", "plot_trim_shapes", "plot_trim_vs_payload", "plot_vg"]
 
 
 def _figure(**kwargs):
