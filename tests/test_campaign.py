@@ -276,8 +276,10 @@ def test_a_killed_worker_case_is_retried_then_recorded_as_error(models_dir, cont
 def test_fmu_route_agrees_with_the_in_process_route(models_dir, controller16, scheduler, tmp_path, monkeypatch):
     """The same case through the built FMUs (fmpy) and in process: the co-simulation holds
     the controller's commands over each 0.02 s step, the in-process loop does not; the
-    peaks agree within that (the README's co-simulation study: 5.5% at 0.02 s).  This
-    process builds, trims and designs nothing: the workers do."""
+    peaks agree within that (the README's co-simulation study: 5.5% at 0.02 s).  At 200 kg
+    the trim flap is about 2 deg off the controller's design point: either route starting
+    from the design point's commands would start with that step.  This process builds,
+    trims and designs nothing: the workers do."""
     import flexase.analyses.design
     import flexase.fmi.build
     import flexase.solvers.trim
@@ -294,6 +296,7 @@ def test_fmu_route_agrees_with_the_in_process_route(models_dir, controller16, sc
         monkeypatch.setattr(module, name, forbidden)
 
     data = _spec(models_dir, controller16, u_g=(2.0,), t_end=2.0, step_s=0.02)
+    data["grid"]["payload_kg"] = [200.0]  # off the design point (227 kg): both routes act about this trim
     with Client(scheduler, timeout="60s") as client:
         local = run_campaign(spec_from_dict(data, tmp_path / "a"), tmp_path / "a", client=client, plots=False)
         fmu_spec = spec_from_dict({**data, "campaign": {**data["campaign"], "route": "fmu"}}, tmp_path / "b")
