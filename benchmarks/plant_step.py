@@ -9,17 +9,28 @@ through fmpy.  Prints per basis size the CPU ms per step, the real-time factor
 (0.01 s over the step's CPU time), right-hand sides and LU solves per step, the
 trim's CPU seconds and the FMU's step and its ratio to the in-process one.
 
-    python benchmarks/plant_step.py [--modes 30 150 300] [--json]
+    python benchmarks/plant_step.py [--modes 30 150 300] [--json] [--no-fmu]
+                                    [--baseline CHECKOUT [--rounds 3]]
 
 JSON: ``{"cases": [{"n_modes", "step_ms", "realtime_factor", "rhs_per_step",
-"solves_per_step", "trim_s", "fmu_step_ms", "fmu_ratio"}, ...], "blas_threads"}``.
+"solves_per_step", "trim_s", "fmu_step_ms", "fmu_ratio"}, ...], "blas_threads",
+"kernels"}`` (``kernels``: ``"numba"`` or ``"numpy"``, see
+:mod:`flexase.dynamics.kernels`; ``FLEXASE_NUMBA=0`` forces numpy).
+
+``--baseline CHECKOUT`` compares with another checkout of flexase (its ``src``
+folder first on the path), without the FMU: each round runs this script once
+for the baseline and once for the current code, in fresh processes one after
+the other, and the table gives the median over the rounds of both and their
+ratio (on a loaded machine the ratio is the figure to read).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -117,26 +128,62 @@ def run(mode_counts, fmu_path: Path | None):
     return cases
 
 
+def _compare(args) -> int:
+    """Baseline checkout and current code, alternating fresh processes."""
+    checkouts = {"baseline": Path(args.baseline).resolve() / "src",
+                 "current": Path(__file__).resolve().parent.parent / "src"}
+    runs = {name: [] for name in checkouts}
+    for _ in range(args.rounds):
+        for name, src in checkouts.items():
+            env = dict(os.environ, PYTHONPATH=str(src))
+            out = subprocess.run([sys.executable, __file__, "--json", "--no-fmu", "--modes", *map(str, args.modes)],
+                                 env=env, capture_output=True, text=True, check=True)
+            runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    print(f"baseline {args.baseline} vs current, median of {args.rounds} rounds, CPU time")
+    print(f"{'modes':>6} {'step ms base / now':>19} {'ratio':>6} {'trim s base / now':>18} {'ratio':>6}")
+    for i, n in enumerate(args.modes):
+        base = {k: statistics.median(r["cases"][i][k] for r in runs["baseline"]) for k in ("step_ms", "trim_s")}
+        now = {k: statistics.median(r["cases"][i][k] for r in runs["current"]) for k in ("step_ms", "trim_s")}
+        print(f"{n:6d} {base['step_ms']:9.2f} / {now['step_ms']:7.2f} {base['step_ms'] / now['step_ms']:6.2f} "
+              f"{base['trim_s']:8.3f} / {now['trim_s']:7.3f} {base['trim_s'] / now['trim_s']:6.2f}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--modes", type=int, nargs="+", default=[30, 150, 300],
                         help="total modes (6 rigid-body + symmetric elastic) per case")
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    parser.add_argument("--no-fmu", action="store_true", help="the in-process plant only")
+    parser.add_argument("--baseline", help="another flexase checkout to compare with (see the notes)")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of --baseline")
     args = parser.parse_args(argv)
+    if args.baseline:
+        return _compare(args)
 
     import threadpoolctl
 
-    from flexase.fmi.build import build_plant_fmu
+    try:
+        from flexase.dynamics.kernels import compiled
+    except ImportError:  # a baseline from before the kernels
+        def compiled():
+            return None
 
-    with tempfile.TemporaryDirectory(prefix="flexase-bench-") as folder:
-        fmu_path = build_plant_fmu(MODEL, folder)
-        cases = run(args.modes, fmu_path)
+    if args.no_fmu:
+        cases = run(args.modes, None)
+    else:
+        from flexase.fmi.build import build_plant_fmu
+
+        with tempfile.TemporaryDirectory(prefix="flexase-bench-") as folder:
+            fmu_path = build_plant_fmu(MODEL, folder)
+            cases = run(args.modes, fmu_path)
     threads = max((p["num_threads"] for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas"), default=None)
+    backend = "numba" if compiled() is not None else "numpy"
     if args.json:
-        print(json.dumps({"cases": cases, "blas_threads": threads}))
+        print(json.dumps({"cases": cases, "blas_threads": threads, "kernels": backend}))
         return 0
     print(f"flying wing at trim + {FLAP_OFFSET_DEG:g} deg flap, {STEP_S:g} s steps, CPU time, "
-          f"BLAS threads {threads}")
+          f"BLAS threads {threads}, kernels {backend}")
     print(f"{'modes':>6} {'step ms':>8} {'x real time':>11} {'rhs/step':>9} {'LU solves/step':>15} "
           f"{'trim s':>7} {'FMU step ms':>12} {'FMU/plant':>10}")
     for c in cases:

@@ -499,3 +499,25 @@ def test_garbage_state_is_refused_and_the_instance_recovers(goland_fmu):
         fmu.setFMUstate(good)
     fmu.freeFMUstate(good)
     _close(fmu)
+
+def test_fmu_in_a_python_without_numba(wing_fmu, tmp_path):
+    """A host Python where numba cannot be imported runs the FMU on the numpy path
+    (flexase.dynamics.kernels), with the outputs of this process's run (numba if
+    installed) to 1e-10."""
+    options = dict(stop_time=0.3, step_size=0.01, start_values={"n_modes": 12, "darpa_u_g_m_s": 1.0,
+                                                                "darpa_t_g_s": 0.2})
+    script = textwrap.dedent(f"""
+        import sys
+        sys.modules["numba"] = None
+        import numpy as np
+        from fmpy import simulate_fmu
+        r = simulate_fmu({str(wing_fmu)!r}, **{options!r})
+        np.save({str(tmp_path / "numpy.npy")!r}, np.column_stack([r[n] for n in {WING_OUTPUTS!r}]))
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    here = simulate_fmu(str(wing_fmu), **options)
+    reference = np.column_stack([here[n] for n in WING_OUTPUTS])
+    other = np.load(tmp_path / "numpy.npy")
+    assert np.abs(reference - reference[0]).max() > 1e-3  # the gust moves the aircraft
+    assert np.abs(other - reference).max() <= 1e-10 * np.abs(reference).max()

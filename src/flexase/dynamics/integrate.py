@@ -61,6 +61,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import dgetrs
 
 GAMMA = 2.0 - math.sqrt(2.0)
 """TR-BDF2 intermediate-stage fraction."""
@@ -142,24 +143,23 @@ class _Solver:
         return (t, x) if self.inputs is None else (t, x, self.inputs(t))
 
     def f(self, t, x):
+        """rhs at (t, x) (called inside :func:`integrate`'s floating-point error state)."""
         self.n_f += 1
         try:
-            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                out = np.asarray(self.rhs(*self._args(t, x)), float).reshape(x.shape)
+            out = np.asarray(self.rhs(*self._args(t, x)), float).reshape(x.shape)
         except _NUMERIC_ERRORS as exc:
             raise _Failure(f"right-hand side raised {type(exc).__name__}: {exc}")
-        if not np.all(np.isfinite(out)):
+        if not np.isfinite(out).all():
             raise _Failure("non-finite right-hand side")
         return out
 
     def refresh_jacobian(self, t, x):
         self.n_J += 1
         try:
-            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                if self.jac is None:
-                    J = self._fd_jacobian(t, x)
-                else:
-                    J = self.jac(*self._args(t, x))
+            if self.jac is None:
+                J = self._fd_jacobian(t, x)
+            else:
+                J = self.jac(*self._args(t, x))
         except _NUMERIC_ERRORS as exc:
             raise _Failure(f"Jacobian raised {type(exc).__name__}: {exc}")
         J = J.tocsc() if sp.issparse(J) else np.asarray(J, float)
@@ -194,25 +194,29 @@ class _Solver:
     def solve(self, r):
         self.n_solve += 1
         out = self.lu(r)
-        if not np.all(np.isfinite(out)):
+        if not np.isfinite(out).all():
             raise _Failure("non-finite linear solve (singular iteration matrix?)")
         return out
 
     # -- Newton --------------------------------------------------------------
     def wrms(self, v, ref):
-        sc = self.atol + self.rtol * np.abs(ref)
-        return math.sqrt(np.mean((v / sc) ** 2)) if v.size else 0.0
+        """Weighted RMS norm of ``v`` with scale ``atol + rtol |ref|``."""
+        if not v.size:
+            return 0.0
+        scaled = v / (self.atol + self.rtol * np.abs(ref))
+        return math.sqrt(scaled.dot(scaled) / v.size)
 
     def newton(self, t, c, dh, z, ref):
         """Solve ``z - dh f(t, z) = c``; returns (z, max contraction rate)."""
         eta = max(self.eta, 1e-16) ** 0.8
         dnorm_old = None
         theta_max = 0.0
+        abs_ref = np.abs(ref)
         for it in range(1, self.max_iter + 1):
             self.n_newton += 1
             G = z - dh * self.f(t, z) - c
             dz = -self.solve(G)
-            dnorm = self.wrms(dz, np.maximum(np.abs(ref), np.abs(z)))
+            dnorm = self.wrms(dz, np.maximum(abs_ref, np.abs(z)))
             if not math.isfinite(dnorm):
                 raise _Failure("non-finite Newton update")
             if dnorm_old is not None:
@@ -305,21 +309,31 @@ def iteration_solver(J, dh: float, condense: slice | None = None) -> Callable[[n
     M = np.eye(n) - dh * J
     solve = _condensed_solver(M, condense) if condense is not None else None
     if solve is None:
-        fac = sla.lu_factor(M, check_finite=False)
-        solve = lambda r: sla.lu_solve(fac, r, check_finite=False)  # noqa: E731
+        solve = _lu_solver(M)
+    return solve
+
+
+def _lu_solver(m: np.ndarray):
+    """Solver of m z = r by LU (LAPACK getrf/getrs, as scipy's lu_factor/lu_solve)."""
+    lu, piv = sla.lu_factor(m, check_finite=False)
+
+    def solve(r):
+        return dgetrs(lu, piv, r)[0]
+
     return solve
 
 
 def _condensed_solver(m: np.ndarray, condense: slice):
-    """Solver of m z = r eliminating the states ``condense``, whose block of m is
-    diagonal; None if it is not (or is empty)."""
+    """Solver of m z = r eliminating the states ``condense`` (a slice), whose block
+    of m is diagonal; None if it is not (or is empty)."""
     n = m.shape[0]
-    cond = np.arange(n)[condense]
-    if not len(cond):
+    start, stop, step = condense.indices(n)
+    if step != 1 or stop <= start:
         return None
-    keep = np.setdiff1d(np.arange(n), cond)
+    cond = np.arange(start, stop)
+    keep = np.r_[0:start, stop:n]
     d = np.diagonal(m)[cond].copy()
-    m_dd = m[np.ix_(cond, cond)]
+    m_dd = m[start:stop, start:stop]
     if np.count_nonzero(m_dd - np.diag(d)) or np.any(d == 0.0):
         return None
     m_kd = m[np.ix_(keep, cond)]
@@ -329,17 +343,23 @@ def _condensed_solver(m: np.ndarray, condense: slice):
     m_kd, m_dk = np.ascontiguousarray(m_kd[rows]), np.ascontiguousarray(m_dk[:, cols])
     schur = m[np.ix_(keep, keep)]
     schur[np.ix_(rows, cols)] -= m_kd @ (m_dk / d[:, None])
-    fac = sla.lu_factor(schur, check_finite=False)
+    lu, piv = sla.lu_factor(schur, check_finite=False)
     inv_d = 1.0 / d
+    # rows of m_dk with at most one non-zero (lag states driven by one modal
+    # velocity each): a gather instead of a matrix product, with the same sums
+    sparse = bool(np.all(np.count_nonzero(m_dk, axis=1) <= 1))
+    gather = cols[np.argmax(m_dk != 0.0, axis=1)] if len(cols) else np.zeros(len(cond), int)
+    values = m_dk[np.arange(len(cond)), np.argmax(m_dk != 0.0, axis=1)] if len(cols) else np.zeros(len(cond))
 
     def solve(r):
-        y = r[cond] * inv_d
-        rk = r[keep]
+        y = r[start:stop] * inv_d
+        rk = np.concatenate((r[:start], r[stop:]))  # the kept states: [0, start) then [stop, n)
         rk[rows] -= m_kd @ y
-        zk = sla.lu_solve(fac, rk, check_finite=False)
+        zk = dgetrs(lu, piv, rk, overwrite_b=1)[0]
         out = np.empty(n)
-        out[keep] = zk
-        out[cond] = y - (m_dk @ zk[cols]) * inv_d
+        out[:start] = zk[:start]
+        out[stop:] = zk[start:]
+        out[start:stop] = y - (values * zk[gather] if sparse else m_dk @ zk[cols]) * inv_d
         return out
 
     return solve
@@ -444,6 +464,15 @@ def integrate(
     h_min = 1e-12 * span if h_min is None else h_min
     h_max = span if h_max is None else h_max
 
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, h_max, max_halvings,
+                    max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf,
+                    x, h, span)
+
+
+def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, h_max, max_halvings,
+         max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf, x, h, span):
+    """The stepping loop of :func:`integrate` (its arguments checked)."""
     S = _Solver(rhs, jac, inputs, rtol, atol, newton_kappa, max_newton_iter, theta_refresh, condense)
     if jacobian_cache and jacobian_cache.get("J") is not None and jacobian_cache["J"].shape == (x.size, x.size):
         S.J, S.J_time, S.J_stale = jacobian_cache["J"], None, False

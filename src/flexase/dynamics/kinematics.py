@@ -12,6 +12,8 @@ back to one.  Positions follow r' = T v.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from flexase.structure.fem import skew
@@ -46,11 +48,23 @@ def quat_from_matrix(rot: np.ndarray) -> np.ndarray:
 
 def matrix_from_quat(p: np.ndarray) -> np.ndarray:
     """T = R(p/|p|) (..., 3, 3) for quaternions p (..., 4)."""
+    if np.ndim(p) == 1 and np.isrealobj(p):
+        return _matrix_from_one_quat(*np.asarray(p, float).tolist())
     q = p / np.linalg.norm(p, axis=-1, keepdims=True)
     q0, v = q[..., 0], q[..., 1:]
     eye = np.eye(3)
     return ((q0**2 - np.einsum("...i,...i->...", v, v))[..., None, None] * eye
             + 2.0 * v[..., :, None] * v[..., None, :] + 2.0 * q0[..., None, None] * skew(v))
+
+
+def _matrix_from_one_quat(p0: float, p1: float, p2: float, p3: float) -> np.ndarray:
+    """:func:`matrix_from_quat` of one quaternion, in scalar arithmetic."""
+    norm = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
+    q0, v0, v1, v2 = p0 / norm, p1 / norm, p2 / norm, p3 / norm
+    d = q0 * q0 - (v0 * v0 + v1 * v1 + v2 * v2)
+    return np.array([[d + 2.0 * v0 * v0, 2.0 * v0 * v1 - 2.0 * q0 * v2, 2.0 * v0 * v2 + 2.0 * q0 * v1],
+                     [2.0 * v1 * v0 + 2.0 * q0 * v2, d + 2.0 * v1 * v1, 2.0 * v1 * v2 - 2.0 * q0 * v0],
+                     [2.0 * v2 * v0 - 2.0 * q0 * v1, 2.0 * v2 * v1 + 2.0 * q0 * v0, d + 2.0 * v2 * v2]])
 
 
 def matrix_quat_derivative(p: np.ndarray) -> np.ndarray:

@@ -46,6 +46,7 @@ Rigid-body outputs of the system's reference node (``system.reference_node``):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,6 +96,39 @@ def _quat_conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     scalar = a0 * b0 - np.einsum("...i,...i->...", av, bv)
     vector = a0[..., None] * bv + b0[..., None] * av + np.cross(av, bv)
     return np.concatenate([scalar[..., None], vector], axis=-1)
+
+
+def _node_rotation_vector(p_ref: list, m: list) -> list:
+    """:func:`rotation_vector` of one reference quaternion (4 floats) and the
+    quaternion of one rotation matrix (nested lists; as
+    :func:`flexase.dynamics.kinematics.quat_from_matrix`), in scalar arithmetic."""
+    tr = m[0][0] + m[1][1] + m[2][2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s]
+    else:
+        diagonal = [m[0][0], m[1][1], m[2][2]]
+        k = diagonal.index(max(diagonal))
+        i1, i2 = (k + 1) % 3, (k + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + m[k][k] - m[i1][i1] - m[i2][i2])
+        q = [0.0] * 4
+        q[0] = (m[i2][i1] - m[i1][i2]) / s
+        q[1 + k] = 0.25 * s
+        q[1 + i1] = (m[i1][k] + m[k][i1]) / s
+        q[1 + i2] = (m[i2][k] + m[k][i2]) / s
+    norm = math.sqrt(sum(c * c for c in q)) * (1.0 if q[0] >= 0 else -1.0)
+    b0, b1, b2, b3 = (c / norm for c in q)
+    norm_ref = math.sqrt(sum(c * c for c in p_ref))
+    a0, a1, a2, a3 = p_ref[0] / norm_ref, -p_ref[1] / norm_ref, -p_ref[2] / norm_ref, -p_ref[3] / norm_ref
+    r0 = a0 * b0 - (a1 * b1 + a2 * b2 + a3 * b3)
+    r1 = a0 * b1 + b0 * a1 + (a2 * b3 - a3 * b2)
+    r2 = a0 * b2 + b0 * a2 + (a3 * b1 - a1 * b3)
+    r3 = a0 * b3 + b0 * a3 + (a1 * b2 - a2 * b1)
+    if r0 < 0.0:
+        r0, r1, r2, r3 = -r0, -r1, -r2, -r3
+    sine = math.sqrt(r1 * r1 + r2 * r2 + r3 * r3)
+    scale = 2.0 * math.atan2(sine, r0) / sine if sine > 1e-12 else 2.0
+    return [scale * r1, scale * r2, scale * r3]
 
 
 def rotation_vector(p_ref: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -193,6 +227,22 @@ class MeasurementSet:
                 raise MeasurementError(f"measurement {m.name!r}: unknown quantity {m.quantity!r}")
         self._outputs = tuple(outputs)
         self._reference = None  # (key of the reference state, its nodal quaternions)
+        # all outputs of a kind at once: rows on q1 (with offsets), rows on q2, and the
+        # rotation-vector components of the Psi nodes averaged by a matrix
+        kinds = np.array([o.kind for o in outputs], dtype=object)
+        self._x1 = np.flatnonzero(kinds == "x1")
+        self._x2 = np.flatnonzero(kinds == "x2")
+        self._psi = np.flatnonzero(kinds == "psi")
+        self._x1_rows = np.array([outputs[i].row for i in self._x1]).reshape(len(self._x1), modes.n_modes)
+        self._x1_offsets = np.array([outputs[i].offset for i in self._x1])
+        self._x2_rows = np.array([outputs[i].row for i in self._x2]).reshape(len(self._x2), modes.n_elastic)
+        self._psi_nodes = np.unique(np.concatenate([outputs[i].nodes for i in self._psi] or [np.zeros(0, int)]))
+        self._psi_average = np.zeros((len(self._psi), 3 * len(self._psi_nodes)))
+        for row, i in enumerate(self._psi):
+            o = outputs[i]
+            for node in o.nodes:
+                col = 3 * int(np.searchsorted(self._psi_nodes, node)) + o.component
+                self._psi_average[row, col] += 1.0 / len(o.nodes)
         self.names = tuple(o.name for o in outputs)
         self.units = {o.name: QUANTITY_UNITS[o.quantity] for o in outputs}
         self.quantities = {o.name: o.quantity for o in outputs}
@@ -220,21 +270,17 @@ class MeasurementSet:
         x = np.asarray(x, float)
         if x.shape != (lay.size,):
             raise MeasurementError(f"state has shape {x.shape}, expected ({lay.size},)")
-        q1, q2 = x[lay.q1], x[lay.q2]
-        rot = quat_ref = None
-        out = {}
-        for o in self._outputs:
-            if o.kind == "x1":
-                out[o.name] = float(o.row @ q1 + o.offset)
-            elif o.kind == "x2":
-                out[o.name] = float(o.row @ q2) if len(q2) else 0.0
-            else:
-                if rot is None:
-                    rot = system.shape(x).rotations
-                    quat_ref = self._reference_quaternions(x_ref)
-                psi = rotation_vector(quat_ref[o.nodes], kin.quat_from_matrix(rot[o.nodes]))
-                out[o.name] = float(psi[:, o.component].mean())
-        return out
+        values = np.zeros(len(self._outputs))
+        if len(self._x1):
+            values[self._x1] = self._x1_rows @ x[lay.q1] + self._x1_offsets
+        if len(self._x2) and lay.n_elastic:
+            values[self._x2] = self._x2_rows @ x[lay.q2]
+        if len(self._psi):
+            rot = system.shape(x).rotations
+            ref = self._reference_quaternions(x_ref)
+            psi = [_node_rotation_vector(ref[n].tolist(), rot[n].tolist()) for n in self._psi_nodes]
+            values[self._psi] = self._psi_average @ np.ravel(psi)
+        return dict(zip(self.names, values.tolist()))
 
     def _reference_quaternions(self, x_ref) -> np.ndarray:
         """Quaternions (n_nodes, 4) of the reference state's node frames, kept for
@@ -395,11 +441,11 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     """
     t = kin.matrix_from_quat(np.asarray(x[system.layout.quat], float))
     t0 = system.structure.mesh.node_frames[system.reference_node]
-    r = _TO_FLIGHT_AXES @ (t @ t0.T) @ _TO_FLIGHT_AXES
-    pitch = np.arcsin(np.clip(-r[2, 0], -1.0, 1.0))
-    roll = np.arctan2(r[2, 1], r[2, 2])
-    yaw = np.arctan2(r[1, 0], r[0, 0])
-    return float(np.degrees(pitch)), float(np.degrees(roll)), float(np.degrees(yaw))
+    r = (_TO_FLIGHT_AXES @ (t @ t0.T) @ _TO_FLIGHT_AXES).tolist()
+    pitch = math.asin(min(1.0, max(-1.0, -r[2][0])))
+    roll = math.atan2(r[2][1], r[2][2])
+    yaw = math.atan2(r[1][0], r[0][0])
+    return math.degrees(pitch), math.degrees(roll), math.degrees(yaw)
 
 
 def alpha_deg(system: AeroelasticSystem, x: np.ndarray) -> float:
@@ -411,8 +457,7 @@ def alpha_deg(system: AeroelasticSystem, x: np.ndarray) -> float:
     """
     lay = system.layout
     node = system.reference_node
-    v = system.modes.phi1[:, node, :3].T @ x[lay.q1]
-    fs = _freestream_nodal(system)
-    if fs is not None:
-        v = v + fs[node, :3]
-    return float(np.degrees(np.arctan2(-v[2], v[1])))
+    v = system.modes.phi1[:, node, 1:3].T @ x[lay.q1]
+    if system.freestream:
+        v = v + _freestream_nodal(system)[node, 1:3]
+    return math.degrees(math.atan2(-float(v[1]), float(v[0])))

@@ -112,6 +112,12 @@ class AeroelasticSystem:
     reference_node : int, optional
         Node about which gust shapes are centred (default: the first node of
         node set ``midspan`` if the model has one, else node 0).
+    compiled : bool, optional
+        Evaluate the right-hand side (without Jacobian) and the deformed
+        shape (without derivatives) with the numba kernels of
+        :mod:`flexase.dynamics.kernels`; default: when numba is installed and
+        not disabled by ``FLEXASE_NUMBA=0``.  False: the numpy path.
+        The same numbers either way (to round-off).
 
     Notes
     -----
@@ -125,7 +131,7 @@ class AeroelasticSystem:
 
     def __init__(self, structure: Structure, modes: IntrinsicModes, *, airspeed=None,
                  air_density=None, gravity=None, gust_shapes=(), aerodynamics=True,
-                 reference_node=None):
+                 reference_node=None, compiled: bool | None = None):
         model = structure.model
         flight = model.flight
         self.structure = structure
@@ -214,6 +220,18 @@ class AeroelasticSystem:
             # strip components v2, v3, w1 of the modes, point by point (S, 3, N), (S, 3, Na)
             self._strip_modes = np.ascontiguousarray(self.phi1_strips[:, :, 1:4].transpose(1, 2, 0))
             self._strip_aero_modes = np.ascontiguousarray(self.phi1_aero[:, :, 1:4].transpose(1, 2, 0))
+        self._compiled = None
+        if compiled is None or compiled:
+            from flexase.dynamics.compiled import CompiledRates
+
+            self._compiled = CompiledRates.of(self)
+            if compiled and self._compiled is None:
+                raise ValueError("compiled=True needs numba (and FLEXASE_NUMBA not 0)")
+
+    @property
+    def compiled(self) -> bool:
+        """True when the right-hand side runs on the numba kernels."""
+        return self._compiled is not None
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -261,16 +279,19 @@ class AeroelasticSystem:
             self._shapes.move_to_end(key)
             return cached
         mesh = self.structure.mesh
-        if not self.layout.n_elastic:
+        if self._compiled is not None and not derivatives:
+            shape = DeformedShape(*self._compiled.shape(q2, quat, pos)[:2])
+        elif not self.layout.n_elastic:
             mean = np.zeros((mesh.n_elements, 6))
         elif strain is not None:
             mean = 0.5 * (strain[:, 0] + strain[:, 1])
         else:
             mean = np.tensordot(q2, self._unit_strain_mean, axes=(0, 0))
-        shape = integrate_strains(mesh, None, self.reference_node, root_position=pos,
-                                  root_rotation=kin.matrix_from_quat(quat), steps=self._path, strain_mean=mean,
-                                  dstrain_mean=self._unit_strain_mean if derivatives and self.layout.n_elastic
-                                  else None)
+        if self._compiled is None or derivatives:
+            shape = integrate_strains(mesh, None, self.reference_node, root_position=pos,
+                                      root_rotation=kin.matrix_from_quat(quat), steps=self._path, strain_mean=mean,
+                                      dstrain_mean=self._unit_strain_mean if derivatives and self.layout.n_elastic
+                                      else None)
         for array in (shape.positions, shape.rotations, shape.dpsi_dq2, shape.dpos_dq2):
             if array is not None:
                 array.setflags(write=False)
@@ -375,6 +396,8 @@ class AeroelasticSystem:
         w : ndarray, shape (n_gust,), optional
             Gust intensities [m/s].
         """
+        if self._compiled is not None:
+            return self._compiled.rhs(x, u, w)
         return self._evaluate(x, u, w, jacobian=False)[0]
 
     def jacobian(self, x, u=None, w=None):

@@ -392,10 +392,13 @@ class AircraftPlant:
             return system.jacobian(x, uw[:nu], uw[nu:])[0]
 
         lay = system.layout
-        bound = np.full(lay.size, np.inf)
-        bound[:lay.qa.stop] = self.parameters["modal_bound"]
-        bound[lay.quat] = 10.0
-        bound[lay.pos] = POSITION_BOUND
+        if getattr(self, "_bound", None) is None:
+            bound = np.full(lay.size, np.inf)
+            bound[:lay.qa.stop] = self.parameters["modal_bound"]
+            bound[lay.quat] = 10.0
+            bound[lay.pos] = POSITION_BOUND
+            self._bound = bound
+        bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
         res = integrate(rhs, jac, (t, t + h), self.x, h / n_sub, inputs=packed, x_bound=bound,
                         save_every=n_sub, jacobian_cache=self._jacobian_cache, condense=lay.qa)

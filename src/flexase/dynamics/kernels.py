@@ -1,0 +1,484 @@
+"""Compiled right-hand side of eq. 34 (optional numba accelerator).
+
+:class:`~flexase.dynamics.system.AeroelasticSystem` evaluates its right-hand
+side either by numpy (the vectorised nodal path of ``system.py``,
+``structure/recovery.py``, ``modal/couplings.py`` and ``aero/pointwise.py``)
+or, when numba is installed, by the two loops of this module, compiled once
+and cached on disk:
+
+* :func:`shape_kernel`: x2 and the strains at the Gauss points of q2, and the
+  deformed shape by integrating the element-mean strains along the tree from
+  the reference node (eq. 5, closed-form SO(3) exponential per element, one
+  pass over the nodes in breadth-first order);
+* :func:`rates_kernel`: the nodal loads (gravity, Gamma1, Gamma2 returned
+  from the Gauss points to the nodes, strip loads of eq. 16), the Gauss-point
+  integrand of Gamma3, their projections on the modes, and the rates of
+  q1, q2, the lag states, the quaternion and the position.
+
+They compute the same quantities as the numpy path with the same formulas
+point by point; only the order of the floating-point sums differs
+(tests/test_kernels.py compares the two paths to 1e-12).  The Jacobian, the
+gust field and the shape derivatives stay in numpy.
+
+Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
+numba).  Cache: compiled code is written to ``$FLEXASE_NUMBA_CACHE`` or the
+user cache folder (``$XDG_CACHE_HOME/flexase/numba`` or
+``~/.cache/flexase/numba``), in a sub-folder keyed by the content of this
+file, so that a copy of the package unpacked anywhere (an FMU's resources,
+freshly extracted by each host) finds the code compiled by an earlier one;
+when that folder is not writable numba's own places are used (next to the
+module, then its user-wide cache).  ``NUMBA_CACHE_DIR``, if set, wins.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+NUMBA_ENV = "FLEXASE_NUMBA"
+"""Environment variable: ``0`` forces the numpy path."""
+CACHE_ENV = "FLEXASE_NUMBA_CACHE"
+"""Environment variable: folder of the compiled-code cache."""
+
+def cache_dir() -> Path:
+    """Folder of the compiled-code cache of this file's kernels."""
+    base = os.environ.get(CACHE_ENV, "").strip()
+    if not base:
+        root = os.environ.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
+        base = os.path.join(root, "flexase", "numba")
+    digest = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+    return Path(base) / digest
+
+
+def enabled() -> bool:
+    """True unless ``FLEXASE_NUMBA=0``."""
+    return os.environ.get(NUMBA_ENV, "").strip() != "0"
+
+
+def compiled():
+    """``(shape_kernel, rates_kernel)`` compiled by numba, or None (numba missing,
+    or ``FLEXASE_NUMBA=0`` when this module was first imported).  The first call
+    of each loads it from the cache or compiles it (seconds)."""
+    return (shape_kernel, rates_kernel) if _numba is not None else None
+
+
+def _install_locator(numba) -> None:
+    """Let numba cache this file's kernels in :func:`cache_dir` (before its
+    in-tree and user-wide places, after a user-provided ``NUMBA_CACHE_DIR``),
+    with the file's content as its freshness stamp.  Uses numba's cache-locator
+    interface; if a numba release changes it, numba's own places are used."""
+    try:
+        from numba.core import caching
+
+        impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
+        base = caching._CacheLocator
+        classes = impl._locator_classes
+    except (ImportError, AttributeError):
+        return
+    here = os.path.abspath(__file__)
+
+    class FlexaseCacheLocator(base):
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = str(cache_dir())
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        def get_source_stamp(self):
+            return hashlib.sha256(Path(self._py_file).read_bytes()).hexdigest()
+
+        def get_disambiguator(self):
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if os.path.abspath(py_file) != here or os.environ.get("NUMBA_CACHE_DIR"):
+                return None
+            locator = cls(py_func, py_file)
+            try:
+                locator.ensure_cache_path()
+            except OSError:  # not writable: numba's next places
+                return None
+            return locator
+
+    if not any(getattr(c, "__name__", "") == "FlexaseCacheLocator" for c in classes):
+        classes.insert(0, FlexaseCacheLocator)
+
+
+def _load_numba():
+    """numba with this module's cache locator, or None."""
+    if not enabled():
+        return None
+    try:
+        import numba
+    except ImportError:
+        return None
+    _install_locator(numba)
+    return numba
+
+
+_numba = _load_numba()
+
+
+def _jit(**options):
+    """numba.njit (cached) when numba is used, else the plain function."""
+    if _numba is None:
+        return lambda function: function
+    return _numba.njit(cache=True, nogil=True, error_model="numpy", **options)
+
+
+# ----------------------------------------------------------------------------
+# Kernels: plain loops (numba nopython mode); see the module notes.
+# ----------------------------------------------------------------------------
+@_jit()
+def _vector_matrix(q, a, out):
+    """out = q @ a, a row by row (contiguous: vectorised without reordering sums)."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for j in range(q.shape[0]):
+        c = q[j]
+        for i in range(out.shape[0]):
+            out[i] += c * a[j, i]
+
+
+@_jit(fastmath={"reassoc"})
+def _matrix_vector(a, v, out):
+    """out = a @ v, a dot product per row (sums reordered for SIMD)."""
+    for i in range(a.shape[0]):
+        s = 0.0
+        for j in range(v.shape[0]):
+            s += a[i, j] * v[j]
+        out[i] = s
+
+
+@_jit()
+def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
+                 root, quat, p_root, x2g, strain, pos, rot):
+    """x2 and strains at the Gauss points, positions and orientations of all nodes.
+
+    Parameters
+    ----------
+    q2 : (Ne,)
+    phi2 : (Ne, 12 E)
+        Force modes at the Gauss points (element frames).
+    compliance : (E, 6, 6)
+    lengths : (E,) [m]
+    nodes, parents, element, reverse, rel_a, rel_b, offset :
+        The tree of :class:`flexase.structure.recovery.StrainPath`.
+    root : int
+    quat : (4,), p_root : (3,)
+        Pose of the root node: quaternion (any norm) of its frame, position [m].
+    x2g, strain : (E, 2, 6) out
+    pos : (n_nodes, 3) out [m]
+    rot : (n_nodes, 3, 3) out
+    """
+    n_el = lengths.shape[0]
+    flat = np.empty(12 * n_el)
+    _vector_matrix(q2, phi2, flat)
+    expo = np.empty((n_el, 3, 3))
+    chord = np.empty((n_el, 3))
+    k = np.empty((3, 3))
+    k2 = np.empty((3, 3))
+    row = np.empty(3)
+    for e in range(n_el):
+        for g in range(2):
+            for a in range(6):
+                x2g[e, g, a] = flat[12 * e + 6 * g + a]
+            for a in range(6):
+                strain[e, g, a] = 0.0
+            for b in range(6):
+                c = x2g[e, g, b]
+                for a in range(6):
+                    strain[e, g, a] += compliance[e, a, b] * c
+        length = lengths[e]
+        p0 = length * 0.5 * (strain[e, 0, 3] + strain[e, 1, 3])
+        p1 = length * 0.5 * (strain[e, 0, 4] + strain[e, 1, 4])
+        p2 = length * 0.5 * (strain[e, 0, 5] + strain[e, 1, 5])
+        theta = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+        if theta < 1e-4:
+            ca = 1.0 - theta**2 / 6.0
+            cb = 0.5 - theta**2 / 24.0
+            cc = 1.0 / 6.0 - theta**2 / 120.0
+        else:
+            ca = math.sin(theta) / theta
+            cb = (1.0 - math.cos(theta)) / theta**2
+            cc = (theta - math.sin(theta)) / theta**3
+        k[0, 0] = 0.0
+        k[0, 1] = -p2
+        k[0, 2] = p1
+        k[1, 0] = p2
+        k[1, 1] = 0.0
+        k[1, 2] = -p0
+        k[2, 0] = -p1
+        k[2, 1] = p0
+        k[2, 2] = 0.0
+        for i in range(3):
+            for j in range(3):
+                k2[i, j] = k[i, 0] * k[0, j] + k[i, 1] * k[1, j] + k[i, 2] * k[2, j]
+        w0 = 1.0 + 0.5 * (strain[e, 0, 0] + strain[e, 1, 0])
+        w1 = 0.5 * (strain[e, 0, 1] + strain[e, 1, 1])
+        w2 = 0.5 * (strain[e, 0, 2] + strain[e, 1, 2])
+        for i in range(3):
+            for j in range(3):
+                eye = 1.0 if i == j else 0.0
+                expo[e, i, j] = eye + ca * k[i, j] + cb * k2[i, j]
+                row[j] = length * (eye + cb * k[i, j] + cc * k2[i, j])
+            chord[e, i] = row[0] * w0 + row[1] * w1 + row[2] * w2
+    # root frame T = (q0^2 - v.v) I + 2 v v^T + 2 q0 v~ of the unit quaternion
+    norm = math.sqrt(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3])
+    q0, v0, v1, v2 = quat[0] / norm, quat[1] / norm, quat[2] / norm, quat[3] / norm
+    diagonal = q0 * q0 - (v0 * v0 + v1 * v1 + v2 * v2)
+    rot[root, 0, 0] = diagonal + 2.0 * v0 * v0
+    rot[root, 0, 1] = 2.0 * v0 * v1 - 2.0 * q0 * v2
+    rot[root, 0, 2] = 2.0 * v0 * v2 + 2.0 * q0 * v1
+    rot[root, 1, 0] = 2.0 * v1 * v0 + 2.0 * q0 * v2
+    rot[root, 1, 1] = diagonal + 2.0 * v1 * v1
+    rot[root, 1, 2] = 2.0 * v1 * v2 - 2.0 * q0 * v0
+    rot[root, 2, 0] = 2.0 * v2 * v0 - 2.0 * q0 * v1
+    rot[root, 2, 1] = 2.0 * v2 * v1 + 2.0 * q0 * v0
+    rot[root, 2, 2] = diagonal + 2.0 * v2 * v2
+    for i in range(3):
+        pos[root, i] = p_root[i]
+    local = np.empty((3, 3))
+    turn = np.empty((3, 3))
+    step = np.empty(3)
+    cvec = np.empty(3)
+    for m in range(nodes.shape[0]):
+        b = nodes[m]
+        a = parents[m]
+        e = element[m]
+        if e >= 0:
+            if reverse[m]:
+                for i in range(3):
+                    s = 0.0
+                    for j in range(3):
+                        turn[i, j] = expo[e, j, i]
+                        s += expo[e, j, i] * chord[e, j]
+                    cvec[i] = -s
+            else:
+                for i in range(3):
+                    cvec[i] = chord[e, i]
+                    for j in range(3):
+                        turn[i, j] = expo[e, i, j]
+            for i in range(3):
+                for j in range(3):
+                    s = 0.0
+                    for c in range(3):
+                        s += turn[i, c] * rel_b[m, c, j]
+                    k[i, j] = s
+            for i in range(3):
+                step[i] = rel_a[m, i, 0] * cvec[0] + rel_a[m, i, 1] * cvec[1] + rel_a[m, i, 2] * cvec[2]
+                for j in range(3):
+                    local[i, j] = rel_a[m, i, 0] * k[0, j] + rel_a[m, i, 1] * k[1, j] + rel_a[m, i, 2] * k[2, j]
+        else:
+            for i in range(3):
+                step[i] = offset[m, i]
+                for j in range(3):
+                    local[i, j] = rel_a[m, i, j]
+        for i in range(3):
+            pos[b, i] = pos[a, i] + rot[a, i, 0] * step[0] + rot[a, i, 1] * step[1] + rot[a, i, 2] * step[2]
+            for j in range(3):
+                rot[b, i, j] = rot[a, i, 0] * local[0, j] + rot[a, i, 1] * local[1, j] + rot[a, i, 2] * local[2, j]
+
+
+@_jit()
+def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi1, n, phi2, phi1_ref,
+                 elastic, omega_e, thrust, nodal_mass, mass_translation, g0, x2g, strain, weights, ends,
+                 element_turn, gauss_shape, rot, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates,
+                 kappa_phi, control_map, norm_gain, ref, dx, i_q2, i_qa, i_quat):
+    """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``.
+
+    Parameters
+    ----------
+    q1a : (Na,)
+        Velocity amplitudes of the structure (with the freestream mode's, if any).
+    qstar : (Na,)
+        Those relative to the air: the lag states' input, and, if
+        ``air_moves`` (a gust), the strips' velocities (else q1a's).
+    q2 : (Ne,), qa : (n_lag, Na), quat : (4,)
+    u_controls, u_engines : (n_controls,) [rad], (n_engines,) [N]
+    phi1 : (Na, 6 n_nodes); phi2 : (Ne, 12 E)
+        Modes; the first ``n`` of phi1 have an equation.
+    phi1_ref : (N, 6)
+        Modes at the reference node.
+    x2g, strain : (E, 2, 6)
+        From :func:`shape_kernel`; ``rot`` its orientations.
+    element_turn : (E, 2, 3, 3)
+        E^T N_k: nodal frame of the element's node k to the element frame.
+    gauss_shape : (2, 2)
+        Weight of node k in the linear interpolation to Gauss point g.
+    kappa_phi : (Na, S), control_map : (n_controls, S)
+        Lag-state input and flap deflection of every strip; the other
+        arguments as in :class:`flexase.dynamics.system.AeroelasticSystem`
+        (no strips: empty).
+    dx : out
+        ``i_q2``, ``i_qa``, ``i_quat``: start of those blocks.
+    """
+    n_nodes = nodal_mass.shape[0]
+    n_el = ends.shape[0]
+    x1n = np.empty(6 * n_nodes)
+    _vector_matrix(q1a, phi1, x1n)
+    load = np.empty(6 * n_nodes)
+    g3 = np.empty(12 * n_el)
+    p = np.empty(6)
+    for node in range(n_nodes):
+        o = 6 * node
+        for a in range(6):
+            p[a] = 0.0
+        for b in range(6):
+            c = x1n[o + b]
+            for a in range(6):
+                p[a] += nodal_mass[node, a, b] * c
+        lg0 = rot[node, 0, 0] * g0[0] + rot[node, 1, 0] * g0[1] + rot[node, 2, 0] * g0[2]
+        lg1 = rot[node, 0, 1] * g0[0] + rot[node, 1, 1] * g0[1] + rot[node, 2, 1] * g0[2]
+        lg2 = rot[node, 0, 2] * g0[0] + rot[node, 1, 2] * g0[1] + rot[node, 2, 2] * g0[2]
+        for a in range(6):
+            load[o + a] = (mass_translation[node, a, 0] * lg0 + mass_translation[node, a, 1] * lg1
+                           + mass_translation[node, a, 2] * lg2)
+        v0, v1, v2 = x1n[o], x1n[o + 1], x1n[o + 2]
+        w0, w1, w2 = x1n[o + 3], x1n[o + 4], x1n[o + 5]
+        a0, a1, a2, b0, b1, b2 = p[0], p[1], p[2], p[3], p[4], p[5]
+        # - L1(x1) M x1 = -[w x a; v x a + w x b]
+        load[o] -= w1 * a2 - w2 * a1
+        load[o + 1] -= w2 * a0 - w0 * a2
+        load[o + 2] -= w0 * a1 - w1 * a0
+        load[o + 3] -= (v1 * a2 - v2 * a1) + (w1 * b2 - w2 * b1)
+        load[o + 4] -= (v2 * a0 - v0 * a2) + (w2 * b0 - w0 * b2)
+        load[o + 5] -= (v0 * a1 - v1 * a0) + (w0 * b1 - w1 * b0)
+    xin = np.empty(12)
+    x1g = np.empty(12)
+    gam2 = np.empty(12)
+    for e in range(n_el):
+        n0, n1 = ends[e, 0], ends[e, 1]
+        # x1 of both nodes in the element frame (E^T N_k, per 3-vector)
+        for k in range(2):
+            node = n0 if k == 0 else n1
+            for half in range(2):
+                o = 6 * node + 3 * half
+                for i in range(3):
+                    xin[6 * k + 3 * half + i] = (element_turn[e, k, i, 0] * x1n[o] + element_turn[e, k, i, 1]
+                                                 * x1n[o + 1] + element_turn[e, k, i, 2] * x1n[o + 2])
+        for g in range(2):
+            for a in range(6):
+                x1g[6 * g + a] = gauss_shape[g, 0] * xin[a] + gauss_shape[g, 1] * xin[6 + a]
+        for g in range(2):
+            o = 6 * g
+            ws0 = strain[e, g, 0] * weights[e, g]
+            ws1 = strain[e, g, 1] * weights[e, g]
+            ws2 = strain[e, g, 2] * weights[e, g]
+            ws3 = strain[e, g, 3] * weights[e, g]
+            ws4 = strain[e, g, 4] * weights[e, g]
+            ws5 = strain[e, g, 5] * weights[e, g]
+            f0, f1, f2 = x2g[e, g, 0], x2g[e, g, 1], x2g[e, g, 2]
+            m0, m1, m2 = x2g[e, g, 3], x2g[e, g, 4], x2g[e, g, 5]
+            # L2(x2) y = [f x b; f x a + m x b], y = [a; b] the weighted strain
+            gam2[o] = f1 * ws5 - f2 * ws4
+            gam2[o + 1] = f2 * ws3 - f0 * ws5
+            gam2[o + 2] = f0 * ws4 - f1 * ws3
+            gam2[o + 3] = (f1 * ws2 - f2 * ws1) + (m1 * ws5 - m2 * ws4)
+            gam2[o + 4] = (f2 * ws0 - f0 * ws2) + (m2 * ws3 - m0 * ws5)
+            gam2[o + 5] = (f0 * ws1 - f1 * ws0) + (m0 * ws4 - m1 * ws3)
+            # L1(x1)^T y = [a x w + b x v; b x w]
+            og = 12 * e + o
+            v0, v1, v2 = x1g[o], x1g[o + 1], x1g[o + 2]
+            w0, w1, w2 = x1g[o + 3], x1g[o + 4], x1g[o + 5]
+            g3[og] = (ws1 * w2 - ws2 * w1) + (ws4 * v2 - ws5 * v1)
+            g3[og + 1] = (ws2 * w0 - ws0 * w2) + (ws5 * v0 - ws3 * v2)
+            g3[og + 2] = (ws0 * w1 - ws1 * w0) + (ws3 * v1 - ws4 * v0)
+            g3[og + 3] = ws4 * w2 - ws5 * w1
+            g3[og + 4] = ws5 * w0 - ws3 * w2
+            g3[og + 5] = ws3 * w1 - ws4 * w0
+        # back to the nodes: the transposed interpolation
+        for k in range(2):
+            node = n0 if k == 0 else n1
+            for a in range(6):
+                xin[a] = gauss_shape[0, k] * gam2[a] + gauss_shape[1, k] * gam2[6 + a]
+            for half in range(2):
+                o = 6 * node + 3 * half
+                for i in range(3):
+                    load[o + i] -= (element_turn[e, k, 0, i] * xin[3 * half] + element_turn[e, k, 1, i]
+                                    * xin[3 * half + 1] + element_turn[e, k, 2, i] * xin[3 * half + 2])
+    n_strips = s_nodes.shape[0]
+    if n_strips:
+        if air_moves:
+            x1s = np.empty(6 * n_nodes)
+            _vector_matrix(qstar, phi1, x1s)
+        else:
+            x1s = x1n
+        n_lag = lag_rates.shape[0]
+        lam = np.zeros((n_lag, n_strips))  # qa @ kappa_phi
+        delta = np.zeros(n_strips)  # u_controls @ control_map
+        for j in range(n_lag):
+            for i in range(qa.shape[1]):
+                c = qa[j, i]
+                for st in range(n_strips):
+                    lam[j, st] += c * kappa_phi[i, st]
+        for j in range(u_controls.shape[0]):
+            c = u_controls[j]
+            for st in range(n_strips):
+                delta[st] += c * control_map[j, st]
+        xs = np.empty(3)
+        outer = np.empty(9)
+        f = np.empty(3)
+        for st in range(n_strips):
+            o = 6 * s_nodes[st]
+            for i in range(3):
+                s = 0.0
+                for b in range(6):
+                    s += turn[st, i, b] * x1s[o + b]
+                xs[i] = s
+            for i in range(3):
+                for j in range(3):
+                    outer[3 * i + j] = xs[i] * xs[j]
+            gain = 0.0
+            for j in range(lag_weights.shape[0]):
+                gain += lam[j, st] * lag_weights[j]
+            for i in range(3):
+                s = 0.0
+                for j in range(9):
+                    s += (quadratic[st, i, j] + delta[st] * control[st, i, j]) * outer[j]
+                t = 0.0
+                for j in range(3):
+                    t += lag[st, i, j] * xs[j]
+                f[i] = s + t * gain
+            for b in range(6):
+                load[o + b] += turn[st, 0, b] * f[0] + turn[st, 1, b] * f[1] + turn[st, 2, b] * f[2]
+    dq1 = np.empty(n)
+    _matrix_vector(phi1[:n], load, dq1)
+    for i in range(n):
+        s = dq1[i]
+        for j in range(u_engines.shape[0]):
+            s += thrust[i, j] * u_engines[j]
+        dx[i] = s
+    ne = q2.shape[0]
+    dq2 = np.empty(ne)
+    _matrix_vector(phi2, g3, dq2)
+    for i in range(ne):
+        dx[elastic[i]] -= omega_e[i] * q2[i]
+        dx[i_q2 + i] = dq2[i] + omega_e[i] * q1a[elastic[i]]
+    n_lag = lag_rates.shape[0]
+    na = qstar.shape[0]
+    for j in range(n_lag):
+        for i in range(na):
+            dx[i_qa + j * na + i] = qstar[i] - lag_rates[j] * qa[j, i]
+    # reference node: p' = 1/2 p (x) [0, w] + gain (1 - |p|^2) p, r' = T_ref v
+    vw = np.zeros(6)
+    for j in range(n):
+        for i in range(6):
+            vw[i] += q1a[j] * phi1_ref[j, i]
+    pv0, pv1, pv2 = quat[1], quat[2], quat[3]
+    om0, om1, om2 = vw[3], vw[4], vw[5]
+    sq = quat[0] * quat[0] + pv0 * pv0 + pv1 * pv1 + pv2 * pv2
+    norm = norm_gain * (1.0 - sq)
+    dx[i_quat] = 0.5 * -(pv0 * om0 + pv1 * om1 + pv2 * om2) + norm * quat[0]
+    dx[i_quat + 1] = 0.5 * (quat[0] * om0 + (pv1 * om2 - pv2 * om1)) + norm * pv0
+    dx[i_quat + 2] = 0.5 * (quat[0] * om1 + (pv2 * om0 - pv0 * om2)) + norm * pv1
+    dx[i_quat + 3] = 0.5 * (quat[0] * om2 + (pv0 * om1 - pv1 * om0)) + norm * pv2
+    for i in range(3):
+        dx[i_quat + 4 + i] = rot[ref, i, 0] * vw[0] + rot[ref, i, 1] * vw[1] + rot[ref, i, 2] * vw[2]
