@@ -60,8 +60,12 @@ def test_hankel_singular_values_of_the_stable_part(plant):
     linear = linearise(system, result.state, result.inputs)
     sys = control.ss(linear.a, linear.b_u, np.eye(len(linear.a))[:4], np.zeros((4, linear.b_u.shape[1])))
     hsv = stable_hankel_singular_values(sys)
-    n_unstable = int(np.sum(np.linalg.eigvals(linear.a).real >= 0))
-    assert len(hsv) == len(linear.a) - n_unstable and np.all(np.diff(hsv) <= 1e-12 * hsv[0])
+    # a rigid-body pole sits at 0 to round-off (about 1e-15): either side will do
+    real = np.linalg.eigvals(linear.a).real
+    tol = 1e-9 * np.abs(real).max()
+    assert len(linear.a) - np.sum(real >= -tol) <= len(hsv) <= len(linear.a) - np.sum(real > tol)
+    assert np.sum(real > tol) >= 1  # an unstable pair (about +0.14 1/s): there is an unstable part
+    assert np.all(np.diff(hsv) <= 1e-12 * hsv[0])
 
 
 def test_closed_loop_rejects_a_darpa_gust_the_open_loop_does_not(designed, plant):

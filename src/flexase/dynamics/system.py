@@ -35,7 +35,11 @@ condition (the paper's V_inf).
 
 This module is the nodal path: every quadratic term is a quadrature over
 nodes, Gauss points or strips.  :mod:`flexase.dynamics.tensor_form` gives the
-same right-hand side and Jacobian from the coupling tensors.
+same right-hand side and Jacobian from the coupling tensors.  With numba
+installed the right-hand side (without Jacobian) and the deformed shape
+(without derivatives) run on the compiled loops of
+:mod:`flexase.dynamics.kernels` (``compiled=False`` or ``FLEXASE_NUMBA=0``:
+numpy); both give the same numbers to round-off.
 """
 
 from __future__ import annotations
