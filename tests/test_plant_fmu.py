@@ -500,6 +500,7 @@ def test_garbage_state_is_refused_and_the_instance_recovers(goland_fmu):
     fmu.freeFMUstate(good)
     _close(fmu)
 
+
 def test_fmu_in_a_python_without_numba(wing_fmu, tmp_path):
     """A host Python where numba cannot be imported runs the FMU on the numpy path
     (flexase.dynamics.kernels), with the outputs of this process's run (numba if
