@@ -116,9 +116,10 @@ def test_compliance_checker_simulates_both_fmus_cleanly(dist, tmp_path, name):
     assert data[-1, 0] == pytest.approx(10.0) and np.all(np.isfinite(data))
     md = {v.name: v for v in read_model_description(str(dist / f"{name}.fmu")).modelVariables}
     if name == "HinfController":
-        # inputs held at their start values, the design point y0: u = u0 throughout
+        # inputs held at their start values, the design point y0: u = u0 throughout (to the
+        # 16 significant digits pythonfmu writes start values with: not always the last bit)
         for j, col in enumerate(header[1:], start=1):
-            assert np.all(data[:, j] == float(md[f"u0.{col}"].start)), col
+            assert data[:, j] == pytest.approx(float(md[f"u0.{col}"].start), rel=1e-15, abs=1e-300), col
     else:
         # started at the trim with the trim inputs and no gust: it stays there
         v2 = data[:, header.index("v2_mid")]
@@ -219,7 +220,10 @@ def test_c_host_under_valgrind_has_no_memory_errors_in_the_fmus(c_host, dist, tm
     run = subprocess.run([valgrind, "--undef-value-errors=no", "--leak-check=no", "--num-callers=40",
                           f"--log-file={log}", str(c_host), "--step", "0.01", "--t-end", "0.02",
                           "--set", "n_modes=8", str(plant), str(controller)],
-                         capture_output=True, text=True, env=host_env(PYTHONMALLOC="malloc"), timeout=1800)
+                         capture_output=True, text=True, timeout=1800,
+                         # the numpy path: numba's LLVM under valgrind takes many minutes to load
+                         # (the compiled kernels run in the C host of the tests above)
+                         env=host_env(PYTHONMALLOC="malloc", FLEXASE_NUMBA="0"))
     text = log.read_text()
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:] + text[-3000:]
     assert "closed loop done: 2 steps" in run.stdout and "ERROR SUMMARY" in text
