@@ -98,10 +98,9 @@ def _quat_conj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.concatenate([scalar[..., None], vector], axis=-1)
 
 
-def _node_rotation_vector(p_ref: list, m: list) -> list:
-    """:func:`rotation_vector` of one reference quaternion (4 floats) and the
-    quaternion of one rotation matrix (nested lists; as
-    :func:`flexase.dynamics.kinematics.quat_from_matrix`), in scalar arithmetic."""
+def _unit_quaternion(m: list) -> list:
+    """Unit quaternion (4 floats, scalar first and >= 0) of one rotation matrix (nested
+    lists), as :func:`flexase.dynamics.kinematics.quat_from_matrix`, in scalar arithmetic."""
     tr = m[0][0] + m[1][1] + m[2][2]
     if tr > 0.0:
         s = 2.0 * math.sqrt(1.0 + tr)
@@ -117,9 +116,15 @@ def _node_rotation_vector(p_ref: list, m: list) -> list:
         q[1 + i1] = (m[i1][k] + m[k][i1]) / s
         q[1 + i2] = (m[i2][k] + m[k][i2]) / s
     norm = math.sqrt(sum(c * c for c in q)) * (1.0 if q[0] >= 0 else -1.0)
-    b0, b1, b2, b3 = (c / norm for c in q)
-    norm_ref = math.sqrt(sum(c * c for c in p_ref))
-    a0, a1, a2, a3 = p_ref[0] / norm_ref, -p_ref[1] / norm_ref, -p_ref[2] / norm_ref, -p_ref[3] / norm_ref
+    return [c / norm for c in q]
+
+
+def _node_rotation_vector(a: list, m: list) -> list:
+    """:func:`rotation_vector` of one reference unit quaternion ``a`` (4 floats, from
+    :func:`_unit_quaternion`) and one rotation matrix ``m`` (nested lists), in scalar
+    arithmetic; exactly zero when ``m`` is the reference's own matrix."""
+    b0, b1, b2, b3 = _unit_quaternion(m)
+    a0, a1, a2, a3 = a[0], -a[1], -a[2], -a[3]
     r0 = a0 * b0 - (a1 * b1 + a2 * b2 + a3 * b3)
     r1 = a0 * b1 + b0 * a1 + (a2 * b3 - a3 * b2)
     r2 = a0 * b2 + b0 * a2 + (a3 * b1 - a1 * b3)
@@ -278,17 +283,17 @@ class MeasurementSet:
         if len(self._psi):
             rot = system.shape(x).rotations
             ref = self._reference_quaternions(x_ref)
-            psi = [_node_rotation_vector(ref[n].tolist(), rot[n].tolist()) for n in self._psi_nodes]
+            psi = [_node_rotation_vector(ref[n], rot[n].tolist()) for n in self._psi_nodes]
             values[self._psi] = self._psi_average @ np.ravel(psi)
         return dict(zip(self.names, values.tolist()))
 
     def _reference_quaternions(self, x_ref) -> np.ndarray:
-        """Quaternions (n_nodes, 4) of the reference state's node frames, kept for
+        """Unit quaternions (n_nodes lists of 4) of the reference state's node frames, kept for
         the last reference state asked (a plant's outputs refer to one state)."""
         key = None if x_ref is None else np.asarray(x_ref, float).tobytes()
         cached = self._reference
         if cached is None or cached[0] != key:
-            cached = (key, kin.quat_from_matrix(_reference_rotations(self.system, x_ref)))
+            cached = (key, [_unit_quaternion(m) for m in _reference_rotations(self.system, x_ref).tolist()])
             self._reference = cached
         return cached[1]
 
