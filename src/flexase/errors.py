@@ -9,6 +9,8 @@
   * :class:`ControllerFileError` -- a controller file is malformed;
   * :class:`BasisError` -- a number of modes outside the admissible range;
   * :class:`SpecError` -- a campaign spec file is malformed (file, key, reason);
+  * :class:`ResourceError` -- a request beyond a documented limit (file size, nodes, modes,
+    steps, sweep points, memory; :mod:`flexase.limits`), refused before anything is allocated;
 
 * :class:`SolverError` -- a solver that did not converge or failed on valid input (a trim,
   an H-infinity design that does not stabilise): exit status 1;
@@ -23,7 +25,7 @@ existed), so ``except ValueError`` keeps catching them.
 from __future__ import annotations
 
 __all__ = ["BasisError", "ControllerFileError", "DesignFailed", "FlexaseError", "InputError", "ModelError",
-           "PlantError", "SolverError", "SpecError", "TrimFailed"]
+           "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
 
 
 class FlexaseError(ValueError):
@@ -47,7 +49,7 @@ class ModelError(InputError):
         The model file.
     where : str
         The table path inside the file, e.g. ``"section.wing.EI2"`` or
-        ``"beam[0].segment[1].length"``.
+        ``"beam[0].segment[1].length"`` ("" for the file as a whole).
     reason : str
         What is wrong.
     """
@@ -56,7 +58,7 @@ class ModelError(InputError):
         self.path = str(path)
         self.where = where
         self.reason = reason
-        super().__init__(f"{self.path}: {where}: {reason}")
+        super().__init__(f"{self.path}: {where}: {reason}" if where else f"{self.path}: {reason}")
 
 
 class PlantError(InputError):
@@ -89,6 +91,11 @@ class SpecError(InputError):
         self.where = where
         self.reason = reason
         super().__init__(f"{self.path}: {where}: {reason}" if where else f"{self.path}: {reason}")
+
+
+class ResourceError(InputError):
+    """A request beyond a documented limit (:mod:`flexase.limits`): the message gives the
+    estimate, the limit and what to change."""
 
 
 class TrimFailed(SolverError):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from flexase import limits
 from flexase.analyses.report import Report, detail
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.errors import InputError
@@ -93,11 +94,14 @@ def flutter_sweep(structure: Structure, n_modes: int, v_min: float, v_max: float
     ------
     InputError
         On a model without aerodynamic surfaces, a non-positive speed range or air density.
+    flexase.errors.ResourceError
+        More ``n_points`` than :data:`flexase.limits.POINTS`.
     """
     if not structure.model.aero_surfaces:
         raise InputError(f"{structure.model.path}: flutter needs an [[aero_surface]]")
     if not 0.0 < v_min < v_max:
         raise InputError(f"flutter: need 0 < v_min < v_max, got {v_min}, {v_max}")
+    limits.check_count(limits.POINTS, n_points, "a flutter sweep", "use fewer --points")
     density = structure.model.flight.air_density if air_density is None else float(air_density)
     if density <= 0.0:
         raise InputError("flutter: the air density must be positive")
@@ -159,6 +163,7 @@ def flutter(model, *, v_min: float = 50.0, v_max: float = 250.0, n_modes: int | 
     """p-method flutter sweep of a model file (:func:`flutter_sweep`) from ``v_min`` to
     ``v_max`` [m/s] at ``points`` airspeeds, on the policy's ``flutter`` basis unless
     ``n_modes`` is given; ``air_density`` [kg/m^3] overrides the model's."""
+    limits.check_count(limits.POINTS, points, "a flutter sweep", "use fewer --points")
     loaded = as_model(model)
     structure = build_structure(loaded)
     n = choose_n_modes(structure, n_modes, "flutter")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexase import limits
 from flexase.analyses.report import Report, detail
 from flexase.analyses.stability import StabilityResult, stability
 from flexase.dynamics.system import AeroelasticSystem
@@ -166,12 +167,15 @@ def payload_study(model, *, points: int = 11, n_modes: int | None = None, out=No
     ------
     InputError
         A clamped model or one without a ``[payload]``; ``n_modes`` out of range.
+    flexase.errors.ResourceError
+        More ``points`` than :data:`flexase.limits.POINTS`.
     """
     loaded = as_model(model)
     if loaded.boundary != "free" or loaded.payload is None:
         raise InputError(f"{loaded.path}: 'figures' needs a free-flying model with a [payload]")
     if points < 1:
         raise InputError(f"points = {points}: must be >= 1")
+    limits.check_count(limits.POINTS, points, "a payload sweep", "use fewer --points")
     structure = build_structure(loaded)
     n = choose_n_modes(structure, n_modes, "flight")
     payloads = np.linspace(0.0, loaded.payload.max_mass, points)

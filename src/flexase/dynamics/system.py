@@ -55,6 +55,7 @@ from flexase.aero.gust import GustShape
 from flexase.aero.pointwise import StripKernel
 from flexase.aero.surfaces import StripLayout, build_strips
 from flexase.dynamics import kinematics as kin
+from flexase.errors import InputError, ModelError
 from flexase.modal.couplings import NodalCouplings
 from flexase.structure import Structure
 from flexase.structure.fem import skew
@@ -163,7 +164,10 @@ class AeroelasticSystem:
             self.layout_strips = build_strips(model, mesh, self.air_density)
         self.freestream = self.layout_strips is not None and not structure.fe.free and self.airspeed > 0.0
         if self.layout_strips is not None and self.airspeed <= 0.0:
-            raise ValueError("aerodynamics needs a positive airspeed")
+            reason = "aerodynamics needs a positive airspeed (or air_density_kg_m3 = 0)"
+            if airspeed is None:
+                raise ModelError(model.path, "flight.airspeed_m_s", reason)
+            raise InputError(f"airspeed = {airspeed!r}: {reason}")
         s = self.layout_strips
         n_lag = s.strips.n_lag if s is not None else 0
         n_aero = (n + int(self.freestream)) if s is not None else 0

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexase import limits
 from flexase.errors import BasisError
 
 __all__ = ["BasisError", "FLIGHT_MODES", "FLUTTER_MODES", "PLANT_ELASTIC_MODES_FREE", "PLANT_MODES_CLAMPED",
@@ -129,5 +130,13 @@ def modal_basis(structure, n_modes: int):
     Returns
     -------
     flexase.structure.modes.IntrinsicModes
+
+    Raises
+    ------
+    flexase.errors.ResourceError
+        If the basis and a simulation on it would need more memory than :data:`flexase.limits.MEMORY`.
     """
+    n_nodes = structure.mesh.n_nodes
+    limits.check_memory(limits.basis_bytes(int(n_modes), n_nodes),
+                        f"a basis of {int(n_modes)} modes on {n_nodes} nodes", "use fewer modes")
     return structure.intrinsic(int(n_modes), symmetric_only=symmetric_basis(structure))

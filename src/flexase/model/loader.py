@@ -23,17 +23,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
-import tomllib
 
 import numpy as np
 
+from flexase import limits
 from flexase.errors import ModelError
 from flexase.model import values as val
 from flexase.model.schema import (QUANTITIES, TABLE_KEYS, AeroSurface, Airfoil, Beam, ControlGroup, Engine, EngineGroup,
                                   Flight, Measurement, Model, NodeRef, Payload, PointMass, RigidElement, Section,
                                   Segment, StaticLoad)
 from flexase.model.nodes import Nodes, RawRigid, node_ref
+from flexase.model.source import TOO_DEEP, read_document
 from flexase.model.values import Invalid
 
 __all__ = ["as_model", "flight_override", "load_model", "with_payload"]
@@ -62,21 +62,14 @@ def load_model(path) -> Model:
         engine or node set that does not exist.
     """
     path_str = str(path)
+    raw = read_document(path)
     try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except OSError as exc:
-        raise ModelError(path_str, "", f"cannot read the file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ModelError(path_str, "", f"the file is not UTF-8 text: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        match = re.search(r"line (\d+)", str(exc))
-        where = f"line {match.group(1)}" if match else ""
-        raise ModelError(path_str, where, f"TOML syntax error: {exc}") from None
-    try:
+        val.check_magnitudes(raw)
         return _build_model(raw, path_str)
     except Invalid as exc:
         raise ModelError(path_str, exc.where, exc.reason) from None
+    except RecursionError:
+        raise ModelError(path_str, "", TOO_DEEP) from None
 
 
 def with_payload(model: Model, mass_kg: float) -> Model:
@@ -214,10 +207,23 @@ def _read_rigid_raw(value) -> dict[str, RawRigid]:
 
 def _read_beams(tables: list[dict], sections, nodes: Nodes) -> tuple[Beam, ...]:
     seen: dict[str, str] = {}
+    count = len(nodes.rigid)
     for i, item in enumerate(tables):
         beam = _read_beam(item, f"beam[{i}]", sections, nodes, seen)
         nodes.beams[beam.name] = beam
+        count += beam.start_node is None
+        for j, segment in enumerate(beam.segments):
+            count += segment.n_elements
+            _check_node_count(count, f"beam[{i}].segment[{j}].elements")
     return tuple(nodes.beams.values())
+
+
+def _check_node_count(count: int, where: str) -> None:
+    """Refuse a model beyond :data:`flexase.limits.NODES` nodes (before any array is made)."""
+    if count > limits.NODES.value():
+        raise Invalid(where, f"the model has {count:,} nodes or more, beyond the limit of "
+                             f"{limits.NODES.describe()}: its dense eigen-solution would need "
+                             f"{limits.structure_bytes(count) / 1e9:.3g} GB; use fewer elements")
 
 
 def _read_beam(value, w: str, sections, nodes: Nodes, seen: dict) -> Beam:

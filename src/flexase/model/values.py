@@ -13,7 +13,8 @@ import math
 
 import numpy as np
 
-__all__ = ["Invalid", "at", "boolean", "check_unique", "choice", "frozen", "integer", "kind",
+__all__ = ["Invalid", "MAGNITUDE", "at", "boolean", "check_magnitudes", "check_unique", "choice", "frozen", "integer",
+           "kind",
            "lookup", "name", "number", "range_text", "string", "table", "tables", "unit", "vector"]
 
 
@@ -25,6 +26,37 @@ class Invalid(Exception):
         self.where = where
         self.reason = reason
 
+
+
+MAGNITUDE = (1e-30, 1e30)
+"""Smallest and largest magnitude of a non-zero number in a model file.  Every physical
+quantity in SI units lies well inside (lengths, masses, stiffnesses of any structure);
+products of ten such numbers stay inside double precision (1e-308 .. 1e308), so the
+element matrices, frequencies and mode normalisations cannot underflow or overflow."""
+
+
+def check_magnitudes(document, where: str = "") -> None:
+    """Every finite non-zero number in a parsed model file (nested tables and arrays)
+    has a magnitude within :data:`MAGNITUDE`; infinities and NaN are left to the readers.
+
+    Raises
+    ------
+    Invalid
+        At the first number outside, naming its table path.
+    """
+    low, high = MAGNITUDE
+    if isinstance(document, dict):
+        for key, value in document.items():
+            check_magnitudes(value, at(where, str(key)))
+    elif isinstance(document, list):
+        for i, value in enumerate(document):
+            check_magnitudes(value, f"{where}[{i}]")
+    elif isinstance(document, (int, float)) and not isinstance(document, bool):
+        size = abs(float(document))
+        if math.isfinite(size) and size != 0.0 and not low <= size <= high:
+            raise Invalid(where, f"{document:g} is outside the range of magnitudes a model file accepts "
+                                 f"({low:g} to {high:g}, or 0): such a number makes the model numerically "
+                                 "singular (give the quantity in SI units)")
 
 
 def at(where: str, key: str) -> str:

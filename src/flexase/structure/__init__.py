@@ -6,10 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexase.model import Model
+from flexase import limits
+from flexase.model import Model, ModelError
 from flexase.structure.fem import FEModel, assemble
 from flexase.structure.mesh import Mesh, build_mesh
-from flexase.structure.modes import IntrinsicModes, NormalModes, intrinsic_modes, normal_modes
+from flexase.structure.modes import IntrinsicModes, NormalModes, SingularMass, intrinsic_modes, normal_modes
 
 
 @dataclass(frozen=True)
@@ -56,8 +57,42 @@ def build_structure(model: Model, payload_kg: float | None = None) -> Structure:
             extra.append((mesh.node(model.payload.node), mass, model.payload.offset, np.zeros((3, 3))))
     elif payload_kg:
         raise ValueError(f"{model.path}: the model defines no [payload]")
+    limits.check_memory(limits.structure_bytes(mesh.n_nodes),
+                        f"{model.path}: the normal modes of {mesh.n_nodes} nodes ({6 * mesh.n_nodes} dof)",
+                        "use fewer elements")
     fe = assemble(model, mesh, extra)
-    return Structure(model, mesh, fe, normal_modes(fe))
+    try:
+        with np.errstate(all="ignore"):
+            normal = normal_modes(fe)
+    except SingularMass as exc:
+        raise ModelError(model.path, _dof_table(model, fe, exc.dof), str(exc)) from None
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise _singular(model, str(exc)) from None
+    if not (np.all(np.isfinite(normal.omega)) and np.all(np.isfinite(normal.shapes))):
+        raise _singular(model, "non-finite frequencies or mode shapes")
+    return Structure(model, mesh, fe, normal)
+
+
+def _singular(model: Model, reason: str) -> ModelError:
+    """The error of a structure whose normal modes cannot be computed, naming its sections."""
+    where = f"section.{next(iter(model.sections))}" if len(model.sections) == 1 else "section"
+    return ModelError(model.path, where, f"the structure is numerically singular ({reason}): check the "
+                                         "magnitudes of the section stiffnesses and masses and the element lengths")
+
+
+def _dof_table(model: Model, fe: FEModel, dof: int) -> str:
+    """The table path of the mass data of a free dof (reduced index) of ``fe``."""
+    column = fe.reduction[:, dof].toarray().ravel()
+    node, component = divmod(int(np.argmax(np.abs(column))), 6)
+    key = "mass_per_length" if component < 3 else "inertia_per_length"
+    mesh = fe.mesh
+    touching = np.flatnonzero(np.any(mesh.element_nodes == node, axis=1))
+    if len(touching):
+        return f"section.{mesh.element_sections[touching[0]]}.{key}"
+    rigid = [name for name, n in mesh.rigid_nodes.items() if n == node]
+    if rigid:
+        return f"rigid[{[r.name for r in model.rigid_elements].index(rigid[0])}]"
+    return "mass"
 
 
 __all__ = ["Structure", "build_structure"]

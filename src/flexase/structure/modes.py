@@ -160,6 +160,15 @@ def rigid_body_modes(fe: FEModel):
     return np.column_stack([trans, rot]), cm
 
 
+class SingularMass(ValueError):
+    """A free dof of the FE model has no mass or inertia (``dof``: its index among the free dofs)."""
+
+    def __init__(self, dof: int):
+        self.dof = dof
+        super().__init__(f"mass matrix singular at free dof {dof}: every free translation needs mass and "
+                         "every free rotation inertia")
+
+
 def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
     """Lowest ``n_modes`` normal modes (all if None) of the FE model.
 
@@ -175,9 +184,10 @@ def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
 
     Raises
     ------
+    SingularMass
+        If the mass matrix is singular (a free dof without inertia).
     ValueError
-        If the mass matrix is singular (a free dof without inertia), or a free
-        model does not have exactly six rigid-body modes (a mechanism).
+        If a free model does not have exactly six rigid-body modes (a mechanism).
     """
     t = fe.reduction
     k = (t.T @ fe.stiffness @ t).toarray()
@@ -187,7 +197,7 @@ def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
     diag = np.diag(m)
     if np.any(diag <= 0.0):
         dof = int(np.flatnonzero(diag <= 0.0)[0])
-        raise ValueError(f"mass matrix singular at free dof {dof}: every free rotation needs inertia")
+        raise SingularMass(dof)
     lam, vec = la.eigh(k, m)
     shapes = t @ vec
     free = fe.free
