@@ -12,6 +12,7 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.dynamics.envelope import Envelope, Watch
 from flexase.dynamics.integrate import IntegrationResult, integrate
 from flexase.dynamics.system import AeroelasticSystem
 
@@ -20,7 +21,8 @@ def simulate(system: AeroelasticSystem, x0: np.ndarray, t_end: float, step: floa
              inputs: Callable[[float], np.ndarray] | None = None,
              gust: Callable[[float], np.ndarray] | None = None,
              modal_bound: float | None = 1e6, position_bound: float | None = 1e5,
-             scheme: str = "trbdf2", on_step=None, save_every: int = 1) -> IntegrationResult:
+             scheme: str = "trbdf2", on_step=None, save_every: int = 1,
+             envelope: Envelope | None = None, interrupted: Callable[[], bool] | None = None) -> IntegrationResult:
     """Integrate eq. 34 from ``x0`` over [0, ``t_end``] s with fixed ``step`` [s].
 
     Parameters
@@ -36,12 +38,20 @@ def simulate(system: AeroelasticSystem, x0: np.ndarray, t_end: float, step: floa
     position_bound : float, optional
         |r| beyond this [m] ends the run as diverged.
     scheme : {"trbdf2", "trapezoidal"}
+    on_step : callable, optional
+        ``on_step(t, x)`` after every accepted step; True stops the run.
+    envelope : Envelope, optional
+        Range of validity (:mod:`flexase.dynamics.envelope`): leaving it ends the run as
+        diverged.  None (default): none, the bare equations.
+    interrupted : callable, optional
+        ``interrupted() -> bool`` polled after every step: True ends the run with status
+        ``"interrupted at t = ... s"``.
 
     Returns
     -------
     IntegrationResult
-        ``status`` is ``"completed"`` or ``"diverged at t = ... s: ..."``,
-        with every step computed before it kept.
+        ``status`` is ``"completed"``, ``"diverged at t = ... s: ..."`` or
+        ``"interrupted at t = ... s"``, with every step computed before it kept.
     """
     lay = system.layout
     nu, ng = system.n_inputs, len(system.gust_shapes)
@@ -63,8 +73,12 @@ def simulate(system: AeroelasticSystem, x0: np.ndarray, t_end: float, step: floa
     bound[lay.quat] = 10.0
     if position_bound is not None:
         bound[lay.pos] = position_bound
-    return integrate(rhs, jac, (0.0, float(t_end)), x0, step, inputs=packed, x_bound=bound,
-                     scheme=scheme, on_step=on_step, save_every=save_every)
+    watch = on_step
+    if envelope is not None or interrupted is not None:
+        watch = Watch(system, envelope, gust=gust, interrupted=interrupted, stop=on_step)
+    result = integrate(rhs, jac, (0.0, float(t_end)), x0, step, inputs=packed, x_bound=bound,
+                       scheme=scheme, on_step=watch, save_every=save_every)
+    return watch.finish(result) if isinstance(watch, Watch) else result
 
 
 def structural_energy(system: AeroelasticSystem, x: np.ndarray) -> np.ndarray:

@@ -29,7 +29,8 @@ Outputs (:meth:`AircraftPlant.outputs`): the model's measurements
 (:mod:`flexase.dynamics.measurements`, Psi relative to the initial state), the reference node's
 position ``x_ref_m``, ``y_ref_m``, ``z_ref_m`` [m], attitude ``pitch_deg``, ``roll_deg``,
 ``yaw_deg`` [deg] relative to its undeformed frame, local angle of attack
-``alpha_ref_deg`` [deg], and ``diverged`` (bool).
+``alpha_ref_deg`` [deg], and ``diverged`` (bool: the integration failed, an input was not
+finite, or the state left the model's range of validity, :mod:`flexase.dynamics.envelope`).
 
 Default modal basis (``n_modes=None``): the ``plant`` basis of :mod:`flexase.modal.basis`
 (a free-flying model: its 6 rigid-body modes plus the lowest symmetric elastic modes, all
@@ -45,6 +46,7 @@ from os import PathLike
 import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
+from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import integrate, iteration_solver
 from flexase.errors import PlantError, TrimFailed
 from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
@@ -154,6 +156,9 @@ class AircraftPlant:
         ``ceil(h / max_step_s)`` equal TR-BDF2 steps.
     modal_bound : float
         |q1|, |q2|, |qa| beyond this mark the run as diverged.
+    envelope : flexase.dynamics.envelope.Envelope or None
+        The model's range of validity (angle of attack, airspeed, attitude, rates): a state
+        outside it marks the run as diverged (None: no envelope).
 
     Raises
     ------
@@ -168,7 +173,7 @@ class AircraftPlant:
                  n_modes: int | None = None, gust_shape: str | None = "cosine",
                  darpa_u_g_m_s: float = 0.0, darpa_t_g_s: float = 1.0,
                  darpa_start_s: float = 0.0, max_step_s: float = DEFAULT_MAX_STEP_S,
-                 modal_bound: float = MODAL_BOUND):
+                 modal_bound: float = MODAL_BOUND, envelope: Envelope | None = DEFAULT_ENVELOPE):
         base = model if isinstance(model, Model) else load_model(model)
         self.parameters = self._validated(base, airspeed, air_density, payload_kg, n_modes,
                                           gust_shape, darpa_u_g_m_s, darpa_t_g_s, darpa_start_s,
@@ -178,6 +183,7 @@ class AircraftPlant:
         if mod.payload is not None:
             mod = with_payload(mod, p["payload_kg"])
         self.model = mod
+        self.envelope = envelope
         self.structure = build_structure(mod)
         try:
             choose_n_modes(self.structure, p["n_modes"], "plant")
@@ -359,7 +365,9 @@ class AircraftPlant:
         bool
             True on success.  False (state kept at the last good step, ``diverged``
             set, reason in :attr:`message`) on non-finite inputs, a bad step size, an
-            integration failure or a state beyond the divergence bounds.  A diverged
+            integration failure, a state beyond the divergence bounds or outside the
+            model's range of validity (:attr:`envelope`; the state and time are then those
+            of the first internal step outside it).  A diverged
             plant refuses further steps (False) until :meth:`initialize` or
             :meth:`set_state`.
         """
@@ -400,8 +408,10 @@ class AircraftPlant:
             self._bound = bound
         bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
-        res = integrate(rhs, jac, (t, t + h), self.x, h / n_sub, inputs=packed, x_bound=bound,
-                        save_every=n_sub, jacobian_cache=self._jacobian_cache, condense=lay.qa)
+        watch = Watch(system, self.envelope, gust=(lambda time: packed(time)[nu:]))
+        res = watch.finish(integrate(rhs, jac, (t, t + h), self.x, h / n_sub, inputs=packed, x_bound=bound,
+                                     save_every=n_sub, jacobian_cache=self._jacobian_cache, condense=lay.qa,
+                                     on_step=watch))
         stats = self.statistics
         for key, value in (("steps", res.n_steps), ("rhs_evaluations", res.n_rhs_evals),
                            ("jacobians", res.n_jacobian_evals), ("factorisations", res.n_factorisations),

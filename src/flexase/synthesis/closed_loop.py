@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import IntegrationResult, integrate
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.measurements import MeasurementSet
@@ -167,13 +168,17 @@ class ClosedLoop:
 
     def simulate(self, t_end: float, step: float, gust: Callable[[float], np.ndarray] | None = None,
                  modal_bound: float = 1e6,
-                 stop: Callable[[float, np.ndarray], bool] | None = None) -> ClosedLoopResult:
+                 stop: Callable[[float, np.ndarray], bool] | None = None,
+                 envelope: Envelope | None = DEFAULT_ENVELOPE,
+                 interrupted: Callable[[], bool] | None = None) -> ClosedLoopResult:
         """Integrate from the trim (controller at rest) over [0, t_end] s.
 
         ``gust(t)`` gives the gust intensities (n_gust,) [m/s]; a modal
-        amplitude beyond ``modal_bound`` ends the run as diverged; ``stop(t,
-        x)`` (plant state x) returning True ends it early (status ``stopped by
-        on_step at t = ...``), keeping every step computed.
+        amplitude beyond ``modal_bound`` or a state outside ``envelope`` (the model's
+        range of validity, :mod:`flexase.dynamics.envelope`; None: none) ends the run as
+        diverged; ``stop(t, x)`` (plant state x) returning True ends it early (status
+        ``stopped by on_step at t = ...``), ``interrupted()`` returning True with status
+        ``interrupted at t = ...``, keeping every step computed.
         """
         ng = len(self.system.gust_shapes)
 
@@ -184,9 +189,10 @@ class ClosedLoop:
         bound = np.full(self.n_plant + self.n_ctrl, np.inf)
         bound[:lay.qa.stop] = modal_bound
         state0 = np.concatenate([self.x_trim, np.zeros(self.n_ctrl)])
-        result = integrate(lambda t, s, w: self.rhs(s, w), lambda t, s, w: self.jacobian(s, w),
-                           (0.0, float(t_end)), state0, step, inputs=inputs, x_bound=bound,
-                           on_step=None if stop is None else (lambda t, s: stop(t, s[:self.n_plant])))
+        watch = Watch(self.system, envelope, gust=inputs, interrupted=interrupted, stop=stop)
+        result = watch.finish(integrate(lambda t, s, w: self.rhs(s, w), lambda t, s, w: self.jacobian(s, w),
+                                        (0.0, float(t_end)), state0, step, inputs=inputs, x_bound=bound,
+                                        on_step=watch))
         outputs = np.array([self.measure(s[:self.n_plant]) for s in result.x])
         commands = np.array([self.commands(s[:self.n_plant], s[self.n_plant:]) for s in result.x])
         plant_inputs = self._held[None, :] + commands @ self._map.T

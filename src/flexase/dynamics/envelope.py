@@ -1,0 +1,184 @@
+"""The model's range of validity, and the integrator hook that ends a run outside it.
+
+The equations are valid only where their physical assumptions hold; outside, a run goes
+on producing numbers that mean nothing (a 50 m/s gust on the flying wing: pitch 90 deg,
+angle of attack 27 deg, every status OK).  :class:`Envelope` states the range, each limit a
+parameter with a default argued from the model:
+
+* **angle of attack** of every strip (its velocity relative to the air in the strip axes,
+  gusts included): |alpha| <= ``max_alpha_deg`` = 15 deg.  The strip lift is linear in
+  alpha, without stall (eq. 12-16); aerofoils leave the linear range and stall at 12-16 deg.
+* **attitude** of the reference node (pitch, roll from its undeformed frame, as the
+  plant's outputs): within ``max_pitch_deg`` = ``max_roll_deg`` = 60 deg.  The trim, the
+  linear models and the controllers are about level flight, and the pitch/roll/yaw
+  outputs are singular at 90 deg of pitch.
+* **rates**: the velocity the rotation of the reference node induces at any strip,
+  |omega x r|, at most ``max_rotation_speed`` = 1 times the reference airspeed.  Beyond it
+  the far strips meet the air from the side or from behind (a roll or yaw rate of V / r:
+  19 deg/s for the flying wing's 36 m half span), not as the freestream along the chord
+  that strip theory assumes.
+
+Attitude and rates apply to free-flying models only (a clamped model's reference node is its
+clamp); angle of attack and rates need aerodynamics.  A run that leaves the
+envelope ends with ``"diverged at t = ... s: outside the model's range of validity: <what>"``
+(:class:`Watch`), every step before it kept; the plant sets ``diverged``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from flexase.dynamics.measurements import attitude_deg
+
+__all__ = ["DEFAULT_ENVELOPE", "Envelope", "OUTSIDE", "Watch", "violation"]
+
+OUTSIDE = "outside the model's range of validity"
+"""The words of the status of a run that left the envelope."""
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The range of validity (see the module docstring for the physical argument of each limit).
+
+    Attributes
+    ----------
+    max_alpha_deg : float
+        Largest |angle of attack| of any strip [deg].
+    max_pitch_deg, max_roll_deg : float
+        Largest |pitch|, |roll| of the reference node [deg] (free-flying models).
+    max_rotation_speed : float
+        Largest velocity the angular velocity of the reference node induces at a strip
+        (relative to the reference node), as a fraction of the reference airspeed
+        (free-flying models with aerodynamics).
+    """
+
+    max_alpha_deg: float = 15.0
+    max_pitch_deg: float = 60.0
+    max_roll_deg: float = 60.0
+    max_rotation_speed: float = 1.0
+
+    def __post_init__(self):
+        for name in ("max_alpha_deg", "max_pitch_deg", "max_roll_deg", "max_rotation_speed"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0):
+                raise ValueError(f"Envelope.{name} = {value!r}: must be a positive number")
+
+
+DEFAULT_ENVELOPE = Envelope()
+"""The default range of validity."""
+
+
+def strip_velocities(system, x: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
+    """Velocity of every strip relative to the air, in the strip axes, (S, 6) [m/s, rad/s]
+    (gust intensities ``w`` (n_gust,) [m/s] included)."""
+    lay = system.layout
+    q = np.array(x[lay.q1], float)
+    if w is not None and len(system.gust_shapes) and np.any(w):
+        q1g = system.gust_matrix(system.shape(x), x[lay.quat])[0]
+        q = q + q1g @ np.asarray(w, float)
+    if system.freestream:
+        q = np.append(q, system.airspeed)
+    return np.tensordot(q, system.phi1_aero, axes=(0, 0))
+
+
+def _strip_arms(system) -> np.ndarray:
+    """Strip positions relative to the reference node in its undeformed frame (S, 3) [m]."""
+    mesh = system.structure.mesh
+    ref = system.reference_node
+    return (mesh.positions[system.layout_strips.nodes] - mesh.positions[ref]) @ mesh.node_frames[ref]
+
+
+def violation(system, x: np.ndarray, w: np.ndarray | None = None,
+              envelope: Envelope = DEFAULT_ENVELOPE) -> str | None:
+    """What of ``envelope`` the state ``x`` of ``system`` (with gust intensities ``w``)
+    violates first, in words, or None inside it."""
+    lay = system.layout
+    x = np.asarray(x, float)[:lay.size]
+    aero = system.layout_strips is not None and system.airspeed > 0.0
+    if aero:
+        v = strip_velocities(system, x, w)
+        alpha = np.degrees(np.arctan2(-v[:, 2], v[:, 1]))
+        i = int(np.argmax(np.abs(alpha)))
+        if not abs(alpha[i]) <= envelope.max_alpha_deg:
+            y = system.structure.mesh.positions[system.layout_strips.nodes[i], 1]
+            return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {y:.2f} m, beyond "
+                    f"{envelope.max_alpha_deg:g} deg (linear lift, no stall)")
+    if not system.structure.fe.free:
+        return None
+    pitch, roll, _ = attitude_deg(system, x)
+    if not abs(pitch) <= envelope.max_pitch_deg:
+        return f"pitch {pitch:.1f} deg, beyond {envelope.max_pitch_deg:g} deg"
+    if not abs(roll) <= envelope.max_roll_deg:
+        return f"roll {roll:.1f} deg, beyond {envelope.max_roll_deg:g} deg"
+    if aero:
+        omega = system.modes.phi1[:, system.reference_node, 3:].T @ x[lay.q1]
+        induced = np.linalg.norm(np.cross(omega, _strip_arms(system)), axis=1).max()
+        if not induced <= envelope.max_rotation_speed * system.airspeed:
+            return (f"angular rate {math.degrees(np.linalg.norm(omega)):.3g} deg/s of the reference node: it moves "
+                    f"a strip at {induced:.3g} m/s, beyond {envelope.max_rotation_speed:g} x the airspeed "
+                    f"{system.airspeed:g} m/s")
+    return None
+
+
+class Watch:
+    """An ``on_step`` hook for :func:`flexase.dynamics.integrate.integrate`: stops the run
+    when the state leaves the envelope, when ``interrupted()`` is true, or when ``stop(t,
+    x)`` is; :meth:`finish` then gives the result its status.
+
+    Parameters
+    ----------
+    system : AeroelasticSystem
+        The plant; the integrated state may carry more entries after its own (a
+        controller's), which are ignored.
+    envelope : Envelope or None
+        None: no envelope.
+    gust : callable, optional
+        ``w(t)`` (n_gust,) [m/s], the gust intensities the run uses.
+    interrupted : callable, optional
+        ``interrupted() -> bool`` (:class:`flexase.io.interrupt.Interrupt`).
+    stop : callable, optional
+        ``stop(t, x) -> bool`` on the plant state, a caller's own criterion.
+    """
+
+    def __init__(self, system, envelope: Envelope | None = DEFAULT_ENVELOPE,
+                 gust: Callable[[float], np.ndarray] | None = None,
+                 interrupted: Callable[[], bool] | None = None,
+                 stop: Callable[[float, np.ndarray], bool] | None = None):
+        self.system = system
+        self.envelope = envelope
+        self.gust = gust
+        self.interrupted = interrupted
+        self.stop = stop
+        self.reason: str | None = None
+        self.was_interrupted = False
+        self._size = system.layout.size
+
+    def __call__(self, t: float, x: np.ndarray) -> bool:
+        plant = x[:self._size]
+        if self.envelope is not None:
+            w = None if self.gust is None else np.asarray(self.gust(t), float)
+            self.reason = violation(self.system, plant, w, self.envelope)
+            if self.reason is not None:
+                return True
+        if self.interrupted is not None and self.interrupted():
+            self.was_interrupted = True
+            return True
+        return bool(self.stop is not None and self.stop(t, plant))
+
+    def finish(self, result):
+        """Give an :class:`flexase.dynamics.integrate.IntegrationResult` stopped by this hook
+        its status: ``diverged at t = ... s: outside the model's range of validity: ...``
+        (``success`` False) or ``interrupted at t = ... s`` (``success`` False); a stop by
+        ``stop`` keeps the integrator's ``stopped by on_step`` status.  Returns ``result``."""
+        if not result.status.startswith("stopped by on_step"):
+            return result
+        t = float(result.t[-1])
+        if self.reason is not None:
+            result.status, result.success = f"diverged at t = {t:.6g} s: {OUTSIDE}: {self.reason}", False
+        elif self.was_interrupted:
+            result.status, result.success = f"interrupted at t = {t:.6g} s", False
+        return result
