@@ -8,6 +8,7 @@ The controller filters v1 (rate damping), feeds x1 back proportionally and integ
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import zipfile
@@ -402,3 +403,129 @@ def test_csv_writer_on_empty_and_units(tmp_path):
                       status="diverged at t = 0 s: x", step=0.1, t_end=1.0)
     path = write_csv(res, tmp_path / "empty.csv")
     assert path.read_text().splitlines() == ["time [s],a []"]
+
+
+# ---- hardening: limits, streaming, interruption (issue 11) ----------------------------
+def _sigint():
+    import os
+    import signal
+
+    os.kill(os.getpid(), signal.SIGINT)
+
+
+def test_ctrl_c_stops_after_the_step_and_keeps_every_row(plant_fmu, controller_fmu, tmp_path):
+    """SIGINT was reported as "diverged ... KeyboardInterrupt" (exit 1): now the run stops
+    after the current step, every row kept (equal to an uninterrupted run's) and written."""
+    full = cosimulate(plant_fmu, controller_fmu, step=0.05, t_end=1.0, gust={"F2": gust}, start_at_trim=False)
+    sent = []
+
+    def progress(t, t_end):
+        if t >= 0.5 and not sent:
+            sent.append(t)
+            _sigint()
+
+    res = cosimulate(plant_fmu, controller_fmu, step=0.05, t_end=1.0, gust={"F2": gust}, start_at_trim=False,
+                     progress=progress, out_dir=tmp_path)
+    assert res.status == "interrupted at t = 0.55 s" and res.interrupted and not res.completed
+    assert len(res) == 12
+    for name in P_OUT + ["F1"]:
+        np.testing.assert_array_equal(res[name], full[name][:12])
+    _, _, values = read_csv(tmp_path / "cosim.csv")
+    np.testing.assert_array_equal(values[:, 1], res["x1"])
+    assert (tmp_path / "cosim_status.txt").read_text().startswith("interrupted at t = 0.55 s")
+    assert (tmp_path / "cosim_plant_outputs.png").stat().st_size > 0
+
+
+def test_ctrl_c_during_initialisation_gives_the_first_row(plant_fmu, controller_fmu, tmp_path):
+    """A SIGINT during the FMUs' initialisation left a traceback and nothing written."""
+    sent = []
+
+    def force(t):
+        if not sent:
+            sent.append(t)
+            _sigint()  # while the plant inputs are set before initialisation
+        return 0.0
+
+    res = cosimulate(plant_fmu, controller_fmu, step=0.05, t_end=1.0, gust={"F2": force}, start_at_trim=False,
+                     out_dir=tmp_path)
+    assert res.status == "interrupted at t = 0 s" and len(res) == 1
+    assert read_csv(tmp_path / "cosim.csv")[2].shape == (1, len(res.names) + 1)
+
+
+def test_a_second_ctrl_c_aborts_and_the_streamed_rows_stay(plant_fmu, controller_fmu, tmp_path):
+    def progress(t, t_end):
+        if t >= 0.5:
+            _sigint()  # the first only sets the flag
+            _sigint()  # the second raises KeyboardInterrupt here
+
+    with pytest.raises(KeyboardInterrupt):
+        cosimulate(plant_fmu, controller_fmu, step=0.05, t_end=1.0, start_at_trim=False, progress=progress,
+                   out_dir=tmp_path)
+    _, _, values = read_csv(tmp_path / "cosim.csv")
+    assert values[-1, 0] == pytest.approx(0.5) and len(values) == 11  # streamed as computed
+
+
+def test_rows_reach_the_file_while_the_run_goes_on(plant_fmu, controller_fmu, tmp_path):
+    seen = {}
+
+    def progress(t, t_end):
+        if abs(t - 0.5) < 1e-9:
+            seen["lines"] = len((tmp_path / "cosim.csv").read_text().splitlines())
+
+    cosimulate(plant_fmu, controller_fmu, step=0.05, t_end=1.0, start_at_trim=False, progress=progress,
+               out_dir=tmp_path)
+    assert seen["lines"] == 1 + 11  # header and the rows 0 .. 0.5 s
+
+
+def test_huge_runs_are_refused_before_anything_is_loaded(plant_fmu, controller_fmu, tmp_path, monkeypatch):
+    """cosim --t-end 2e4 --step 1e-3 allocated 2.8 GB before the first step; 1e9 at 1e-6
+    raised ArrayMemoryError."""
+    from flexase.errors import ResourceError
+
+    for t_end, step in ((2e4, 1e-3), (1e9, 1e-6)):
+        with pytest.raises(ResourceError, match="steps is beyond the limit of 1,000,000 steps"):
+            cosimulate(tmp_path / "not_read.fmu", controller_fmu, step=step, t_end=t_end)
+    monkeypatch.setenv("FLEXASE_MEMORY_LIMIT_MB", "1")  # 10001 rows of 7 signals, 206 bytes each
+    with pytest.raises(ResourceError, match=r"a co-simulation of 10,001 rows of 7 signals: needs about 2.06 MB"):
+        cosimulate(plant_fmu, controller_fmu, step=0.01, t_end=100.0)
+
+
+def test_files_that_are_not_fmus_or_csv_are_input_errors(plant_fmu, controller_fmu, tmp_path, capsys):
+    from flexase.cli import main
+    from flexase.errors import InputError
+
+    fake = tmp_path / "fake.fmu"
+    fake.write_text("not a zip")
+    assert main(["cosim", "--plant", str(fake), "--controller", str(controller_fmu), "--t-end", "1",
+                 "-o", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err
+    assert f"plant FMU {fake}: not a readable FMU" in err and "BadZipFile" in err and "Traceback" not in err
+    assert main(["cosim", "--plant", str(plant_fmu), "--controller", str(controller_fmu), "--t-end", "1",
+                 "--input", str(tmp_path / "missing.csv"), "-o", str(tmp_path / "b")]) == 2
+    assert "--input" in capsys.readouterr().err and not (tmp_path / "b").exists()
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_text("time [s],F2 [N]\n0,abc\n")
+    with pytest.raises(InputError, match="garbage.csv: not a CSV table of numbers"):
+        cosimulate(plant_fmu, controller_fmu, step=0.1, t_end=1.0, input_csv=garbage)
+
+
+def test_an_extreme_input_diverges_and_still_plots_and_reports(plant_fmu, controller_fmu, tmp_path, capsys):
+    """An extreme --input force: the plant diverged, then plotting crashed ("arange: cannot
+    compute length") and no summary was printed."""
+    from flexase.cli import main
+    from flexase.fmi.cosim import CosimResult
+    from flexase.io.plots import plot_cosim_result
+
+    extreme = tmp_path / "extreme.csv"
+    extreme.write_text("time [s],F2 [N]\n0,1e308\n1,1e308\n")
+    status = main(["cosim", "--plant", str(plant_fmu), "--controller", str(controller_fmu), "--t-end", "1",
+                   "--step", "0.1", "--input", str(extreme), "--no-trim", "--quiet", "-o", str(tmp_path / "run"),
+                   "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert status == 1 and summary["status"].startswith("diverged at t = ") and summary["rows"] >= 1
+    assert (tmp_path / "run" / "cosim_status.txt").read_text().startswith("diverged")
+    data = np.zeros(3, dtype=[("time", float), ("x1", float)])
+    data["time"], data["x1"] = [0.0, 1.0, 2.0], [0.0, 1e308, -1e308]
+    figures = plot_cosim_result(CosimResult(data=data, units={}, origin={"x1": "plant output"}, status="x",
+                                            step=1.0, t_end=2.0), tmp_path)
+    assert (tmp_path / "cosim_plant_outputs.png").stat().st_size > 0 and len(figures) == 1

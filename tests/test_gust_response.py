@@ -62,3 +62,44 @@ def test_gust_response_cli(capsys, models_dir, loop, tmp_path):
     assert (tmp_path / "gust_response.png").stat().st_size > 0
     assert main(["gust-response", str(models_dir / "flying_wing.toml"), "--ug", "0"]) == 2
     assert "non-zero" in capsys.readouterr().err
+
+
+def test_a_gust_beyond_the_range_of_validity_ends_the_closed_loop(loop):
+    """The in-process closed loop shares the plant's range of validity: a 50 m/s DARPA
+    gust is stopped when a strip passes 15 deg, the steps before it kept; without the
+    envelope the loop goes on."""
+    from flexase.aero.gust import darpa_intensity
+    from flexase.dynamics.envelope import OUTSIDE
+
+    closed, _ = loop
+    gust = lambda t: [darpa_intensity(t, 1.0, 50.0)]  # noqa: E731
+    sim = closed.simulate(2.0, 0.02, gust=gust)
+    run = sim.integration
+    assert not run.success and OUTSIDE in run.status and "angle of attack" in run.status
+    assert run.t[-1] < 0.5 and len(sim.outputs) == len(run.t)
+    free = closed.simulate(run.t[-1] + 0.1, 0.02, gust=gust, envelope=None)
+    assert free.integration.success and len(free.t) > len(run.t)
+
+
+def test_ctrl_c_keeps_the_computed_strengths(loop, capsys, models_dir, tmp_path, monkeypatch):
+    """An interruption stops the current strength's run and skips the others: the cases run
+    are written and reported, exit status 130."""
+    import flexase.analyses.gust_response as module
+    from flexase.io import interrupt
+
+    _, controller = loop
+    real = module.gust_responses
+
+    def interrupted_after_the_first(loop_, ug, *args):
+        flag = args[-1]
+        flag.requested = True  # as a Ctrl-C during the first run does
+        return real(loop_, ug, *args)
+
+    monkeypatch.setattr(module, "gust_responses", interrupted_after_the_first)
+    code = main(["gust-response", str(models_dir / "flying_wing.toml"), "--controller", str(controller),
+                 "--n-modes", str(MODES), "--ug", "0.5", "2", "--t-end", "1", "--step", "0.05",
+                 "--out", str(tmp_path), "--json"])
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == 130 and len(out["cases"]) == 1
+    assert out["cases"][0]["status"] == interrupt.interrupted_status(0.0)
+    assert (tmp_path / "gust_response.csv").stat().st_size > 0

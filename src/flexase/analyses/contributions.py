@@ -36,9 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
+from flexase import limits
 from flexase.analyses.report import Report, detail
 from flexase.dynamics.tensor_form import TensorSystem
 from flexase.errors import InputError
+from flexase.io import interrupt
 
 
 def _time_weights(t: np.ndarray) -> np.ndarray:
@@ -459,12 +461,17 @@ def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, g
 
     if not (t_end > 0 and step > 0 and gust_tg > 0):
         raise InputError("t_end, step and gust_tg must be positive")
-    loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
-    system = loop.system
-    n = system.layout.n_modes
-    for name in rows or ():  # before the simulation
-        system.state_index(name)
-    sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, gust_tg, gust_ug)])
+    limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
+    with interrupt.deferred() as interrupted:
+        loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+        system = loop.system
+        n = system.layout.n_modes
+        for name in rows or ():  # before the simulation
+            system.state_index(name)
+        sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, gust_tg, gust_ug)],
+                            interrupted=interrupted)
+    if interrupted() and len(sim.t) < 2:
+        raise KeyboardInterrupt  # stopped before the first step: nothing to analyse
     t, states = sim.t, sim.integration.x
     energy = energy_contributions(system, t, states, loop.x_trim)
     top1 = int(np.argmax(energy.q1_rms_J))

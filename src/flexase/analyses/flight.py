@@ -15,13 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
+from flexase import limits
 from flexase.analyses.report import Report, detail
-from flexase.analyses.response import FlapPulse, FlightHistory, open_loop_response
+from flexase.analyses.response import FlapPulse, FlightHistory, csv_writer, open_loop_response
 from flexase.analyses.stability import StabilityResult
 from flexase.analyses.stability import stability as _stability
+from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope
 from flexase.dynamics.integrate import IntegrationResult
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.errors import InputError, TrimFailed
+from flexase.io import interrupt
+from flexase.io.outputs import output_folder
 from flexase.modal.basis import choose_n_modes, modal_basis
 from flexase.model import as_model
 from flexase.solvers.linear import LinearModel
@@ -266,32 +270,46 @@ class SimulationReport(Report):
         return self.integration.success
 
 
-def simulate(model, *, t_end: float = 30.0, step: float = 0.02, flap_pulse_deg: float = 2.0,
+def simulate(model, *, t_end: float = 25.0, step: float = 0.02, flap_pulse_deg: float = 2.0,
              pulse_duration_s: float = 1.0, payload_kg: float | None = None, n_modes: int | None = None,
-             rigid: bool = False, out: str | PathLike | None = None) -> SimulationReport:
+             rigid: bool = False, out: str | PathLike | None = None,
+             envelope: Envelope | None = DEFAULT_ENVELOPE) -> SimulationReport:
     """Nonlinear response of the trimmed aircraft to a symmetric-flap pulse of
     ``flap_pulse_deg`` [deg] over ``pulse_duration_s`` [s] (1 - cos shape), integrated over
     ``t_end`` [s] with the fixed ``step`` [s] (paper Fig. 8-10).
 
-    With ``out`` (a folder) the history is written to ``response.csv`` and plotted in
-    ``response.png`` (time series) and ``snapshots.png`` (shapes).
+    With ``out`` (a folder, checked before anything is computed) the history is written to
+    ``response.csv`` row by row as it is computed, then plotted in ``response.png`` (time
+    series) and ``snapshots.png`` (shapes).  A state outside ``envelope`` (the model's range
+    of validity, :mod:`flexase.dynamics.envelope`; None: none) ends the run as diverged;
+    a first Ctrl-C ends it as ``interrupted at t = ... s`` (:mod:`flexase.io.interrupt`); both
+    keep and write every step computed.
 
     Raises
     ------
     InputError
-        A non-positive ``t_end`` or ``step``.
+        A non-positive ``t_end`` or ``step``, an output folder that cannot be written.
+    flexase.errors.ResourceError
+        More steps than :data:`flexase.limits.STEPS`, or a history beyond :data:`flexase.limits.MEMORY`.
     TrimFailed
         If the trim does not converge.
     """
     if not (t_end > 0 and step > 0):
         raise InputError("t_end and step must be positive")
-    trimmed = _trimmed(model, payload_kg, n_modes, rigid)
-    system = trimmed.system
-    sim, hist = open_loop_response(system, trimmed.result, FlapPulse(flap_pulse_deg, pulse_duration_s), t_end, step)
+    advice = "lengthen --step or shorten --t-end"
+    limits.check_run(t_end, step, what="a response", advice=advice)
+    folder = None if out is None else output_folder(out, "out")
+    with interrupt.deferred() as interrupted:
+        trimmed = _trimmed(model, payload_kg, n_modes, rigid)
+        system = trimmed.system
+        limits.check_run(t_end, step, system.layout.size, what="a response", advice=advice)
+        with csv_writer(None if folder is None else folder / "response.csv") as rows:
+            sim, hist = open_loop_response(system, trimmed.result, FlapPulse(flap_pulse_deg, pulse_duration_s),
+                                           t_end, step, envelope=envelope, interrupted=interrupted, rows=rows)
     files = []
-    if out is not None:
+    if folder is not None:
         files = list(RESPONSE_FILES)
-        write_response_files(Path(out), system, sim, hist,
+        write_response_files(folder, system, sim, hist, csv=False,
                              title=f"{trimmed.model}: {trimmed.payload_kg:.0f} kg payload, {trimmed.n_modes} modes")
     return SimulationReport(status=sim.status, t_end_s=float(sim.t[-1]), n_modes=trimmed.n_modes,
                             max_pitch_deg=float(np.nanmax(np.abs(hist.pitch_deg))), files=files,
@@ -299,12 +317,14 @@ def simulate(model, *, t_end: float = 30.0, step: float = 0.02, flap_pulse_deg: 
 
 
 def write_response_files(out: Path, system: AeroelasticSystem, sim: IntegrationResult, hist: FlightHistory,
-                         title: str = "") -> None:
-    """``response.csv``, ``response.png`` and ``snapshots.png`` of a response in ``out``."""
+                         title: str = "", csv: bool = True) -> None:
+    """``response.csv`` (unless ``csv`` is False: already written), ``response.png`` and
+    ``snapshots.png`` of a response in ``out``."""
     from flexase.io import plots
 
     out.mkdir(parents=True, exist_ok=True)
-    hist.write_csv(out / "response.csv")
+    if csv:
+        hist.write_csv(out / "response.csv")
     plots.plot_time_series(hist.t, {
         "flap [deg]": hist.flap_deg, "forward speed u [m/s]": hist.u, "vertical speed w [m/s]": hist.w,
         "pitch [deg]": hist.pitch_deg, "altitude [m]": hist.z, "tip height [m]": hist.tip_z},

@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from flexase import limits
 from flexase.analyses.report import Report, detail
 from flexase.errors import InputError
+from flexase.io import interrupt
 
 
 @dataclass(frozen=True)
@@ -53,8 +55,8 @@ class GustResponse:
         return np.abs(self.per_unit - self.linear).max(axis=0) / np.where(peak > 0, peak, 1.0)
 
 
-def gust_responses(loop, u_values, t_g: float, t_end: float, step: float,
-                   states: list[str] = ()) -> tuple[list[str], list[str], list[GustResponse]]:
+def gust_responses(loop, u_values, t_g: float, t_end: float, step: float, states: list[str] = (),
+                   interrupted=None) -> tuple[list[str], list[str], list[GustResponse]]:
     """Simulate every strength of ``u_values`` [m/s] (non-zero) for a DARPA gust
     of duration ``t_g`` [s] over [0, ``t_end``] s with time step ``step`` [s].
 
@@ -81,7 +83,7 @@ def gust_responses(loop, u_values, t_g: float, t_end: float, step: float,
     units = (list(k.input_units) + list(k.output_units) + ["-"] * len(states))
     out, linear_runs = [], {}  # the linear response per unit u_g depends on the time grid only
     for u_g in u_values:
-        sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, t_g, u_g)])
+        sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, t_g, u_g)], interrupted=interrupted)
         x = sim.integration.x[:, :loop.n_plant]
         dev = np.hstack([sim.outputs - k.y0, sim.commands - k.u0, x[:, index] - loop.x_trim[index]])
         t = sim.t
@@ -91,6 +93,8 @@ def gust_responses(loop, u_values, t_g: float, t_end: float, step: float,
             linear_runs[key] = (np.atleast_2d(control.forced_response(linear, T=t, U=w[None]).outputs).T
                                 if len(t) > 1 else np.zeros((1, len(names))))
         out.append(GustResponse(u_g, t, dev / u_g, linear_runs[key], sim.integration.status))
+        if interrupted is not None and interrupted():
+            break  # the strengths not run yet are left out
     return names, units, out
 
 
@@ -167,11 +171,15 @@ def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gu
         raise InputError("t_end, step and gust_tg must be positive")
     if any(u == 0.0 for u in ug):
         raise InputError("ug: every gust strength must be non-zero (responses are divided by it)")
-    loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
-    n = loop.system.layout.n_modes
-    if states is None:
-        states = ["q1_2", f"q2_{int(loop.system.modes.elastic[0]) + 1}"]
-    names, units, responses = gust_responses(loop, ug, gust_tg, t_end, step, states)
+    limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
+    limits.check_count(limits.STEPS, len(ug) * limits.run_steps(t_end, step), f"{len(ug)} closed-loop runs",
+                       "run fewer strengths, lengthen --step or shorten --t-end")
+    with interrupt.deferred() as interrupted:
+        loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+        n = loop.system.layout.n_modes
+        if states is None:
+            states = ["q1_2", f"q2_{int(loop.system.modes.elastic[0]) + 1}"]
+        names, units, responses = gust_responses(loop, ug, gust_tg, t_end, step, states, interrupted)
     files = []
     if out is not None:
         from flexase.io import plots

@@ -3,16 +3,19 @@ Fig. 8-10), and the flight quantities read off a state history."""
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from flexase.dynamics import kinematics as kin
+from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import IntegrationResult
 from flexase.dynamics.simulate import simulate
 from flexase.dynamics.system import AeroelasticSystem
+from flexase.io.rows import RowWriter
 from flexase.solvers.trim import TrimResult, body_alpha_deg
 
 
@@ -53,47 +56,62 @@ class FlightHistory:
     tip_z: np.ndarray
     flap_deg: np.ndarray
 
+    COLUMNS = ("time [s]", "x [m]", "z [m]", "u [m/s]", "w [m/s]", "pitch [deg]", "alpha [deg]",
+               "tip height [m]", "flap [deg]")
+    """The CSV header (:meth:`write_csv`, :func:`flight_row`)."""
+
     def write_csv(self, path) -> Path:
         path = Path(path)
-        columns = [("time [s]", self.t), ("x [m]", self.x), ("z [m]", self.z), ("u [m/s]", self.u),
-                   ("w [m/s]", self.w), ("pitch [deg]", self.pitch_deg), ("alpha [deg]", self.alpha_deg),
-                   ("tip height [m]", self.tip_z), ("flap [deg]", self.flap_deg)]
-        with path.open("w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow([c[0] for c in columns])
-            for row in zip(*(c[1] for c in columns)):
-                writer.writerow([f"{v:.8g}" for v in row])
+        columns = (self.t, self.x, self.z, self.u, self.w, self.pitch_deg, self.alpha_deg, self.tip_z, self.flap_deg)
+        with csv_writer(path) as rows:
+            for row in zip(*columns):
+                rows.write(row)
         return path
+
+
+def csv_writer(path) -> RowWriter:
+    """A :class:`flexase.io.rows.RowWriter` of :attr:`FlightHistory.COLUMNS` rows (8 digits), streaming
+    to ``path``."""
+    return RowWriter(path, FlightHistory.COLUMNS, digits=8, newline="\r\n")
+
+
+def flight_row(system: AeroelasticSystem, t: float, x: np.ndarray, flap_deg: float) -> tuple:
+    """One row of :class:`FlightHistory` (the :attr:`FlightHistory.COLUMNS`) of the state ``x`` at ``t`` [s]."""
+    lay = system.layout
+    ref = system.reference_node
+    mesh = system.structure.mesh
+    model = system.structure.model
+    t_ref = kin.matrix_from_quat(x[lay.quat])
+    vel = t_ref @ (system.modes.phi1[:, ref, :3].T @ x[lay.q1])
+    attitude = t_ref @ mesh.node_frames[ref].T  # rotation from the undeformed attitude
+    pitch = np.degrees(np.arctan2(attitude[2, 0], attitude[0, 0]))  # R_y(-pitch)
+    tip_z = np.nan
+    if "tip" in model.node_sets:
+        pos = system.shape(x).positions
+        tip_z = pos[mesh.node(model.node_sets["tip"][0]), 2] - pos[ref, 2]
+    return (t, x[lay.pos][0], x[lay.pos][2], vel[0], vel[2], pitch, body_alpha_deg(system, x), tip_z,
+            float(flap_deg))
 
 
 def flight_history(system: AeroelasticSystem, result: IntegrationResult, flap_deg) -> FlightHistory:
     """Read the flight quantities off a state history."""
-    lay = system.layout
-    modes = system.modes
-    ref = system.reference_node
-    frame0 = system.structure.mesh.node_frames[ref]
-    model = system.structure.model
-    tip = system.structure.mesh.node(model.node_sets["tip"][0]) if "tip" in model.node_sets else None
-    rows = []
-    for x in result.x:
-        t_ref = kin.matrix_from_quat(x[lay.quat])
-        v_local = modes.phi1[:, ref, :3].T @ x[lay.q1]
-        vel = t_ref @ v_local
-        attitude = t_ref @ frame0.T  # rotation from the undeformed attitude
-        pitch = np.degrees(np.arctan2(attitude[2, 0], attitude[0, 0]))  # R_y(-pitch)
-        alpha = body_alpha_deg(system, x)
-        tip_z = np.nan
-        if tip is not None:
-            pos = system.shape(x).positions
-            tip_z = pos[tip, 2] - pos[ref, 2]
-        rows.append((x[lay.pos][0], x[lay.pos][2], vel[0], vel[2], pitch, alpha, tip_z))
-    data = np.array(rows).reshape(-1, 7)
-    return FlightHistory(result.t, *data.T, np.asarray(flap_deg, float))
+    flap = np.broadcast_to(np.asarray(flap_deg, float), result.t.shape)
+    rows = [flight_row(system, t, x, f) for t, x, f in zip(result.t, result.x, flap)]
+    data = np.array(rows, float).reshape(-1, len(FlightHistory.COLUMNS))
+    return FlightHistory(*data.T)
 
 
 def open_loop_response(system: AeroelasticSystem, trim_result: TrimResult, pulse: FlapPulse,
-                       t_end: float, step: float = 0.02, flap_group: str = "flap_symmetric"):
+                       t_end: float, step: float = 0.02, flap_group: str = "flap_symmetric", *,
+                       envelope: Envelope | None = DEFAULT_ENVELOPE,
+                       interrupted: Callable[[], bool] | None = None,
+                       rows: RowWriter | None = None):
     """Nonlinear response from the trim to a flap pulse.
+
+    A state outside ``envelope`` (the model's range of validity,
+    :mod:`flexase.dynamics.envelope`; None: none) ends the run as diverged, ``interrupted()``
+    returning True ends it as interrupted; every step computed is kept.  ``rows`` (see
+    :func:`csv_writer`) receives each :func:`flight_row` as it is computed.
 
     Returns
     -------
@@ -109,6 +127,18 @@ def open_loop_response(system: AeroelasticSystem, trim_result: TrimResult, pulse
         u[index] += pulse.offset_rad(t)
         return u
 
-    result = simulate(system, trim_result.state, t_end, step, inputs=inputs)
+    watch = Watch(system, envelope, interrupted=interrupted)
+
+    def on_step(t, x):
+        if rows is not None:
+            rows.write(flight_row(system, t, x, np.degrees(inputs(t)[index])))
+        return watch(t, x)
+
+    result = watch.finish(simulate(system, trim_result.state, t_end, step, inputs=inputs, on_step=on_step))
     flap = np.degrees([inputs(t)[index] for t in result.t])
-    return result, flight_history(system, result, flap)
+    history = flight_history(system, result, flap)
+    if rows is not None:  # a step beyond the divergence bounds is stored without a call of on_step
+        table = np.column_stack([getattr(history, f.name) for f in dataclasses.fields(history)])
+        for row in table[rows.n_rows:]:
+            rows.write(row)
+    return result, history

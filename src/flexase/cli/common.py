@@ -9,8 +9,8 @@ import sys
 from flexase.errors import InputError
 from flexase.model import values
 
-__all__ = ["UsageError", "aircraft_arguments", "closed_loop_arguments", "finite_float", "positive_int",
-           "print_report"]
+__all__ = ["INTERRUPTED", "UsageError", "aircraft_arguments", "closed_loop_arguments", "exit_status", "finite_float",
+           "positive_int", "print_report"]
 
 
 class UsageError(InputError):
@@ -34,8 +34,21 @@ def finite_float(text: str) -> float:
 
 
 def print_report(report, as_json: bool, summary: str) -> None:
-    """Print ``report.to_dict()`` as one JSON object, or the human ``summary``."""
-    print(json.dumps(report.to_dict()) if as_json else summary)
+    """Print ``report.to_dict()`` as one JSON object (strict JSON: no NaN or infinity), or
+    the human ``summary``."""
+    print(json.dumps(report.to_dict(), allow_nan=False) if as_json else summary)
+
+
+INTERRUPTED = 130
+"""Exit status of a run stopped by Ctrl-C (128 + SIGINT, the shell's convention)."""
+
+
+def exit_status(status: str, success: bool | None = None) -> int:
+    """Exit status of a run with ``status``: 130 if interrupted (``"interrupted at t = ..."``),
+    else 0 if it succeeded (``success``, default: ``status == "completed"``), else 1."""
+    if status.startswith("interrupted at t = "):
+        return INTERRUPTED
+    return 0 if (status == "completed" if success is None else success) else 1
 
 
 def note(text: str) -> None:

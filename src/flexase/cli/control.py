@@ -9,8 +9,8 @@ from flexase.analyses.contributions import closed_loop_contributions
 from flexase.analyses.design import design_hinf
 from flexase.analyses.gust_boundary import OUTCOMES, gust_boundary
 from flexase.analyses.gust_response import closed_loop_gust_responses
-from flexase.cli.common import (aircraft_arguments, closed_loop_arguments, finite_float, note, positive_int,
-                                print_report)
+from flexase.cli.common import (aircraft_arguments, closed_loop_arguments, exit_status, finite_float, note,
+                                positive_int, print_report)
 
 __all__ = ["add_commands"]
 
@@ -42,7 +42,7 @@ def cmd_contributions(args) -> int:
         lines.append(f"  mode {row['mode']:3d} {row['type']:16s} q1 {row['q1_rms_J']:.3g}  q2 {q2}")
     lines.append(f"wrote {', '.join(r.files)} to {args.out}")
     print_report(r, args.json, "\n".join(lines))
-    return 0 if r.success else 1
+    return exit_status(r.status, r.success)
 
 
 def cmd_gust_response(args) -> int:
@@ -57,7 +57,7 @@ def cmd_gust_response(args) -> int:
                      f"{case['nonlinearity'][worst]:.1%} ({worst})")
     lines.append(f"wrote {', '.join(r.files)} to {args.out}")
     print_report(r, args.json, "\n".join(lines))
-    return 0 if r.success else 1
+    return exit_status(r.cases[-1]["status"] if r.cases else "completed", r.success)
 
 
 def cmd_gust_boundary(args) -> int:

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from flexase.cli.common import UsageError, finite_float
+from flexase.cli.common import UsageError, exit_status, finite_float
 
 __all__ = ["add_commands"]
 
@@ -17,6 +17,8 @@ def cmd_cosim(args) -> int:
     for label, path in (("--plant", args.plant), ("--controller", args.controller)):
         if not Path(path).is_file():
             raise UsageError(f"{label} {path}: no such FMU (build them with: python build_fmu.py)")
+    if args.input is not None and not Path(args.input).is_file():
+        raise UsageError(f"--input {args.input}: no such file")
     if args.step <= 0 or args.t_end <= 0:
         raise UsageError("--step and --t-end must be positive")
     gust = {}
@@ -46,10 +48,10 @@ def cmd_cosim(args) -> int:
     summary = {"status": result.status, "completed": result.completed, "rows": len(result),
                "out": str(args.out), "messages": list(result.messages)}
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary, allow_nan=False))
     else:
         print(f"{result.status}: {len(result)} rows written to {args.out}")
-    return 0 if result.completed else 1
+    return exit_status(result.status)
 
 
 def add_commands(sub) -> None:

@@ -6,7 +6,7 @@ import numpy as np
 
 from flexase.analyses.flight import simulate, stability, trim
 from flexase.analyses.payload import payload_study
-from flexase.cli.common import finite_float, positive_int, print_report
+from flexase.cli.common import exit_status, finite_float, positive_int, print_report
 
 __all__ = ["add_commands"]
 
@@ -37,7 +37,7 @@ def cmd_response(args) -> int:
                  pulse_duration_s=args.pulse_duration_s, payload_kg=args.payload_kg, n_modes=args.n_modes,
                  rigid=args.rigid, out=args.out)
     print_report(r, args.json, f"{r.status}; wrote {', '.join(r.files)} to {args.out}")
-    return 0 if r.success else 1
+    return exit_status(r.status, r.success)
 
 
 def cmd_figures(args) -> int:
@@ -67,7 +67,7 @@ def add_commands(sub) -> None:
     p.add_argument("--n-modes", type=positive_int, default=None)
     p.add_argument("--flap-pulse-deg", type=finite_float, default=2.0, help="pulse amplitude [deg]")
     p.add_argument("--pulse-duration-s", type=finite_float, default=1.0)
-    p.add_argument("--t-end", type=finite_float, default=30.0, help="[s]")
+    p.add_argument("--t-end", type=finite_float, default=25.0, help="[s] (paper Fig. 10: 25 s)")
     p.add_argument("--step", type=finite_float, default=0.02, help="time step [s]")
     p.add_argument("--out", default="out/response")
     p.add_argument("--json", action="store_true")

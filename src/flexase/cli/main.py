@@ -4,19 +4,29 @@ Every command prints a human summary, or with ``--json`` one JSON object whose k
 part of the interface (the fields of the API's result objects, :mod:`flexase`).  A bad
 model file or option prints one line naming what is wrong and exits with status 2 (no
 traceback); a solver that does not converge exits with status 1 after printing what it
-has.  The commands only parse, call the API and print.
+has; Ctrl-C exits with status 130 (a run keeps and reports what it computed).  Output
+paths (``--out``, ``--plot``) are checked before any computation.  The commands only
+parse, call the API and print.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from flexase.cli import campaign, control, cosim, flight, structure
+from flexase.cli.common import INTERRUPTED
 from flexase.errors import InputError, SolverError
+from flexase.io.outputs import output_file, output_folder
 from flexase.threads import limit_blas_threads
 
 __all__ = ["build_parser", "main"]
+
+OUTPUT_FOLDERS = {"out": "--out"}
+"""Parsed options naming an output folder, and how the user writes them."""
+OUTPUT_FILES = {"plot": "--plot"}
+"""Parsed options naming an output file."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,20 +37,80 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _missing_top(path: Path) -> Path | None:
+    """The outermost folder of ``path`` that does not exist yet (None if it exists)."""
+    top = None
+    for folder in (path, *path.parents):
+        if folder.exists():
+            break
+        top = folder
+    return top
+
+
+def check_outputs(args) -> list[tuple[Path, Path]]:
+    """Check (and create) the output folders and files of parsed ``args`` before any work.
+
+    Returns
+    -------
+    list of (folder, outermost created folder)
+        What was created, for :func:`_remove_created`.
+
+    Raises
+    ------
+    InputError
+        An output path that cannot be written (:mod:`flexase.io.outputs`).
+    """
+    created = []
+    for name, option in {**OUTPUT_FOLDERS, **OUTPUT_FILES}.items():
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        folder = Path(value) if name in OUTPUT_FOLDERS else Path(value).parent
+        top = _missing_top(folder)
+        (output_folder if name in OUTPUT_FOLDERS else output_file)(value, option)
+        if top is not None:
+            created.append((folder, top))
+    return created
+
+
+def _remove_created(created) -> None:
+    """Remove the folders :func:`check_outputs` created while they are still empty."""
+    for folder, top in created:
+        for path in (folder, *folder.parents):
+            try:
+                path.rmdir()
+            except OSError:
+                break
+            if path == top:
+                break
+
+
 def main(argv=None) -> int:
     """Run one command; returns the exit status (0 ok, 1 solver failure, 2 bad input, 130 interrupted)."""
     args = build_parser().parse_args(argv)
     limit_blas_threads()
+    created = []
     try:
+        created = check_outputs(args)
         return args.func(args)
     except SolverError as err:
         print(f"flexase: error: {err}", file=sys.stderr)
         return 1
     except (InputError, ValueError) as err:  # a ValueError from a check deeper down is bad input too
         print(f"flexase: error: {err}", file=sys.stderr)
+        _remove_created(created)
         return 2
+    except OSError as err:  # a file that cannot be read or written
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"flexase: error: {where}{err.strerror or err}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("flexase: error: out of memory (the request is beyond this machine; see "
+              "FLEXASE_MEMORY_LIMIT_MB in the README's 'Limits and errors')", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        return 130
+        print("\nflexase: interrupted", file=sys.stderr)
+        return INTERRUPTED
 
 
 if __name__ == "__main__":

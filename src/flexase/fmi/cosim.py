@@ -41,23 +41,38 @@ A ``doStep`` that returns discard/error/fatal, a failing get/set call, or ``dive
 true`` ends the run with status ``"diverged at t = ... s: <reason>"``; all rows computed
 so far are kept (and written, when ``out_dir`` is given); the time in the status is that
 of the last row (a failed plant step leaves no row, a failed controller step leaves a row
-with plant outputs and ``nan`` commands).  Instances are always
+with plant outputs and ``nan`` commands).  A failing initialisation gives the status
+``"failed at initialisation: <reason>"`` and no rows.  Instances are always
 terminated and freed (an instance that returned fmi2Fatal is only abandoned, as the FMI
 standard requires).
+
+Limits, streaming and interruption
+----------------------------------
+The run is refused before any FMU is loaded when it has more steps than
+:data:`flexase.limits.STEPS`, and before instantiation when its rows would need more memory
+than :data:`flexase.limits.MEMORY`.  With ``out_dir`` every row is appended to ``cosim.csv``
+as it is computed (:class:`flexase.io.rows.RowWriter`).  A first Ctrl-C (SIGINT) stops the
+run after the current step with the status ``"interrupted at t = ... s"``, every row kept
+and the status file and plots written (:mod:`flexase.io.interrupt`).
 """
 
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping
 
 import numpy as np
 
+from flexase import limits
+from flexase.errors import InputError
 from flexase.fmi.connect import Link, connect_by_name, variable_unit
+from flexase.fmi.instance import Instance, StepFailed
+from flexase.io import interrupt
+from flexase.io.outputs import output_folder
+from flexase.io.rows import RowWriter
 
 __all__ = [
     "CosimResult",
@@ -67,8 +82,6 @@ __all__ = [
     "read_csv",
     "write_csv",
 ]
-
-_STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 # --------------------------------------------------------------------------------------
 # result
@@ -89,8 +102,8 @@ class CosimResult:
         ``"plant output"``, ``"controller output"``, ``"exogenous input"`` or ``"flag"``
         (``time`` has ``"time"``).
     status : str
-        ``"completed"``, ``"diverged at t = ... s: <reason>"`` or
-        ``"cancelled at t = ... s"``.
+        ``"completed"``, ``"diverged at t = ... s: <reason>"``, ``"cancelled at t = ... s"``,
+        ``"interrupted at t = ... s"`` or ``"failed at initialisation: <reason>"``.
     step, t_end : float
         Communication step and requested end time [s].
     operating_point : dict of str to float
@@ -125,6 +138,11 @@ class CosimResult:
     def completed(self) -> bool:
         """True if the run reached ``t_end``."""
         return self.status == "completed"
+
+    @property
+    def interrupted(self) -> bool:
+        """True if Ctrl-C stopped the run (:mod:`flexase.io.interrupt`)."""
+        return self.status.startswith("interrupted at t = ")
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self.data.dtype.names:
@@ -166,10 +184,13 @@ def read_csv(path: str | PathLike) -> tuple[list[str], list[str], np.ndarray]:
     values : numpy.ndarray, shape (n_rows, n_columns)
     """
     path = Path(path)
-    with path.open() as fh:
-        header = fh.readline().strip()
+    try:
+        with path.open() as fh:
+            header = fh.readline().strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the file ({getattr(exc, 'strerror', None) or exc})") from None
     if not header:
-        raise ValueError(f"{path}: empty file")
+        raise InputError(f"{path}: empty file")
     names, units = [], []
     for col in header.split(","):
         col = col.strip()
@@ -180,131 +201,19 @@ def read_csv(path: str | PathLike) -> tuple[list[str], list[str], np.ndarray]:
         else:
             names.append(col)
             units.append("")
-    values = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        values = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{path}: not a CSV table of numbers below its header ({exc})") from None
     if values.size and values.shape[1] != len(names):
-        raise ValueError(f"{path}: {values.shape[1]} columns but {len(names)} header names")
+        raise InputError(f"{path}: {values.shape[1]} columns but {len(names)} header names")
     return names, units, values.reshape(-1, len(names))
-
-
-# --------------------------------------------------------------------------------------
-# FMU instances
-# --------------------------------------------------------------------------------------
-class _StepFailed(Exception):
-    """An FMI call returned discard/error/fatal (message says which and why)."""
-
-
-class _Instance:
-    """One extracted, instantiated FMU with name-based get/set and safe cleanup."""
-
-    def __init__(self, path: Path, role: str, messages: list[str]):
-        from fmpy import extract, read_model_description
-
-        self.role = role
-        self.messages = messages
-        self.path = path
-        if not path.is_file():
-            raise FileNotFoundError(f"{role} FMU not found: {path}")
-        self.md = read_model_description(str(path))
-        if self.md.fmiVersion != "2.0" or self.md.coSimulation is None:
-            raise ValueError(f"{role} FMU {path.name} must be an FMI 2.0 co-simulation FMU")
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.unzipdir = extract(str(path))
-        self.fmu = None
-        self.callbacks = None
-        self.initialised = False
-        self.worst_status = 0
-        self.last_message = ""
-
-    # -- lifecycle -------------------------------------------------------------------
-    def instantiate(self) -> None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
-
-        def logger(_env, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if message else ""
-            label = _STATUS_LABELS[status].upper() if 0 <= status < 6 else str(status)
-            name = instance.decode("utf-8", "replace") if instance else self.role
-            self.messages.append(f"[{name}] {label}: {text}")
-            if status >= 2:
-                self.last_message = text
-
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.callbacks = callbacks  # keep alive as long as the instance
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=self.role)
-        self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
-
-    def close(self) -> None:
-        """Terminate and free (skipping what the FMI state machine forbids); remove files."""
-        try:
-            if self.fmu is not None and self.worst_status < 4:
-                try:
-                    if self.initialised and self.worst_status < 3:
-                        self.fmu.terminate()
-                except Exception as exc:  # noqa: BLE001 - cleanup must go on
-                    self.messages.append(f"[{self.role}] terminate failed: {exc}")
-                finally:
-                    self.fmu.freeInstance()
-            elif self.fmu is not None:
-                self.messages.append(f"[{self.role}] returned fmi2Fatal: instance abandoned, not freed")
-        finally:
-            self.fmu = None
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
-
-    # -- calls -----------------------------------------------------------------------
-    def call(self, what: str, func, *args):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return func(*args)
-        except FMICallException as exc:
-            self.worst_status = max(self.worst_status, exc.status)
-            label = _STATUS_LABELS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
-            detail = f" ({self.last_message})" if self.last_message else ""
-            raise _StepFailed(f"{self.role} {what} returned {label}{detail}") from None
-
-    def vrs(self, names: Sequence[str]) -> list[int]:
-        return [self.vars[n].valueReference for n in names]
-
-    def set_real(self, names: Sequence[str], values) -> None:
-        if len(names):
-            self.call("fmi2SetReal", self.fmu.setReal, self.vrs(names), [float(v) for v in values])
-
-    def get_real(self, names: Sequence[str]) -> np.ndarray:
-        if not len(names):
-            return np.zeros(0)
-        return np.array(self.call("fmi2GetReal", self.fmu.getReal, self.vrs(names)), dtype=float)
-
-    def set_value(self, name: str, value) -> None:
-        v = self.vars[name]
-        if v.type == "Real":
-            self.set_real([name], [value])
-        elif v.type == "Boolean":
-            self.call("fmi2SetBoolean", self.fmu.setBoolean, [v.valueReference], [bool(value)])
-        elif v.type in ("Integer", "Enumeration"):
-            self.call("fmi2SetInteger", self.fmu.setInteger, [v.valueReference], [int(value)])
-        else:
-            raise TypeError(f"{self.role} variable {name!r} has unsupported type {v.type}")
-
-    def get_boolean(self, name: str) -> bool:
-        v = self.vars[name]
-        return bool(self.call("fmi2GetBoolean", self.fmu.getBoolean, [v.valueReference])[0])
-
-    def names(self, causality: str, vtype: str | None = "Real") -> list[str]:
-        return [v.name for v in self.md.modelVariables
-                if v.causality == causality and (vtype is None or v.type == vtype)]
 
 
 # --------------------------------------------------------------------------------------
 # exogenous inputs
 # --------------------------------------------------------------------------------------
-def _exogenous(plant: _Instance, driven: set[str], gust, input_csv):
+def _exogenous(plant: Instance, driven: set[str], gust, input_csv):
     """Split gust / CSV entries into constants (set once) and functions of time."""
     constants: dict[str, float] = {}
     signals: dict[str, Callable[[float], float]] = {}
@@ -412,11 +321,31 @@ def cosimulate(
     if abs(n_steps * step - t_end) > 1e-9 * max(1.0, abs(t_end)):
         raise ValueError(f"t_end = {t_end} s is not a multiple of step = {step} s")
 
+    limits.check_run(t_end, step, what="a co-simulation", advice="lengthen --step or shorten --t-end")
+    out = None if out_dir is None else output_folder(out_dir, "out_dir")
     messages: list[str] = []
-    plant = ctrl = None
+    with interrupt.deferred() as interrupted:
+        result = _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start_at_trim,
+                      align_commands, progress, out, messages, interrupted)
+    if out is not None:
+        (out / "cosim_status.txt").write_text(result.status + "\n" + "\n".join(result.messages) + "\n")
+        from flexase.io.plots import plot_cosim_result
+
+        try:
+            plot_cosim_result(result, out)
+        except (ValueError, OverflowError, RuntimeError) as exc:
+            result.messages.append(f"[plots] not drawn: {type(exc).__name__}: {exc}")
+            (out / "cosim_status.txt").write_text(result.status + "\n" + "\n".join(result.messages) + "\n")
+    return result
+
+
+def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start_at_trim, align_commands,
+         progress, out, messages, interrupted) -> CosimResult:
+    """The co-simulation of :func:`cosimulate` (checked arguments; ``out``: the output folder or None)."""
+    plant = ctrl = rows = None
     try:
-        plant = _Instance(Path(plant_fmu), "plant", messages)
-        ctrl = _Instance(Path(controller_fmu), "controller", messages)
+        plant = Instance(Path(plant_fmu), "plant", messages)
+        ctrl = Instance(Path(controller_fmu), "controller", messages)
         links = connect_by_name(plant.md, ctrl.md)
         ctrl_in = [lk.name for lk in links if lk.source == "plant"]
         ctrl_out = [lk.name for lk in links if lk.source == "controller"]
@@ -429,6 +358,9 @@ def cosimulate(
         columns = ["time"] + plant_out + ctrl_out + exo + (["diverged"] if has_flag else [])
         if len(set(columns)) != len(columns):
             raise ValueError(f"duplicate signal names among {columns}")
+        limits.check_memory(limits.history_bytes(n_steps + 1, len(columns)),
+                            f"a co-simulation of {n_steps + 1:,} rows of {len(columns)} signals",
+                            "lengthen --step or shorten --t-end")
         origin = {"time": "time", **{n: "plant output" for n in plant_out},
                   **{n: "controller output" for n in ctrl_out},
                   **{n: "exogenous input" for n in exo}}
@@ -437,17 +369,16 @@ def cosimulate(
         if has_flag:
             origin["diverged"], units["diverged"] = "flag", ""
         col = {n: j for j, n in enumerate(columns)}
-        table = np.full((n_steps + 1, len(columns)), np.nan)
-        n_rows = 0
+        rows = RowWriter(None if out is None else out / "cosim.csv", [f"{n} [{units.get(n, '')}]" for n in columns])
         status = "completed"
         operating_point: dict[str, float] = {}
+        constants_used: dict[str, float] = {}
 
         def w(t: float) -> np.ndarray:
             return np.array([signals[n](t) for n in exo], dtype=float)
 
         def record(t: float, y=None, u=None, wt=None, flag=None) -> None:
-            nonlocal n_rows
-            row = table[n_rows]
+            row = np.full(len(columns), np.nan)
             row[0] = t
             if y is not None:
                 row[1:1 + len(plant_out)] = y
@@ -457,7 +388,7 @@ def cosimulate(
                 row[[col[n] for n in exo]] = wt
             if flag is not None and has_flag:
                 row[col["diverged"]] = float(flag)
-            n_rows += 1
+            rows.write(row)
 
         # ---- initialisation (handshake, see module docstring) ----------------------
         try:
@@ -467,9 +398,7 @@ def cosimulate(
                 inst.call("fmi2SetupExperiment", inst.fmu.setupExperiment, None, 0.0, float(t_end))
             if "start_at_trim" in plant.vars and plant.vars["start_at_trim"].causality == "parameter":
                 plant.set_value("start_at_trim", bool(start_at_trim))
-                constants_used = {"start_at_trim": float(bool(start_at_trim))}
-            else:
-                constants_used = {}
+                constants_used["start_at_trim"] = float(bool(start_at_trim))
             for name, value in constants.items():
                 plant.set_value(name, value)
                 constants_used[name] = float(value)
@@ -514,11 +443,14 @@ def cosimulate(
             u = ctrl.get_real(ctrl_out)
             plant.set_real(ctrl_out, u)
             flag = plant.get_boolean("diverged") if has_flag else False
-        except _StepFailed as exc:
-            raise RuntimeError(f"initialisation failed: {exc}") from None
-        record(0.0, y_all, u, w(0.0), flag)
-        if flag:
-            status = "diverged at t = 0 s: plant reports diverged = true after initialisation"
+        except StepFailed as exc:
+            status = f"failed at initialisation: {exc}"
+        else:
+            record(0.0, y_all, u, w(0.0), flag)
+            if flag:
+                status = "diverged at t = 0 s: plant reports diverged = true after initialisation"
+            elif interrupted():
+                status = interrupt.interrupted_status(0.0)
 
         # ---- stepping (Gauss-Seidel) -----------------------------------------------
         k = 0
@@ -529,7 +461,7 @@ def cosimulate(
                 plant.call("fmi2DoStep", plant.fmu.doStep, t0, step)
                 y_all = plant.get_real(plant_out)
                 flag = plant.get_boolean("diverged") if has_flag else False
-            except _StepFailed as exc:
+            except StepFailed as exc:
                 status = f"diverged at t = {_fmt_t(t0)} s: {exc}"
                 break
             w1 = w(t1)
@@ -538,7 +470,7 @@ def cosimulate(
                 ctrl.call("fmi2DoStep", ctrl.fmu.doStep, t0, step)
                 u = ctrl.get_real(ctrl_out)
                 plant.set_real(ctrl_out, u)
-            except _StepFailed as exc:
+            except StepFailed as exc:
                 record(t1, y_all, None, w1, flag)
                 status = f"diverged at t = {_fmt_t(t1)} s: {exc}"
                 break
@@ -547,26 +479,23 @@ def cosimulate(
             if flag:
                 status = f"diverged at t = {_fmt_t(t1)} s: plant reports diverged = true"
                 break
+            if interrupted():
+                status = interrupt.interrupted_status(t1)
+                break
             if progress is not None and progress(t1, t_end) is False:
                 status = f"cancelled at t = {_fmt_t(t1)} s"
                 break
-
-        dtype = np.dtype([(n, np.float64) for n in columns])
-        data = np.zeros(n_rows, dtype=dtype)
-        for j, n in enumerate(columns):
-            data[n] = table[:n_rows, j]
-        result = CosimResult(data=data, units=units, origin=origin, status=status, step=float(step),
-                             t_end=float(t_end), operating_point=operating_point,
-                             parameters=constants_used, messages=messages)
     finally:
+        if rows is not None:
+            rows.close()
         for inst in (ctrl, plant):
             if inst is not None:
                 inst.close()
-    if out_dir is not None:
-        out = Path(out_dir)
-        write_csv(result, out / "cosim.csv")
-        (out / "cosim_status.txt").write_text(result.status + "\n" + "\n".join(result.messages) + "\n")
-        from flexase.io.plots import plot_cosim_result
-
-        plot_cosim_result(result, out)
-    return result
+    table = rows.array()
+    dtype = np.dtype([(n, np.float64) for n in columns])
+    data = np.zeros(len(table), dtype=dtype)
+    for j, n in enumerate(columns):
+        data[n] = table[:, j]
+    return CosimResult(data=data, units=units, origin=origin, status=status, step=float(step),
+                       t_end=float(t_end), operating_point=operating_point, parameters=constants_used,
+                       messages=messages)

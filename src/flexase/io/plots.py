@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["mesh_chains", "plot_bode", "plot_cosim_result", "plot_flight_snapshots", "plot_gust_boundary",
-           "plot_gust_map", "plot_gust_responses", "plot_hankel", "plot_loads_envelope", "plot_poles",
-           "plot_root_locus", "plot_time_series", "plot_trim_shapes", "plot_trim_vs_payload", "plot_vg"]
+__all__ = ["DRAWN_MAGNITUDE", "drawable", "mesh_chains", "plot_bode", "plot_cosim_result", "plot_flight_snapshots",
+           "plot_gust_boundary", "plot_gust_map", "plot_gust_responses", "plot_hankel", "plot_loads_envelope",
+           "plot_poles", "plot_root_locus", "plot_time_series", "plot_trim_shapes", "plot_trim_vs_payload", "plot_vg"]
 
 
 def _figure(**kwargs):
@@ -35,6 +35,19 @@ def _colours(n: int):
     from matplotlib import colormaps
 
     return colormaps["viridis"](np.linspace(0, 0.9, n))
+
+
+DRAWN_MAGNITUDE = 1e100
+"""Values beyond this magnitude (and non-finite ones) are left out of the time plots: an axis
+spanning +-1e308 overflows matplotlib's tick arithmetic ("arange: cannot compute length")."""
+
+
+def drawable(values) -> np.ndarray:
+    """``values`` as floats with the entries beyond :data:`DRAWN_MAGNITUDE` (or not finite) as NaN."""
+    v = np.array(values, dtype=float)
+    with np.errstate(invalid="ignore"):
+        v[~(np.abs(v) <= DRAWN_MAGNITUDE)] = np.nan
+    return v
 
 
 def _finish(fig, path, dpi: int = 120):
@@ -133,10 +146,10 @@ def plot_time_series(t, series: dict, title: str = "", path=None):
     for ax, (label, values) in zip(axes, series.items()):
         if isinstance(values, dict):
             for name, v in values.items():
-                ax.plot(t[:len(v)], v, label=name)
+                ax.plot(t[:len(v)], drawable(v), label=name)
             ax.legend(fontsize=7)
         else:
-            ax.plot(t[:len(values)], values)
+            ax.plot(t[:len(values)], drawable(values))
         ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
@@ -385,7 +398,7 @@ def plot_cosim_result(result, out_dir: str | PathLike | None = None, *, prefix: 
             fig = _figure(figsize=(8.0, 1.9 * len(chunk) + 1.0))
             axes = fig.subplots(len(chunk), 1, sharex=True, squeeze=False)[:, 0]
             for ax, name in zip(axes, chunk):
-                ax.plot(t, result[name], marker="." if len(t) < 3 else None)
+                ax.plot(t, drawable(result[name]), marker="." if len(t) < 3 else None)
                 unit = result.units.get(name, "")
                 ax.set_ylabel(f"{name} [{unit}]" if unit else name)
                 ax.grid(True, alpha=0.3)
