@@ -381,3 +381,40 @@ def test_a_build_after_an_fmu_ran_in_the_process_is_the_same(ctrl_npz, controlle
                          cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "HinfController.fmu").read_bytes() == controller_fmu.read_bytes()
+
+
+@pytest.mark.parametrize("content, match", [
+    ("empty", r"empty.npz: not a readable .npz archive"),
+    ("complex", r"complex.npz: A is complex \(complex128, imaginary parts up to 0.001\): a controller must be real"),
+    ("strings", r"strings.npz: A must hold real numbers, got dtype <U1"),
+    ("npy", r"npy.npz: a single array \(.npy\), not an .npz archive"),
+])
+def test_hostile_controller_files_name_the_file_and_the_key(tmp_path, content, match):
+    """An empty .npz raised EOFError (a traceback in build_fmu.py), a complex A lost its
+    imaginary part with only a warning, an A of strings gave a message without file or key."""
+    path = tmp_path / f"{content}.npz"
+    if content == "empty":
+        path.write_bytes(b"")
+    elif content == "npy":
+        with open(path, "wb") as fh:
+            np.save(fh, A_K)
+    else:
+        good = dict(np.load(_save(tmp_path / "good.npz")))
+        good["A"] = A_K + 1e-3j if content == "complex" else np.full(A_K.shape, "a")
+        np.savez(path, **good)
+    with pytest.raises(ControllerFileError, match=match):
+        load_controller(path)
+
+
+def test_build_script_reports_a_hostile_controller_file_without_a_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    repo = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, str(repo / "build_fmu.py"), "--controller", str(empty), "--out",
+                          str(tmp_path / "dist")], capture_output=True, text=True, cwd=repo, timeout=300)
+    assert run.returncode == 1 and "Traceback" not in run.stderr
+    assert f"{empty}: not a readable .npz archive" in run.stderr
+    assert not any((tmp_path / "dist").glob("*.fmu"))

@@ -522,3 +522,43 @@ def test_fmu_in_a_python_without_numba(wing_fmu, tmp_path):
     other = np.load(tmp_path / "numpy.npy")
     assert np.abs(reference - reference[0]).max() > 1e-3  # the gust moves the aircraft
     assert np.abs(other - reference).max() <= 1e-10 * np.abs(reference).max()
+
+
+# ---------------------------------------------------------------- range of validity (issue 11)
+def test_a_50_ms_darpa_gust_sets_diverged_in_the_fmu(wing_fmu):
+    """The FMU ran 30 s of a 50 m/s DARPA gust with every status OK (pitch 89.99 deg, alpha
+    27 deg); now doStep is discarded once a strip's angle of attack passes 15 deg, `diverged`
+    turns true and the log names the reason."""
+    host = _Host(wing_fmu)
+    fmu = host.new("gust50", {**FAST, "darpa_u_g_m_s": 50.0, "darpa_t_g_s": 1.0})
+    h, t = 0.01, 0.0
+    try:
+        while t < 1.0:
+            fmu.doStep(t, h)
+            t += h
+    except FMICallException as exc:
+        assert exc.status == 2  # fmi2Discard
+    assert t < 0.5 and fmu.getBoolean(host.vr(["diverged"]))[0]
+    assert any("outside the model's range of validity: angle of attack" in m for m in host.errors("gust50"))
+    fmu.freeInstance()
+
+
+def test_a_model_the_slave_refuses_is_named_by_the_users_file_and_leaves_no_partial_dist(tmp_path):
+    """Build errors named pythonfmu's temporary copy (/tmp/pythonfmu_*/model.toml) and left
+    the controller FMU in dist/ after the plant failed."""
+    from flexase.errors import InputError
+    from flexase.fmi.build import build_all
+
+    clash = tmp_path / "clash.toml"
+    clash.write_text((MODELS / "flying_wing.toml").read_text().replace('name = "v2_mid"', 'name = "pitch_deg"'))
+    controller = save_controller(tmp_path / "k.npz", [[-1.0]], [[1.0, 0.0]], [[0.0]], [[0.0, 0.0]], [0.0],
+                                 [0.0, 0.0], ["pitch_deg", "v3_mid"], ["deg", "m/s"], ["flap_symmetric_deg"],
+                                 ["deg"])
+    dist = tmp_path / "dist"
+    dist.mkdir()
+    (dist / "old.txt").write_text("kept")
+    with pytest.raises(InputError) as info:
+        build_all(clash, controller, dist)
+    message = str(info.value)
+    assert f"{clash}: measurement names" in message and "pythonfmu_" not in message
+    assert sorted(p.name for p in dist.iterdir()) == ["old.txt"]

@@ -50,6 +50,7 @@ from os import PathLike
 from pathlib import Path
 from typing import Iterable, Mapping
 
+from flexase.errors import InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
 from flexase.fmi.pyhost import prepare_fmu
@@ -375,6 +376,13 @@ def stage_plant_runtime(dest: str | PathLike) -> Path:
     return package
 
 
+def _user_path(text: str, bundled_name: str, user_path: Path) -> str:
+    """``text`` with the temporary copies of a bundled file (pythonfmu's and ours) named by
+    the user's own path."""
+    return re.sub(r"[^\s'\"]*/(?:pythonfmu|flexase)_[^\s'\"/]*/(?:[^\s'\"]*/)?" + re.escape(bundled_name),
+                  lambda _: str(user_path), text)
+
+
 def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
                     python_host_only: bool = False) -> Path:
     """Build ``FlexibleAircraft.fmu`` for a model file.
@@ -404,6 +412,8 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
     ------
     flexase.model.ModelError
         If the model file is invalid.
+    flexase.errors.InputError
+        If the FMU slave refuses the model (the message names ``model_path``).
     """
     from flexase.model import load_model
 
@@ -413,11 +423,14 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         bundled = Path(stage) / PLANT_MODEL_FILE_NAME
         bundled.write_bytes(model_path.read_bytes())
         package = stage_plant_runtime(stage)
-        fmu = build_pythonfmu(
-            fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *_support_files()],
-            options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
-            packages=PLANT_PACKAGES, python_host_only=python_host_only,
-        )
+        try:
+            fmu = build_pythonfmu(
+                fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *_support_files()],
+                options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
+                packages=PLANT_PACKAGES, python_host_only=python_host_only,
+            )
+        except (ValueError, OSError) as exc:  # the slave refused the model when pythonfmu instantiated it
+            raise InputError(_user_path(str(exc), PLANT_MODEL_FILE_NAME, model_path)) from None
     if fmu.name != PLANT_FMU_NAME:
         raise RuntimeError(f"pythonfmu produced {fmu.name}, expected {PLANT_FMU_NAME}")
     return fmu
@@ -459,25 +472,38 @@ def build_all(
     BuildReport
         Paths written; the plant FMU and the SSP are None (with a notice) if
         :func:`build_plant_fmu` raises ``NotImplementedError``.
+
+    Notes
+    -----
+    The products are built in a temporary folder inside ``out_dir`` and moved there only
+    when all of them are built: a failing build leaves ``out_dir`` as it was.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     notices: list[str] = []
-    controller = build_controller_fmu(controller_file, out_dir, python_host_only=python_host_only)
-    plant: Path | None
-    if plant_fmu is not None:
-        plant = Path(plant_fmu)
-        if plant.resolve().parent != out_dir.resolve():
-            plant = Path(shutil.copyfile(plant, out_dir / plant.name))
-    else:
-        try:
-            plant = build_plant_fmu(model_path, out_dir, python_host_only=python_host_only)
-        except NotImplementedError as exc:
-            plant = None
-            notices.append(f"plant FMU skipped: {exc}")
-    ssp = None
-    if plant is not None:
-        ssp = build_ssp(plant, controller, out_dir / SSP_NAME)
-    else:
-        notices.append(f"{SSP_NAME} skipped: it needs the plant FMU")
-    return BuildReport(controller_fmu=controller, plant_fmu=plant, ssp=ssp, notices=tuple(notices))
+    if plant_fmu is not None and not Path(plant_fmu).is_file():
+        raise FileNotFoundError(f"plant FMU not found: {plant_fmu}")
+    with tempfile.TemporaryDirectory(prefix=".flexase-build-", dir=out_dir) as staging:
+        stage = Path(staging)
+        controller = build_controller_fmu(controller_file, stage, python_host_only=python_host_only)
+        plant: Path | None
+        if plant_fmu is not None:
+            plant = Path(shutil.copyfile(plant_fmu, stage / Path(plant_fmu).name))
+        else:
+            try:
+                plant = build_plant_fmu(model_path, stage, python_host_only=python_host_only)
+            except NotImplementedError as exc:
+                plant = None
+                notices.append(f"plant FMU skipped: {exc}")
+        ssp = None
+        if plant is not None:
+            ssp = build_ssp(plant, controller, stage / SSP_NAME)
+        else:
+            notices.append(f"{SSP_NAME} skipped: it needs the plant FMU")
+        # every product built: only now do they replace what out_dir held
+        built = [path for path in (controller, plant, ssp) if path is not None]
+        for path in built:
+            os.replace(path, out_dir / path.name)
+    moved = {path: out_dir / path.name for path in built}
+    return BuildReport(controller_fmu=moved[controller], plant_fmu=moved.get(plant), ssp=moved.get(ssp),
+                       notices=tuple(notices))

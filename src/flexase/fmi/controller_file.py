@@ -122,11 +122,24 @@ class ControllerData:
         return self.C.shape[0]
 
 
-def _as_matrix(name: str, value, shape: tuple[int | None, int | None], labels: str = "") -> np.ndarray:
+def _real(name: str, value) -> np.ndarray:
+    """``value`` as a float array: numbers only, complex only with a zero imaginary part."""
     try:
-        arr = np.array(value, dtype=float)
+        arr = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise ControllerFileError(f"{name} must be a real numeric matrix: {exc}") from None
+        raise ControllerFileError(f"{name} must hold real numbers: {exc}") from None
+    if arr.dtype.kind == "c":
+        if np.any(arr.imag != 0):
+            raise ControllerFileError(f"{name} is complex ({arr.dtype}, imaginary parts up to "
+                                      f"{np.nanmax(np.abs(arr.imag)):.3g}): a controller must be real")
+        arr = arr.real
+    if arr.size and arr.dtype.kind not in "iuf":
+        raise ControllerFileError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    return np.array(arr, dtype=float)
+
+
+def _as_matrix(name: str, value, shape: tuple[int | None, int | None], labels: str = "") -> np.ndarray:
+    arr = _real(name, value)
     if arr.ndim != 2:
         raise ControllerFileError(f"{name} must be 2-D, got shape {arr.shape}")
     if any(want is not None and got != want for got, want in zip(arr.shape, shape)):
@@ -138,12 +151,10 @@ def _as_matrix(name: str, value, shape: tuple[int | None, int | None], labels: s
 
 
 def _as_vector(name: str, value, n: int) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float).reshape(-1) if np.ndim(value) <= 1 else None
-    except (TypeError, ValueError) as exc:
-        raise ControllerFileError(f"{name} must be a real numeric vector: {exc}") from None
-    if arr is None:
-        raise ControllerFileError(f"{name} must be 1-D, got shape {np.shape(value)}")
+    arr = _real(name, value)
+    if arr.ndim > 1:
+        raise ControllerFileError(f"{name} must be 1-D, got shape {arr.shape}")
+    arr = arr.reshape(-1)
     if arr.shape != (n,):
         raise ControllerFileError(f"{name} has length {arr.size}, expected {n}")
     if not np.all(np.isfinite(arr)):
@@ -218,13 +229,13 @@ def validate_controller(
     nu, ny = D_.shape
     if nu < 1 or ny < 1:
         raise ControllerFileError(f"D has shape {D_.shape}: the controller needs ny >= 1 inputs and nu >= 1 outputs")
-    A_ = np.array(A, dtype=float) if np.size(A) else np.zeros((0, 0))
+    A_ = _real("A", A) if np.size(A) else np.zeros((0, 0))
     if A_.ndim != 2 or A_.shape[0] != A_.shape[1]:
         raise ControllerFileError(f"A must be square (nz, nz), got shape {A_.shape}")
     nz = A_.shape[0]
     A_ = _as_matrix("A", A_, (nz, nz), "= (nz, nz)")
-    B_ = _as_matrix("B", np.reshape(B, (nz, ny)) if np.size(B) == 0 else B, (nz, ny), "= (nz, ny)")
-    C_ = _as_matrix("C", np.reshape(C, (nu, nz)) if np.size(C) == 0 else C, (nu, nz), "= (nu, nz)")
+    B_ = _as_matrix("B", np.zeros((nz, ny)) if np.size(B) == 0 else B, (nz, ny), "= (nz, ny)")
+    C_ = _as_matrix("C", np.zeros((nu, nz)) if np.size(C) == 0 else C, (nu, nz), "= (nu, nz)")
     u0_ = _as_vector("u0", u0, nu)
     y0_ = _as_vector("y0", y0, ny)
     in_names = _as_strings("input_names", input_names, ny)
@@ -324,14 +335,22 @@ def load_controller(path: str | PathLike) -> ControllerData:
     if not path.is_file():
         raise FileNotFoundError(f"controller file not found: {path}")
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            content = {key: npz[key] for key in npz.files}
-    except (zipfile.BadZipFile, ValueError, OSError) as exc:
-        raise ControllerFileError(f"{path}: not a readable .npz archive ({exc})") from None
+        loaded = np.load(path, allow_pickle=False)
+        content = None
+        if isinstance(loaded, np.lib.npyio.NpzFile):
+            with loaded as npz:
+                content = {key: npz[key] for key in npz.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise ControllerFileError(f"{path}: not a readable .npz archive ({exc or type(exc).__name__})") from None
+    if content is None:
+        raise ControllerFileError(f"{path}: a single array (.npy), not an .npz archive of the controller's keys")
     missing = [k for k in _REQUIRED_KEYS if k not in content]
     if missing:
         raise ControllerFileError(f"{path}: missing keys {missing} (has {sorted(content)})")
-    version = int(content.get("format_version", FORMAT_VERSION))
+    try:
+        version = int(content.get("format_version", FORMAT_VERSION))
+    except (TypeError, ValueError):
+        raise ControllerFileError(f"{path}: format_version must be an integer") from None
     if version != FORMAT_VERSION:
         raise ControllerFileError(f"{path}: format_version {version} is not supported (expected {FORMAT_VERSION})")
     description = str(content["description"]) if "description" in content else ""
