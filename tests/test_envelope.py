@@ -114,16 +114,16 @@ def test_a_50_ms_darpa_gust_sets_diverged_in_the_plant():
 
 
 def test_the_open_loop_response_stops_outside_and_keeps_every_row(tmp_path):
-    """A 30 deg flap pulse: the response leaves the range of validity; the CSV streamed
-    during the run holds exactly the rows of the history."""
-    report = simulate(WING, t_end=20.0, flap_pulse_deg=30.0, n_modes=8, out=tmp_path)
+    """A -60 deg flap pulse: the response leaves the range of validity (a tip strip passes
+    15 deg at 0.38 s); the CSV streamed during the run holds exactly the rows of the history."""
+    report = simulate(WING, t_end=5.0, flap_pulse_deg=-60.0, n_modes=8, out=tmp_path)
     assert not report.success and report.status.startswith("diverged at t = ")
-    assert OUTSIDE in report.status and report.t_end_s < 20.0
+    assert OUTSIDE in report.status and "angle of attack" in report.status and report.t_end_s < 1.0
     rows = list(csv.reader(open(tmp_path / "response.csv", newline="")))
     assert rows[0][0] == "time [s]" and len(rows) == 1 + len(report.history.t)
     assert float(rows[-1][0]) == pytest.approx(report.t_end_s)
     assert (tmp_path / "response.png").stat().st_size > 0
-    unlimited = simulate(WING, t_end=report.t_end_s + 0.2, flap_pulse_deg=30.0, n_modes=8, envelope=None)
+    unlimited = simulate(WING, t_end=report.t_end_s + 0.2, flap_pulse_deg=-60.0, n_modes=8, envelope=None)
     assert unlimited.status == "completed"
 
 

@@ -27,6 +27,7 @@ envelope ends with ``"diverged at t = ... s: outside the model's range of validi
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import Callable
 
@@ -74,54 +75,70 @@ DEFAULT_ENVELOPE = Envelope()
 
 def strip_velocities(system, x: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
     """Velocity of every strip relative to the air, in the strip axes, (S, 6) [m/s, rad/s]
-    (gust intensities ``w`` (n_gust,) [m/s] included)."""
+    (gust intensities ``w`` (n_gust,) [m/s] included, through the model's own gust
+    projection, eq. 31-32)."""
     lay = system.layout
     q = np.array(x[lay.q1], float)
     if w is not None and len(system.gust_shapes) and np.any(w):
-        q1g = system.gust_matrix(system.shape(x), x[lay.quat])[0]
+        q1g = system.gust_matrix(system.shape(x, store=False), x[lay.quat])[0]
         q = q + q1g @ np.asarray(w, float)
     if system.freestream:
         q = np.append(q, system.airspeed)
-    return np.tensordot(q, system.phi1_aero, axes=(0, 0))
+    return (q @ system.phi1_aero.reshape(len(q), -1)).reshape(-1, 6)
 
 
-def _strip_arms(system) -> np.ndarray:
-    """Strip positions relative to the reference node in its undeformed frame (S, 3) [m]."""
-    mesh = system.structure.mesh
-    ref = system.reference_node
-    return (mesh.positions[system.layout_strips.nodes] - mesh.positions[ref]) @ mesh.node_frames[ref]
+class _Checker:
+    """What :func:`violation` needs of a system, computed once."""
+
+    def __init__(self, system):
+        mesh = system.structure.mesh
+        ref = system.reference_node
+        self.aero = system.layout_strips is not None and system.airspeed > 0.0
+        self.free = bool(system.structure.fe.free)
+        self.rotation = system.modes.phi1[:, ref, 3:].T.copy()  # q1 -> angular velocity of the reference node
+        if self.aero:
+            nodes = system.layout_strips.nodes
+            arms = (mesh.positions[nodes] - mesh.positions[ref]) @ mesh.node_frames[ref]
+            self.arms, self.arms2 = arms, np.sum(arms * arms, axis=1)  # strips from the reference node, its frame
+            self.y = mesh.positions[nodes, 1]
+
+    def __call__(self, system, x, w, envelope) -> str | None:
+        if self.aero:
+            v = strip_velocities(system, x, w)
+            alpha = np.degrees(np.arctan2(-v[:, 2], v[:, 1]))
+            i = int(np.argmax(np.abs(alpha)))
+            if not abs(alpha[i]) <= envelope.max_alpha_deg:
+                return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {self.y[i]:.2f} m, beyond "
+                        f"{envelope.max_alpha_deg:g} deg (linear lift, no stall)")
+        if not self.free:
+            return None
+        pitch, roll, _ = attitude_deg(system, x)
+        if not abs(pitch) <= envelope.max_pitch_deg:
+            return f"pitch {pitch:.1f} deg, beyond {envelope.max_pitch_deg:g} deg"
+        if not abs(roll) <= envelope.max_roll_deg:
+            return f"roll {roll:.1f} deg, beyond {envelope.max_roll_deg:g} deg"
+        if self.aero:
+            omega = self.rotation @ x[system.layout.q1]
+            along = self.arms @ omega
+            induced = math.sqrt(max(float(np.max(float(omega @ omega) * self.arms2 - along * along)), 0.0))
+            if not induced <= envelope.max_rotation_speed * system.airspeed:  # |omega x r|
+                return (f"angular rate {math.degrees(np.linalg.norm(omega)):.3g} deg/s of the reference node: it "
+                        f"moves a strip at {induced:.3g} m/s, beyond {envelope.max_rotation_speed:g} x the airspeed "
+                        f"{system.airspeed:g} m/s")
+        return None
+
+
+_CHECKERS = weakref.WeakKeyDictionary()  # system -> _Checker
 
 
 def violation(system, x: np.ndarray, w: np.ndarray | None = None,
               envelope: Envelope = DEFAULT_ENVELOPE) -> str | None:
     """What of ``envelope`` the state ``x`` of ``system`` (with gust intensities ``w``)
     violates first, in words, or None inside it."""
-    lay = system.layout
-    x = np.asarray(x, float)[:lay.size]
-    aero = system.layout_strips is not None and system.airspeed > 0.0
-    if aero:
-        v = strip_velocities(system, x, w)
-        alpha = np.degrees(np.arctan2(-v[:, 2], v[:, 1]))
-        i = int(np.argmax(np.abs(alpha)))
-        if not abs(alpha[i]) <= envelope.max_alpha_deg:
-            y = system.structure.mesh.positions[system.layout_strips.nodes[i], 1]
-            return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {y:.2f} m, beyond "
-                    f"{envelope.max_alpha_deg:g} deg (linear lift, no stall)")
-    if not system.structure.fe.free:
-        return None
-    pitch, roll, _ = attitude_deg(system, x)
-    if not abs(pitch) <= envelope.max_pitch_deg:
-        return f"pitch {pitch:.1f} deg, beyond {envelope.max_pitch_deg:g} deg"
-    if not abs(roll) <= envelope.max_roll_deg:
-        return f"roll {roll:.1f} deg, beyond {envelope.max_roll_deg:g} deg"
-    if aero:
-        omega = system.modes.phi1[:, system.reference_node, 3:].T @ x[lay.q1]
-        induced = np.linalg.norm(np.cross(omega, _strip_arms(system)), axis=1).max()
-        if not induced <= envelope.max_rotation_speed * system.airspeed:
-            return (f"angular rate {math.degrees(np.linalg.norm(omega)):.3g} deg/s of the reference node: it moves "
-                    f"a strip at {induced:.3g} m/s, beyond {envelope.max_rotation_speed:g} x the airspeed "
-                    f"{system.airspeed:g} m/s")
-    return None
+    checker = _CHECKERS.get(system)
+    if checker is None:
+        checker = _CHECKERS[system] = _Checker(system)
+    return checker(system, np.asarray(x, float)[:system.layout.size], w, envelope)
 
 
 class Watch:
@@ -142,13 +159,16 @@ class Watch:
         ``interrupted() -> bool`` (:class:`flexase.io.interrupt.Interrupt`).
     stop : callable, optional
         ``stop(t, x) -> bool`` on the plant state, a caller's own criterion.
+    check_start : bool
+        Check the initial state too (False: it was checked as the end of a run before).
     """
 
     def __init__(self, system, envelope: Envelope | None = DEFAULT_ENVELOPE,
                  gust: Callable[[float], np.ndarray] | None = None,
                  interrupted: Callable[[], bool] | None = None,
-                 stop: Callable[[float, np.ndarray], bool] | None = None):
+                 stop: Callable[[float, np.ndarray], bool] | None = None, check_start: bool = True):
         self.system = system
+        self._skip = not check_start
         self.envelope = envelope
         self.gust = gust
         self.interrupted = interrupted
@@ -159,7 +179,8 @@ class Watch:
 
     def __call__(self, t: float, x: np.ndarray) -> bool:
         plant = x[:self._size]
-        if self.envelope is not None:
+        skip, self._skip = self._skip, False
+        if self.envelope is not None and not skip:
             w = None if self.gust is None else np.asarray(self.gust(t), float)
             self.reason = violation(self.system, plant, w, self.envelope)
             if self.reason is not None:

@@ -275,16 +275,19 @@ class AeroelasticSystem:
             raise ValueError(f"{name!r}: mode {j + 1} is a rigid-body mode and has no q2")
         return lay.q2.start + elastic.index(j)
 
-    def shape(self, x: np.ndarray, derivatives: bool = False, strain=None) -> DeformedShape:
+    def shape(self, x: np.ndarray, derivatives: bool = False, strain=None, store: bool = True) -> DeformedShape:
         """Deformed positions and orientations of all nodes for state ``x``
         (eq. 5 from the reference node's pose), optionally with their
         derivatives with respect to q2.  ``strain`` (n_elements, 2, 6): the
-        Gauss-point strains of the state's q2, if already at hand."""
+        Gauss-point strains of the state's q2, if already at hand.  ``store``
+        False: a shape not in the cache is not added to it (a reader that must
+        not change what the right-hand side finds there)."""
         _, q2, _, quat, pos = self.split(np.asarray(x, float))
         key = (q2.tobytes(), quat.tobytes(), pos.tobytes())
         cached = self._shapes.get(key) if self.shape_cache_size > 0 else None
         if cached is not None and (cached.dpsi_dq2 is not None or not derivatives or not self.layout.n_elastic):
-            self._shapes.move_to_end(key)
+            if store:
+                self._shapes.move_to_end(key)
             return cached
         mesh = self.structure.mesh
         if self._compiled is not None and not derivatives:
@@ -303,7 +306,7 @@ class AeroelasticSystem:
         for array in (shape.positions, shape.rotations, shape.dpsi_dq2, shape.dpos_dq2):
             if array is not None:
                 array.setflags(write=False)
-        if self.shape_cache_size > 0:
+        if self.shape_cache_size > 0 and store:
             self._shapes[key] = shape
             self._shapes.move_to_end(key)
             while len(self._shapes) > self.shape_cache_size:

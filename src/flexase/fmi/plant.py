@@ -157,7 +157,7 @@ class AircraftPlant:
     modal_bound : float
         |q1|, |q2|, |qa| beyond this mark the run as diverged.
     envelope : flexase.dynamics.envelope.Envelope or None
-        The model's range of validity (angle of attack, airspeed, attitude, rates): a state
+        The model's range of validity (angle of attack, attitude, rates): a state
         outside it marks the run as diverged (None: no envelope).
 
     Raises
@@ -408,7 +408,7 @@ class AircraftPlant:
             self._bound = bound
         bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
-        watch = Watch(system, self.envelope, gust=(lambda time: packed(time)[nu:]))
+        watch = Watch(system, self.envelope, gust=(lambda time: packed(time)[nu:]), check_start=False)
         res = watch.finish(integrate(rhs, jac, (t, t + h), self.x, h / n_sub, inputs=packed, x_bound=bound,
                                      save_every=n_sub, jacobian_cache=self._jacobian_cache, condense=lay.qa,
                                      on_step=watch))
