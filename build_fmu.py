@@ -3,15 +3,17 @@
 
 Usage::
 
-    python build_fmu.py [--model models/flying_wing.toml] [--controller controller.npz]
+    python build_fmu.py [--model models/flying_wing.toml] [--spec FILE | --controller controller.npz]
                         [--out dist/] [--plant-fmu FILE] [--python-host-only]
 
 Writes ``HinfController.fmu``, ``FlexibleAircraft.fmu`` (the plant for ``--model``, unless
 ``--plant-fmu`` gives an existing one) and ``ClosedLoop.ssp``.  Without ``--controller`` the
-H-infinity controller is designed for the model at its trim (:func:`flexase.analyses.design.design_controller_file`)
-and written to ``OUT/controller.npz`` first.  The FMU binaries are linked to this Python's shared
-libpython so that C/C++ hosts can load them (``--python-host-only``: leave them as pythonfmu wrote
-them, for Python hosts only).  Rebuilding from the same inputs gives byte-identical files.
+H-infinity controller is designed for the model at its trim on the plant FMU's default basis
+with the design file ``--spec`` (default: ``<model>_hinf.toml`` beside the model file;
+:func:`flexase.analyses.design.design_controller_file`) and written to ``OUT/controller.npz``
+first.  The FMU binaries are linked to this Python's shared libpython so that C/C++ hosts can
+load them (``--python-host-only``: leave them as pythonfmu wrote them, for Python hosts only).
+Rebuilding from the same inputs gives byte-identical files.
 The work is done by :mod:`flexase.fmi.build`.
 """
 
@@ -29,6 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controller", default=None,
                         help="controller .npz (flexase.fmi.controller_file format); "
                              "default: design one for --model")
+    parser.add_argument("--spec", default=None,
+                        help="H-infinity design file (TOML) of the controller designed when --controller is "
+                             "omitted; default: <model>_hinf.toml beside the model file")
     parser.add_argument("--out", default="dist", help="output folder (default: %(default)s)")
     parser.add_argument("--plant-fmu", default=None,
                         help="use this existing plant FMU instead of building one")
@@ -43,6 +48,8 @@ def main(argv: list[str] | None = None) -> int:
 
     limit_blas_threads()
 
+    if args.spec is not None and args.controller is not None:
+        parser.error("give --spec (design a controller) or --controller (use one), not both")
     try:
         controller = args.controller
         if controller is None:
@@ -52,12 +59,13 @@ def main(argv: list[str] | None = None) -> int:
             Path(args.out).mkdir(parents=True, exist_ok=True)
             controller = Path(args.out) / "controller.npz"
             try:
-                result = design_controller_file(args.model, controller)
+                result = design_controller_file(args.model, controller, args.spec)
             except ModelError as exc:
                 raise ValueError(str(exc)) from None
-            print(f"designed H-infinity controller: gamma {result.gamma:.4g} (optimum {result.gamma_opt:.4g}), "
-                  f"{result.order}-state design model; with the full-order model: closed-loop max Re "
-                  f"{result.poles_full.real.max():.4f} 1/s, weighted norm {result.hinf_norm_full:.4g}")
+            print(f"designed H-infinity controller ({result.spec.path}): gamma {result.gamma:.4g} (optimum "
+                  f"{result.gamma_opt:.4g}), {result.order}-state design model; with the full-order model: "
+                  f"closed-loop max Re {result.poles_full.real.max():.4f} 1/s, weighted norm "
+                  f"{result.hinf_norm_full:.4g}")
         report = build_all(args.model, controller, args.out, plant_fmu=args.plant_fmu,
                            python_host_only=args.python_host_only)
     except (FileNotFoundError, ControllerFileError, ValueError) as exc:

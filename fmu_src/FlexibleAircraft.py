@@ -32,7 +32,14 @@ Variables (value references in this order)
 * outputs (Real, continuous, ``initial="calculated"``): the model's measurements (e.g.
   ``v2_mid v3_mid M2_mid Psi1_mid``; Psi from the initial state), then ``x_ref_m``,
   ``y_ref_m``, ``z_ref_m``, ``pitch_deg``, ``roll_deg``, ``yaw_deg``, ``alpha_ref_deg``
-  of the reference node; Boolean output ``diverged`` (discrete, exact).
+  of the reference node; Boolean output ``diverged`` (discrete, exact);
+* actuator-limit parameters (Real, fixed; all off by default, as in the paper):
+  ``<control group>_limit_deg`` (|deflection| limit, 0 = none) and
+  ``<control group>_rate_limit_deg_s`` (0 = none) per control group,
+  ``<engine group>_min_N`` and ``<engine group>_max_N`` per engine group (a thrust range,
+  applied when max > min), ``actuator_bandwidth_rad_s`` (servo bandwidth of the
+  rate-limited surfaces); see :mod:`flexase.dynamics.actuators`.  The inputs are then
+  commands the plant clips and rate-limits.
 With ``start_at_trim`` the inputs are set to the trim values in initialisation (a host
 setting inputs afterwards overrides them).
 
@@ -80,6 +87,7 @@ from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
 from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 
+from flexase.dynamics.actuators import DEFAULT_BANDWIDTH_RAD_S, ActuatorLimits  # noqa: E402
 from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
 from flexase.model import ModelError, load_model  # noqa: E402
 from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS,  # noqa: E402
@@ -165,11 +173,14 @@ class FlexibleAircraft(CheckedSlave):
             "max_step_s": DEFAULT_MAX_STEP_S,
         }
         self._input_names = input_names(model)
+        self._limit_info = _limit_parameters(model)
+        self._params.update({n: (DEFAULT_BANDWIDTH_RAD_S if n == "actuator_bandwidth_rad_s" else 0.0)
+                             for n in self._limit_info})
         self._inputs = {n: 0.0 for n in self._input_names}
         self._meas_names = [m.name for m in model.measurements]
         self._output_names = self._meas_names + list(RIGID_BODY_OUTPUTS)
         reserved = set(self._params) | set(TRIM_OUTPUTS) | set(self._input_names) | {"diverged"}
-        clash = sorted(set(self._output_names) & reserved)
+        clash = sorted((set(self._output_names) & reserved) | (set(self._limit_info) & set(self._input_names)))
         if clash or len(set(self._output_names)) != len(self._output_names):
             raise ValueError(f"FlexibleAircraft: {model.path}: measurement names {clash or self._output_names} "
                              "clash with the FMU's own variables")
@@ -180,6 +191,7 @@ class FlexibleAircraft(CheckedSlave):
         self._units.update({n: "deg" if n.endswith("_deg") else ("N" if n.endswith("_N") else "m/s")
                             for n in self._input_names})
         self._units.update({n: u for n, (u, _) in _PARAMETER_INFO.items()})
+        self._units.update({n: u for n, (u, _) in self._limit_info.items()})
         self._plant: AircraftPlant | None = None
         self._dirty = True           # parameters changed since the plant was built
         self._problem: str | None = None
@@ -211,6 +223,11 @@ class FlexibleAircraft(CheckedSlave):
             initial=Fmi2Initial.exact,
             description="true once the integration failed or an input was not finite",
             getter=lambda: bool(self._plant is not None and self._plant.diverged)))
+        for name, (_, description) in self._limit_info.items():
+            self.register_variable(Real(
+                name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                initial=Fmi2Initial.exact, description=description,
+                getter=lambda n=name: self._params[n], setter=lambda v, n=name: self._set_parameter(n, v)))
 
     # ---- variables ------------------------------------------------------------------
     def _register_parameters(self, model) -> None:
@@ -299,7 +316,7 @@ class FlexibleAircraft(CheckedSlave):
         self._problem = None
         p = self._params
         try:
-            bad = [f"{n} = {p[n]!r}" for n in _PARAMETER_INFO if not math.isfinite(p[n])]
+            bad = [f"{n} = {p[n]!r}" for n in (*_PARAMETER_INFO, *self._limit_info) if not math.isfinite(p[n])]
             if bad:
                 raise PlantError(f"non-finite parameter(s) {', '.join(bad)}")
             if p["gust_shape"] not in GUST_CODES:
@@ -310,7 +327,7 @@ class FlexibleAircraft(CheckedSlave):
                 payload_kg=p["payload_kg"] if self._model.payload is not None else None,
                 n_modes=p["n_modes"], gust_shape=GUST_CODES[p["gust_shape"]],
                 darpa_u_g_m_s=p["darpa_u_g_m_s"], darpa_t_g_s=p["darpa_t_g_s"],
-                darpa_start_s=p["darpa_start_s"], max_step_s=p["max_step_s"])
+                darpa_start_s=p["darpa_start_s"], max_step_s=p["max_step_s"], limits=self._limits())
             plant.set_inputs({n: v for n, v in self._inputs.items() if math.isfinite(v)})
             plant.initialize(bool(p["start_at_trim"]))
         except (PlantError, ModelError, ValueError) as exc:
@@ -327,6 +344,21 @@ class FlexibleAircraft(CheckedSlave):
         self._calc = plant.trim_values()
         self._plant = plant
         return True
+
+    def _limits(self) -> ActuatorLimits:
+        """The actuator limits of the limit parameters (0: off; a thrust range when max > min)."""
+        p = self._params
+        negative = [f"{n} = {p[n]!r}" for n in self._limit_info if not n.endswith(("_min_N", "_max_N")) and p[n] < 0]
+        if negative:
+            raise PlantError(f"actuator limit parameter(s) {', '.join(negative)}: must be >= 0 (0 = no limit)")
+        controls = [n[:-4] for n in self._input_names if n.endswith("_deg")]
+        engines = [n[:-2] for n in self._input_names if n.endswith("_N")]
+        return ActuatorLimits(
+            deflection_deg={f"{g}_deg": p[f"{g}_limit_deg"] for g in controls if p[f"{g}_limit_deg"] > 0},
+            rate_deg_s={f"{g}_deg": p[f"{g}_rate_limit_deg_s"] for g in controls if p[f"{g}_rate_limit_deg_s"] > 0},
+            thrust_N={f"{g}_N": (p[f"{g}_min_N"], p[f"{g}_max_N"]) for g in engines
+                      if p[f"{g}_max_N"] > p[f"{g}_min_N"]},
+            bandwidth_rad_s=p["actuator_bandwidth_rad_s"])
 
     def _calculated(self, name: str) -> float:
         self._ensure_plant()
@@ -384,7 +416,7 @@ class FlexibleAircraft(CheckedSlave):
             state["plant"] = {"x": s.x.tolist(), "x_ref": s.x_ref.tolist(), "time": s.time,
                               "diverged": s.diverged, "message": s.message,
                               "jacobian": None if jac is None else jac.tolist(),
-                              "lu_dh": s.extra.get("lu_dh")}
+                              "lu_dh": s.extra.get("lu_dh"), "servo": s.extra["servo"].tolist()}
         return state
 
     def invalid_state(self, state) -> str | None:
@@ -436,7 +468,8 @@ class FlexibleAircraft(CheckedSlave):
             self._plant.set_state(PlantState(
                 x=saved["x"], time=saved["time"], inputs=self._inputs, x_ref=saved["x_ref"],
                 diverged=saved["diverged"], message=saved["message"],
-                extra={"jacobian": saved.get("jacobian"), "lu_dh": saved.get("lu_dh")}))
+                extra={"jacobian": saved.get("jacobian"), "lu_dh": saved.get("lu_dh"),
+                       "servo": saved.get("servo")}))
             self._dirty = False
         else:
             self._plant = None
@@ -463,7 +496,8 @@ class FlexibleAircraft(CheckedSlave):
         ranges = {"gust_shape": (min(GUST_CODES), max(GUST_CODES)),
                   "n_modes": (6 if self._model.boundary == "free" else 1, None),
                   "airspeed_m_s": (0.0, None), "air_density_kg_m3": (0.0, None),
-                  "payload_kg": (0.0, self._model.payload.max_mass if self._model.payload else 0.0)}
+                  "payload_kg": (0.0, self._model.payload.max_mass if self._model.payload else 0.0),
+                  **{n: (0.0, None) for n in self._limit_info if not n.endswith(("_min_N", "_max_N"))}}
         index = {}
         for k, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
             name = sv.get("name")
@@ -485,6 +519,22 @@ class FlexibleAircraft(CheckedSlave):
             SubElement(initial, "Unknown", {"index": str(index[name])})
         initial[:] = sorted(initial, key=lambda e: int(e.get("index")))
         return root
+
+
+def _limit_parameters(model) -> dict:
+    """The actuator-limit parameters of ``model``: name -> (unit, description)."""
+    out = {}
+    for g in model.control_groups:
+        out[f"{g.name}_limit_deg"] = ("deg", f"deflection limit of control group '{g.name}': |deflection| <= "
+                                             "limit (absolute); 0 = none")
+        out[f"{g.name}_rate_limit_deg_s"] = ("deg/s", f"rate limit of control group '{g.name}'; 0 = none")
+    for g in model.engine_groups:
+        out[f"{g.name}_min_N"] = ("N", f"thrust range of engine group '{g.name}': lower bound (applied when "
+                                       "max > min)")
+        out[f"{g.name}_max_N"] = ("N", f"thrust range of engine group '{g.name}': upper bound (applied when "
+                                       "max > min)")
+    out["actuator_bandwidth_rad_s"] = ("rad/s", "servo bandwidth of the rate-limited control surfaces, > 0")
+    return out
 
 
 def _input_description(name: str) -> str:

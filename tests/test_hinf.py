@@ -13,6 +13,8 @@ from flexase.synthesis.reduction import stable_hankel_singular_values
 from flexase.solvers.trim import trim
 
 N_MODES = 30  # the plant FMU's default basis (6 rigid + 24 symmetric)
+REQUIRED_DECAY_1_S = 0.2
+REQUIRED_PHUGOID_DAMPING = 0.3
 
 
 @pytest.fixture(scope="module")
@@ -33,11 +35,78 @@ def test_design_stabilises_the_full_order_model(designed):
     result, _ = designed
     assert np.any(result.open_loop_poles_full.real > 0.05)  # the unstable phugoid
     assert result.stable and result.poles_full.real.max() < 0
-    assert np.all(result.poles_reduced.real < 0)
-    # The frequency sweep of the weighted closed loop stays below gamma.
-    assert result.gamma_opt <= result.gamma and result.hinf_norm <= result.gamma * (1 + 1e-6)
-    assert result.hinf_norm > 0.5 * result.gamma_opt
+    # alpha-stability: every pole of the reduced closed loop left of -decay_rate.
+    assert result.poles_reduced.real.max() < -result.spec.decay_rate_1_s * (1 - 1e-6)
+    # The weighted closed loop of the reduced model stays below gamma: the shifted problem
+    # bounds it on Re s = -alpha, hence (maximum modulus) on the imaginary axis.
+    assert result.hinf_norm <= result.gamma * (1 + 1e-6)
     assert np.abs(result.a).max() < 1e8  # not the ill-conditioned optimal controller
+
+
+def test_the_shipped_spec_meets_the_closed_loop_requirements(designed):
+    """Issue 12, on the full-order linear closed loop at 227 kg: stable, slowest decay
+    >= 0.2 1/s, phugoid damping ratio >= 0.3 (and every flight-dynamics pair)."""
+    from flexase.analyses.design_checks import closed_loop_summary
+
+    result, _ = designed
+    summary = closed_loop_summary(result)
+    assert summary["stable"]
+    assert summary["slowest_decay_1_s"] >= REQUIRED_DECAY_1_S
+    assert summary["phugoid_damping_ratio"] >= REQUIRED_PHUGOID_DAMPING
+    assert summary["min_damping_ratio_below_2_rad_s"] >= REQUIRED_PHUGOID_DAMPING
+
+
+def test_the_227_kg_design_holds_at_150_kg(designed, models_dir):
+    from flexase.analyses.design_checks import robustness
+    from flexase.model import load_model
+
+    result, _ = designed
+    (row,) = robustness(load_model(models_dir / "flying_wing.toml"), result, N_MODES, [150.0])
+    assert row["stable"] and row["slowest_decay_1_s"] > 0.0
+
+
+def test_the_generalised_plant_is_eq_43_with_the_weights(designed):
+    """python-control's interconnection against eq. 43 written out at a few frequencies:
+    P = [[W_s G_d W_d, 0, W_s G_u], [0, 0, W_u], [G_d W_d, W_m, G_u]], with the weights
+    of the design file (per deg on the flaps) evaluated by their formula."""
+    from flexase.synthesis.hinf import generalised_plant
+
+    result, _ = designed
+    spec, reduced = result.spec, result.reduced_model
+    plant = generalised_plant(reduced, spec, result.full_model.gust_names)
+    controls = [u.name for u in spec.controls]
+    ny, nu = len(spec.measurements), len(controls)
+
+    def weight(w, s):
+        n = w.order
+        if w.constant:
+            return w.dc_gain
+        return ((w.hf_gain ** (1 / n) * s / w.corner_rad_s + w.dc_gain ** (1 / n)) / (s / w.corner_rad_s + 1)) ** n
+
+    rad_per_deg = np.radians(1.0)
+    for omega in (0.05, 0.6, 3.0, 40.0):
+        s = 1j * omega
+        g = np.asarray(reduced(s))  # (ny, nu + n_gust)
+        g_u = g[:, :nu]
+        columns = []
+        for d in spec.disturbances:
+            if d.gust is not None:
+                columns.append(g[:, nu + result.full_model.gust_names.index(d.gust)] * weight(d.weight, s))
+            else:
+                j = controls.index(d.control)
+                scale = rad_per_deg if d.control.endswith("_deg") else 1.0
+                columns.append(g_u[:, j] * weight(d.weight, s) * scale)
+        g_d = np.column_stack(columns)
+        w_s = np.diag([weight(m.performance, s) for m in spec.measurements])
+        w_m = np.diag([weight(m.noise, s) for m in spec.measurements])
+        w_u = np.diag([weight(u.weight, s) / (rad_per_deg if u.name.endswith("_deg") else 1.0)
+                       for u in spec.controls])
+        nd = g_d.shape[1]
+        expected = np.block([[w_s @ g_d, np.zeros((ny, ny)), w_s @ g_u],
+                             [np.zeros((nu, nd + ny)), w_u],
+                             [g_d, w_m, g_u]])
+        got = np.asarray(plant(s))
+        assert np.abs(got - expected).max() <= 1e-9 * np.abs(expected).max()
 
 
 def test_controller_file_carries_the_operating_point(designed, plant):
@@ -87,17 +156,90 @@ def test_closed_loop_rejects_a_darpa_gust_the_open_loop_does_not(designed, plant
 
 
 def test_design_writes_the_controller_and_fig_11_13(models_dir, tmp_path):
-    """16 modes: the phugoid is the one unstable open-loop pair;
-    residualisation keeps the DC gain (to round-off), balanced truncation
-    does not; 20 states reproduce the low-frequency response (paper Fig. 12)."""
+    """30 modes: the phugoid is the one unstable open-loop pair; residualisation keeps the
+    DC gain of the band-limited model (to round-off: its error against the full model is
+    the DC gain of the poles above the band, computed here from the other side of the
+    spectral split), balanced truncation does not; the reduction reproduces the
+    low-frequency response (paper Fig. 12)."""
     from flexase import design_hinf
+    from flexase.synthesis.reduction import spectral_part
 
-    report = design_hinf(models_dir / "flying_wing.toml", n_modes=16, out=tmp_path)
+    report = design_hinf(models_dir / "flying_wing.toml", n_modes=N_MODES, checks=False, out=tmp_path)
     unstable = report.open_loop_unstable
     assert len(unstable) == 2 and unstable[0].imag != 0.0
-    assert report.dc_gain_error["matchdc"] < 1e-8 < 1e-3 < report.dc_gain_error["truncate"]
-    assert report.bode_error_below_1_rad_s["matchdc"] < 0.05
-    assert load_controller(tmp_path / "controller.npz").A.shape == (report.order, report.order)
+    full = report.design.full_model.statespace()
+    band = report.design.spec.band_rad_s
+    fast = spectral_part(full, lambda re, im: np.hypot(re, im) >= band)
+    inp = report.design.full_model.control_names.index("flap_symmetric_deg")
+    out = report.design.full_model.measurement_names.index("v3_mid")
+    dropped = np.asarray(fast[out, inp].dcgain()).item() / np.asarray(full[out, inp].dcgain()).item()
+    assert report.design.full_model.a.shape[0] > report.design.reduced_model.nstates + 10  # poles dropped
+    assert report.dc_gain_error["matchdc"] == pytest.approx(abs(dropped), rel=1e-6, abs=1e-12)
+    assert report.dc_gain_error["matchdc"] < 1e-2 < report.dc_gain_error["truncate"]
+    # Measured: 7.1% (truncation) and 5.1% (residualisation) of the peak below 1 rad/s; the
+    # first design's unscaled truncation of the whole model: 13.8% and 5.3%.
+    assert max(report.bode_error_below_1_rad_s.values()) < 0.08
+    spec = report.design.spec
+    weights = [w for m in spec.measurements for w in (m.performance, m.noise)] + [u.weight for u in spec.controls] \
+        + [d.weight for d in spec.disturbances]
+    assert report.controller_states == report.order + sum(w.order for w in weights if not w.constant)
+    assert load_controller(tmp_path / "controller.npz").A.shape == (report.controller_states,) * 2
     assert report.files == ["controller.npz", "hankel.png", "bode.png", "poles.png"]
     for name in report.files:
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_the_constant_spec_is_the_hand_written_eq_43(models_dir):
+    """The first design's constant weights through the design file: its generalised plant
+    is eq. 43 written out with constant matrices (SI, rad), and sb10ad finds the same
+    optimum on both."""
+    from slycot import sb10ad
+
+    from flexase.model import load_model
+    from flexase.structure import build_structure
+    from flexase.synthesis.hinf import design_for_structure, generalised_plant
+    from flexase.synthesis.spec import load_design_spec
+
+    spec = load_design_spec(models_dir / "flying_wing_hinf_constant.toml")
+    _, _, result = design_for_structure(build_structure(load_model(models_dir / "flying_wing.toml")), 16, spec)
+    reduced = result.reduced_model
+    a, b, c = np.asarray(reduced.A), np.asarray(reduced.B), np.asarray(reduced.C)
+    nu = len(spec.controls)
+    b_u, b_w = b[:, :nu], b[:, nu:]
+    ny, nw, n = c.shape[0], b_w.shape[1], a.shape[0]
+    to_si = np.array([np.radians(1.0) if u.name.endswith("_deg") else 1.0 for u in spec.controls])
+    ws = np.diag([m.performance.dc_gain for m in spec.measurements])
+    wm = np.diag([m.noise.dc_gain for m in spec.measurements])
+    wu = np.diag([u.weight.dc_gain for u in spec.controls] / to_si)
+    wd = np.diag([d.weight.dc_gain for d in spec.disturbances])
+    bb = np.hstack([b_w @ wd, np.zeros((n, ny)), b_u])
+    cc = np.vstack([ws @ c, np.zeros((nu, n)), c])
+    dd = np.block([[np.zeros((ny, nw + ny + nu))],
+                   [np.zeros((nu, nw + ny)), wu],
+                   [np.zeros((ny, nw)), wm, np.zeros((ny, nu))]])
+    plant = generalised_plant(reduced, spec, result.full_model.gust_names)
+    assert plant.nstates == n
+    for m_pc, m_hand in zip((plant.A, plant.B, plant.C, plant.D), (a, bb, cc, dd)):
+        assert np.allclose(np.asarray(m_pc), m_hand, rtol=1e-12, atol=1e-14 * np.abs(m_hand).max())
+    p, m = cc.shape[0], bb.shape[1]
+    gamma_opt = sb10ad(n, m, p, nu, ny, 1e8, a, bb, cc, dd, job=1)[0]
+    assert result.gamma_opt == pytest.approx(gamma_opt, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_the_design_gust_takes_full_flap_authority(designed, flying_wing):
+    """Issue 12, in the nonlinear closed loop at 227 kg through the 5 m/s, t_g = 1 s DARPA
+    gust: peak flap commands between 5 and 10 deg (full authority, unsaturated), peak
+    thrust change under 1 N.  The peaks come at 1.0 and 1.4 s (measured over 30 s); 8 s
+    of the design file's 20 s suffice."""
+    import dataclasses
+
+    from flexase.analyses.design_checks import design_gust_peaks
+
+    result, ctrl = designed
+    gust = dataclasses.replace(result.spec.checks.design_gust, t_end_s=8.0)
+    peaks = design_gust_peaks(flying_wing, N_MODES, ctrl, gust)
+    assert peaks["status"] == "completed"
+    assert 5.0 <= peaks["peak_flap_deg"] <= 10.0
+    assert 5.0 <= peaks["peak_differential_flap_deg"] <= 10.0
+    assert peaks["peak_thrust_change_N"] < 1.0

@@ -75,7 +75,8 @@ def test_docs_model_files_match_the_loader():
 
 def test_readme_model_files_section_is_the_docs_page():
     readme = (REPO / "README.md").read_text()
-    section = readme[readme.index("\n## Model files\n") + 1:readme.index("\n## FMU interface\n")]
+    start = readme.index("\n## Model files\n") + 1
+    section = readme[start:readme.index("\n## ", start)]  # up to the next section
     docs = (REPO / "docs" / "model-files.md").read_text()
     shifted = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 1) + " ", docs, flags=re.M)
     assert section.strip() == shifted.strip()

@@ -9,6 +9,7 @@
   * :class:`ControllerFileError` -- a controller file is malformed;
   * :class:`BasisError` -- a number of modes outside the admissible range;
   * :class:`SpecError` -- a campaign spec file is malformed (file, key, reason);
+    :class:`DesignSpecError`, its subclass, an H-infinity design file;
   * :class:`ResourceError` -- a request beyond a documented limit (file size, nodes, modes,
     steps, sweep points, memory; :mod:`flexase.limits`), refused before anything is allocated;
 
@@ -24,8 +25,8 @@ existed), so ``except ValueError`` keeps catching them.
 
 from __future__ import annotations
 
-__all__ = ["BasisError", "ControllerFileError", "DesignFailed", "FlexaseError", "InputError", "ModelError",
-           "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
+__all__ = ["BasisError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FlexaseError", "InputError",
+           "ModelError", "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
 
 
 class FlexaseError(ValueError):
@@ -74,7 +75,7 @@ class BasisError(InputError):
 
 
 class SpecError(InputError):
-    """A spec file (a campaign's TOML file) is malformed.
+    """A spec file (a campaign's or an H-infinity design's TOML file) is malformed.
 
     Parameters
     ----------
@@ -91,6 +92,11 @@ class SpecError(InputError):
         self.where = where
         self.reason = reason
         super().__init__(f"{self.path}: {where}: {reason}" if where else f"{self.path}: {reason}")
+
+
+class DesignSpecError(SpecError):
+    """An H-infinity design file is malformed, or does not fit the model it is applied to
+    (``where`` is the key inside the file, e.g. ``"measurement[2].noise.corner_rad_s"``)."""
 
 
 class ResourceError(InputError):

@@ -437,12 +437,13 @@ class ContributionsReport(Report):
 def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, gust_tg: float = 1.0,
                               t_end: float = 20.0, step: float = 0.02, rows: list[str] | None = None,
                               top: int = 7, payload_kg: float | None = None, n_modes: int | None = None,
-                              out=None) -> ContributionsReport:
+                              spec=None, out=None) -> ContributionsReport:
     """Modal energy (Table 4) and nonlinear-coupling (Table 5) contributions of the closed
     loop through a DARPA gust of strength ``gust_ug`` [m/s] and duration ``gust_tg`` [s],
     simulated over ``t_end`` [s] with the fixed ``step`` [s].
 
-    ``controller``: a controller file or loaded controller (designed into ``out`` if None).
+    ``controller``: a controller file or loaded controller (designed into ``out`` with
+    the design file ``spec``, default the model's, if None).
     ``rows``: the rates of Table 5 (e.g. ``["q1_2", "q2_7"]``; default the 3 most
     energetic q1 and the most energetic q2); ``top``: list the pairs among the ``top``
     largest of each rate.  With ``out`` the tables go to ``energy_contributions.csv``,
@@ -463,7 +464,8 @@ def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, g
         raise InputError("t_end, step and gust_tg must be positive")
     limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
     with interrupt.deferred() as interrupted:
-        loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+        loop, _ = darpa_gust_loop(model, controller, spec=spec, payload_kg=payload_kg, n_modes=n_modes,
+                                  out=out)
         system = loop.system
         n = system.layout.n_modes
         for name in rows or ():  # before the simulation

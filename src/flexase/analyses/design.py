@@ -2,9 +2,11 @@
 Fig. 11-13 (``flexase design``), and the controller file the controller FMU bundles.
 
 :func:`design_hinf` trims the aircraft on the plant's basis (:mod:`flexase.modal.basis`,
-``plant``) with the paper's two design disturbances (spanwise 1-cos and uniform gusts),
-synthesises the controller (:func:`flexase.synthesis.hinf.design`) and reports gamma, the
-closed-loop checks, the Hankel singular values of the stable part and how well balanced
+``plant``) with the gust shapes of a design file (:mod:`flexase.synthesis.spec`; by default
+the model's own, ``<model>_hinf.toml`` beside it), synthesises the controller
+(:func:`flexase.synthesis.hinf.design`) and reports gamma, the closed-loop checks
+(:mod:`flexase.analyses.design_checks`: decay, phugoid damping, the nonlinear design gust,
+other payloads), the Hankel singular values of the stable part and how well balanced
 truncation and residualisation reproduce the flap-to-angle-of-attack response.
 """
 
@@ -24,36 +26,70 @@ from flexase.modal.basis import choose_n_modes
 from flexase.model import as_model
 from flexase.solvers.trim import TrimResult
 from flexase.structure import build_structure
-from flexase.synthesis.hinf import HinfDesign, design_for_structure
-from flexase.synthesis.reduction import balanced_reduction, stable_hankel_singular_values
+from flexase.synthesis.hinf import HinfDesign, design_for_structure, reduce_model
+from flexase.synthesis.reduction import stable_hankel_singular_values
+from flexase.synthesis.spec import DesignSpec, default_spec_path, load_design_spec
 
-__all__ = ["DESIGN_FILES", "DesignReport", "closed_loop_controller", "darpa_gust_loop", "design_controller_file",
-           "design_hinf", "write_controller_file"]
+__all__ = ["DESIGN_FILES", "DesignReport", "closed_loop_controller", "controller_data", "darpa_gust_loop",
+           "design_controller_file", "design_hinf", "design_spec", "write_controller_file"]
 
 DESIGN_FILES = ("controller.npz", "hankel.png", "bode.png", "poles.png")
 UNITS = {"v": "m/s", "w": "rad/s", "f": "N", "M": "N.m", "P": "rad"}
 """Controller-file units of the measured quantities (by their first letter)."""
 
 
-def write_controller_file(path, design: HinfDesign, system: AeroelasticSystem, trim: TrimResult) -> None:
-    """Write the controller file of the controller FMU (:mod:`flexase.fmi.controller_file`):
+def design_spec(model, spec=None) -> DesignSpec:
+    """The design file of a design: ``spec`` (a path or a loaded :class:`DesignSpec`), or
+    when None the model's own, ``<model stem>_hinf.toml`` beside its model file
+    (:func:`flexase.synthesis.spec.default_spec_path`).
+
+    Raises
+    ------
+    InputError
+        No design file given and none beside the model file.
+    DesignSpecError
+        A malformed design file.
+    """
+    if isinstance(spec, DesignSpec):
+        return spec
+    if spec is None:
+        path = default_spec_path(model.path)
+        if not path.is_file():
+            raise InputError(f"{model.path}: no design file for this model (looked for {path}); "
+                             "give one (--spec FILE)")
+        spec = path
+    return load_design_spec(spec)
+
+
+def controller_data(design: HinfDesign, system: AeroelasticSystem, trim: TrimResult):
+    """The controller file's content (:class:`flexase.fmi.controller_file.ControllerData`):
     absolute measurements in, absolute commands out (flaps in degrees, thrust in newtons),
     about the operating point of the trim."""
-    from flexase.fmi.controller_file import save_controller
+    from flexase.fmi.controller_file import validate_controller
+    from flexase.synthesis.hinf import signal_to_si
 
     y0 = measure(system, trim.state, trim.state)
-    nc = len(system.control_names)
-    scale = np.ones(len(design.output_names))
-    scale[:nc] = np.degrees(1.0)  # rad -> deg on the flap commands
-    u0 = np.concatenate([np.degrees(trim.inputs[:nc]), trim.inputs[nc:]])
+    inputs = [f"{n}_deg" for n in system.control_names] + [f"{n}_N" for n in system.engine_names]
+    to_signal = np.array([1.0 / signal_to_si(n) for n in design.output_names])  # rad -> deg on the flaps
+    u0 = np.array([trim.inputs[inputs.index(n)] for n in design.output_names]) * to_signal
     by_name = {m.name: m.quantity for m in system.structure.model.measurements}
     quantities = [by_name.get(n, n) for n in design.input_names]
-    save_controller(
-        path, design.a, design.b, scale[:, None] * design.c, scale[:, None] * design.d, u0,
+    return validate_controller(
+        design.a, design.b, to_signal[:, None] * design.c, to_signal[:, None] * design.d, u0,
         np.array([y0[n] for n in design.input_names]), design.input_names, [UNITS[q[0]] for q in quantities],
         design.output_names, ["deg" if n.endswith("_deg") else "N" for n in design.output_names],
-        description=(f"H-infinity controller of {system.structure.model.name}: gamma {design.gamma:.4g} "
-                     f"(optimum {design.gamma_opt:.4g}), {design.order}-state design model"))
+        description=(f"H-infinity controller of {system.structure.model.name} ({design.spec.name}): gamma "
+                     f"{design.gamma:.4g} (optimum {design.gamma_opt:.4g}), {design.order}-state design model"))
+
+
+def write_controller_file(path, design: HinfDesign, system: AeroelasticSystem, trim: TrimResult) -> None:
+    """Write the controller file of the controller FMU (:mod:`flexase.fmi.controller_file`)
+    of :func:`controller_data`."""
+    from flexase.fmi.controller_file import save_controller
+
+    k = controller_data(design, system, trim)
+    save_controller(path, k.A, k.B, k.C, k.D, k.u0, k.y0, k.input_names, k.input_units, k.output_names,
+                    k.output_units, description=k.description)
 
 
 def _response(sys, omega, output: int, inp: int) -> np.ndarray:
@@ -67,23 +103,40 @@ class DesignReport(Report):
 
     Attributes
     ----------
+    spec : str
+        The design file.
     n_modes, n_states_full, order : int
         Modal basis, states of the full-order symmetric model, states of the design model.
+    controller_states : int
+        States of the controller: the design model's and the weights'.
     gamma, gamma_opt : float
-        Synthesis level and its optimum.
+        Synthesis level and its optimum (of the problem shifted by the design file's
+        decay rate).
     stable : bool
         The full-order closed loop is stable.
     slowest_decay_1_s : float
-        -max Re of the full-order closed-loop poles [1/s].
+        -max Re of every full-order closed-loop pole [1/s].
+    closed_loop : dict
+        :func:`flexase.analyses.design_checks.closed_loop_summary`: ``stable``,
+        ``slowest_decay_1_s`` (poles below ``band_rad_s``), ``slowest_decay_all_1_s``,
+        ``phugoid`` [re, im], ``phugoid_damping_ratio``.
+    design_gust : dict or None
+        :func:`flexase.analyses.design_checks.design_gust_peaks` of the design file's
+        design gust: ``peak_flap_deg``, ``peak_differential_flap_deg``,
+        ``peak_thrust_change_N``, ``peak_commands``, ``status``... (None without checks).
+    robustness : list of dict
+        :func:`flexase.analyses.design_checks.robustness` at the design file's payloads:
+        ``payload_kg``, ``stable``, ``slowest_decay_1_s`` (empty without checks).
     open_loop_unstable : ndarray, complex
         Open-loop poles with Re > 1e-9 [1/s] (JSON ``[[re, im], ...]``).
     hinf_norm, hinf_norm_full : float
-        Weighted closed-loop norm with the reduced and with the full-order model.
+        Weighted closed-loop norm (unshifted) with the reduced and with the full-order model.
     hankel_singular_values : list of float
         The 20 largest of the stable part.
     bode_error, bode_error_below_1_rad_s : dict
         ``truncate`` / ``matchdc``: max error of the reduced flap-to-angle-of-attack
-        response against the full model up to 10 rad/s / 1 rad/s, relative to its peak.
+        response (the design file's reduction: band limitation, scaling, balancing) against
+        the full model up to 10 rad/s / 1 rad/s, relative to its peak.
     dc_gain_error : dict
         ``truncate`` / ``matchdc``: relative DC-gain error.
     files : list of str
@@ -94,13 +147,18 @@ class DesignReport(Report):
     trim : TrimResult
     """
 
+    spec: str
     n_modes: int
     n_states_full: int
     order: int
+    controller_states: int
     gamma: float
     gamma_opt: float
     stable: bool
     slowest_decay_1_s: float
+    closed_loop: dict
+    design_gust: dict | None
+    robustness: list
     open_loop_unstable: np.ndarray
     hinf_norm: float
     hinf_norm_full: float
@@ -125,55 +183,32 @@ class DesignReport(Report):
 
         out = Path(out)
         name = self.system.structure.model.name
-        omega, curves, unit, what = self.bode
+        omega, curves, unit, what, source = self.bode
         plots.plot_hankel(self.hsv, title=f"{name}: stable part, {self.n_states_full} states",
                           path=out / "hankel.png")
-        controls = list(self.system.control_names)
-        inp = controls.index("flap_symmetric") if "flap_symmetric" in controls else 0
-        plots.plot_bode(omega, curves, unit=unit, title=f"{controls[inp] if controls else 'input 0'} to {what}",
-                        path=out / "bode.png")
+        plots.plot_bode(omega, curves, unit=unit, title=f"{source} to {what}", path=out / "bode.png")
         plots.plot_poles(self.design.open_loop_poles_full, self.design.poles_full,
                          title=f"{name}: full-order poles, |s| < 2 rad/s", path=out / "poles.png")
         return ["hankel.png", "bode.png", "poles.png"]
 
 
-def design_hinf(model, *, payload_kg: float | None = None, n_modes: int | None = None, order: int = 20,
-                out: str | PathLike | None = None) -> DesignReport:
-    """H-infinity design of a free-flying model at its trim (paper Sec. III.B, IV.C).
-
-    Parameters
-    ----------
-    model : str, path-like or flexase.model.Model
-    payload_kg : float, optional
-    n_modes : int, optional
-        Modal basis (default: the plant's, so the controller fits the plant FMU).
-    order : int
-        States of the balanced-truncation design model (>= 2).
-    out : folder, optional
-        Write ``controller.npz`` and the figures ``hankel.png``, ``bode.png``, ``poles.png``.
-
-    Raises
-    ------
-    InputError
-        A clamped model, ``order`` < 2, ``n_modes`` out of range.
-    TrimFailed, DesignFailed
-        The trim does not converge; the controller does not stabilise the full-order model.
-    """
-    if order < 2:
-        raise InputError(f"order = {order}: must be at least 2")
+def _free_structure(model, payload_kg):
     loaded = as_model(model, payload_kg=payload_kg)
     structure = build_structure(loaded)
     if not structure.fe.free:
         raise InputError(f"{loaded.path}: controller design needs a free-flying model (boundary = \"free\")")
-    n = choose_n_modes(structure, n_modes, "plant", min_elastic=1)
-    system, result, design = design_for_structure(structure, n, order)
+    return loaded, structure
+
+
+def _reduction_report(design: HinfDesign, system: AeroelasticSystem, model):
+    """Fig. 12: the flap-to-angle-of-attack response of the full model against its
+    truncated and residualised reductions (the design file's reduction)."""
     full = design.full_model
     full_ss = full.statespace()
-    hsv = stable_hankel_singular_values(full_ss)
-    reduced = {"truncate": design.reduced_model, "matchdc": balanced_reduction(full_ss, order, "matchdc")}
-    controls = list(system.control_names)
-    inp = controls.index("flap_symmetric") if "flap_symmetric" in controls else 0
-    quantities = {m.name: m.quantity for m in loaded.measurements}
+    reduced = {"truncate": design.reduced_model, "matchdc": reduce_model(full, design.spec, method="matchdc")}
+    controls = list(full.control_names)
+    inp = controls.index("flap_symmetric_deg") if "flap_symmetric_deg" in controls else 0
+    quantities = {m.name: m.quantity for m in model.measurements}
     names = full.measurement_names
     v3 = [i for i, name in enumerate(names) if quantities.get(name) == "v3"]
     output = v3[0] if v3 else 0
@@ -187,49 +222,93 @@ def design_hinf(model, *, payload_kg: float | None = None, n_modes: int | None =
     ref = curves["full order"]
     for method, reduced_ss in reduced.items():
         g = _response(reduced_ss, omega, output, inp) * to_alpha
-        curves[f"{labels[method]}, {order} states"] = g
+        curves[f"{labels[method]}, {design.order} states"] = g
         errors[method] = float(np.abs(g - ref)[band].max() / np.abs(ref[band]).max())
         low_errors[method] = float(np.abs(g - ref)[low].max() / np.abs(ref[low]).max())
         dc = np.asarray(reduced_ss[output, inp].dcgain()).item()
         dc_errors[method] = float(abs(dc - dc_full) / abs(dc_full))
     unit = "deg/deg" if v3 else ""
     what = "angle of attack (-v3/V)" if v3 else names[output]
+    return errors, low_errors, dc_errors, (omega, curves, unit, what, controls[inp].removesuffix("_deg"))
+
+
+def design_hinf(model, spec=None, *, payload_kg: float | None = None, n_modes: int | None = None,
+                checks: bool = True, out: str | PathLike | None = None) -> DesignReport:
+    """H-infinity design of a free-flying model at its trim (paper Sec. III.B, IV.C).
+
+    Parameters
+    ----------
+    model : str, path-like or flexase.model.Model
+    spec : str, path-like or DesignSpec, optional
+        The design file (default: the model's, :func:`design_spec`).
+    payload_kg : float, optional
+    n_modes : int, optional
+        Modal basis (default: the plant's, so the controller fits the plant FMU).
+    checks : bool
+        Also simulate the design gust (nonlinear) and evaluate the other payloads of the
+        design file's ``[checks]``; without, ``design_gust`` is None and ``robustness`` empty.
+    out : folder, optional
+        Write ``controller.npz`` and the figures ``hankel.png``, ``bode.png``, ``poles.png``.
+
+    Raises
+    ------
+    InputError
+        A clamped model, ``n_modes`` out of range, no or a bad design file
+        (:class:`flexase.errors.DesignSpecError`).
+    TrimFailed, DesignFailed
+        The trim does not converge; the synthesis fails or the controller does not
+        stabilise the full-order model.
+    """
+    from flexase.analyses import design_checks
+
+    loaded, structure = _free_structure(model, payload_kg)
+    spec = design_spec(loaded, spec)
+    n = choose_n_modes(structure, n_modes, "plant", min_elastic=1)
+    system, result, design = design_for_structure(structure, n, spec)
+    full = design.full_model
+    hsv = stable_hankel_singular_values(full.statespace())
+    errors, low_errors, dc_errors, bode = _reduction_report(design, system, loaded)
     opened = design.open_loop_poles_full
     report = DesignReport(
-        n_modes=n, n_states_full=len(full.a), order=design.order, gamma=design.gamma, gamma_opt=design.gamma_opt,
-        stable=design.stable, slowest_decay_1_s=float(-design.poles_full.real.max()),
+        spec=spec.path, n_modes=n, n_states_full=len(full.a), order=design.order,
+        controller_states=len(design.a), gamma=design.gamma,
+        gamma_opt=design.gamma_opt, stable=design.stable, slowest_decay_1_s=float(-design.poles_full.real.max()),
+        closed_loop=design_checks.closed_loop_summary(design), design_gust=None, robustness=[],
         open_loop_unstable=opened[opened.real > 1e-9], hinf_norm=design.hinf_norm,
         hinf_norm_full=design.hinf_norm_full, hankel_singular_values=[float(h) for h in hsv[:20]],
         bode_error=errors, bode_error_below_1_rad_s=low_errors, dc_gain_error=dc_errors, files=[],
-        design=design, system=system, trim=result, hsv=hsv, bode=(omega, curves, unit, what))
+        design=design, system=system, trim=result, hsv=hsv, bode=bode)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         report.write_controller(out / "controller.npz")
         report.files = ["controller.npz"] + report.plot(out)
+    if checks:
+        report.robustness = design_checks.robustness(loaded, design, n, spec.checks.robustness_payloads_kg)
+        report.design_gust = design_checks.design_gust_peaks(structure, n, controller_data(design, system, result),
+                                                             spec.checks.design_gust)
     return report
 
 
-def design_controller_file(model, out_path, *, payload_kg: float | None = None, n_modes: int | None = None,
-                           order: int = 20) -> HinfDesign:
-    """Design the H-infinity controller of a model at its trim (on the plant's basis unless
-    ``n_modes`` is given) and write its controller file to ``out_path``; no figures."""
-    loaded = as_model(model, payload_kg=payload_kg)
-    structure = build_structure(loaded)
-    if not structure.fe.free:
-        raise InputError(f"{loaded.path}: controller design needs a free-flying model (boundary = \"free\")")
+def design_controller_file(model, out_path, spec=None, *, payload_kg: float | None = None,
+                           n_modes: int | None = None) -> HinfDesign:
+    """Design the H-infinity controller of a model at its trim with a design file (the
+    model's unless ``spec`` is given; on the plant's basis unless ``n_modes`` is given)
+    and write its controller file to ``out_path``; no figures, no checks."""
+    loaded, structure = _free_structure(model, payload_kg)
+    spec = design_spec(loaded, spec)
     n = choose_n_modes(structure, n_modes, "plant", min_elastic=1)
-    system, result, design = design_for_structure(structure, n, order)
+    system, result, design = design_for_structure(structure, n, spec)
     write_controller_file(out_path, design, system, result)
     return design
 
 
-def closed_loop_controller(model, controller=None, *, payload_kg: float | None = None,
+def closed_loop_controller(model, controller=None, *, spec=None, payload_kg: float | None = None,
                            n_modes: int | None = None, out: str | PathLike | None = None):
     """The controller of a closed-loop analysis: the controller file ``controller`` (path),
     a loaded one (:class:`flexase.fmi.controller_file.ControllerData`), or, when None, one
-    designed now (:func:`design_controller_file`) into ``out``/controller.npz (``out``
-    required then).
+    designed now (:func:`design_controller_file` with the design file ``spec``, default
+    the model's) into ``out``/controller.npz (``out`` required then).
 
     Returns
     -------
@@ -256,15 +335,17 @@ def closed_loop_controller(model, controller=None, *, payload_kg: float | None =
         raise InputError("no controller given: pass a controller file, or an output folder to design one into")
     path = Path(out) / "controller.npz"
     Path(out).mkdir(parents=True, exist_ok=True)
-    design_controller_file(model, path, payload_kg=payload_kg, n_modes=n_modes)
+    design_controller_file(model, path, spec, payload_kg=payload_kg, n_modes=n_modes)
     return path, load_controller(path)
 
 
-def darpa_gust_loop(model, controller=None, *, payload_kg: float | None = None, n_modes: int | None = None,
-                    out: str | PathLike | None = None):
+def darpa_gust_loop(model, controller=None, *, spec=None, limits=None, payload_kg: float | None = None,
+                    n_modes: int | None = None, out: str | PathLike | None = None):
     """The trimmed free-flying aircraft with the DARPA spanwise gust shape (eq. 45) closed
-    by a controller (:func:`closed_loop_controller`), on the plant's basis unless told:
-    the start of every closed-loop gust analysis.
+    by a controller (:func:`closed_loop_controller`; designed with ``spec`` if none is
+    given), with actuator ``limits`` (:class:`flexase.dynamics.actuators.ActuatorLimits`,
+    None: none), on the plant's basis unless told: the start of every closed-loop gust
+    analysis.
 
     Returns
     -------
@@ -273,7 +354,7 @@ def darpa_gust_loop(model, controller=None, *, payload_kg: float | None = None, 
     Raises
     ------
     InputError
-        A clamped model, ``n_modes`` out of range, a bad controller file.
+        A clamped model, ``n_modes`` out of range, a bad controller or design file.
     TrimFailed
         If the trim does not converge.
     """
@@ -285,5 +366,5 @@ def darpa_gust_loop(model, controller=None, *, payload_kg: float | None = None, 
         raise InputError(f"{loaded.path}: a closed-loop gust analysis needs a free-flying model "
                          "(boundary = \"free\")")
     n = choose_n_modes(structure, n_modes, "plant", min_elastic=1)
-    path, data = closed_loop_controller(loaded, controller, n_modes=n, out=out)
-    return darpa_closed_loop(structure, data, n), path
+    path, data = closed_loop_controller(loaded, controller, spec=spec, n_modes=n, out=out)
+    return darpa_closed_loop(structure, data, n, limits=limits), path

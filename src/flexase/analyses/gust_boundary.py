@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Callable
 
-from flexase.analyses.campaign.case import SETTLE_WINDOW, attitude_change_deg, settle_ratio
+from flexase.analyses.campaign.case import SETTLE_WINDOW, attitude_change_deg, limits_option, settle_ratio
 from flexase.analyses.report import Report, jsonable
 from flexase.errors import InputError, SpecError
 
@@ -91,6 +92,9 @@ class GustBoundaryReport(Report):
     n_modes : int
     t_end_s : float
         Length of every run [s].
+    actuator_limits : dict or None
+        The limits of the runs: ``deflection_deg``, ``rate_deg_s``, ``thrust_N`` (by plant
+        input), ``bandwidth_rad_s``; None without limits.
     cases : list of GustCase
         Sorted by (t_g, u_g); JSON: one dict per case (``u_g_m_s``, ``t_g_s``, ``outcome``,
         ``status``, ``t_end_s``, ``max_attitude_change_deg``, ``settle_ratio``).
@@ -100,6 +104,7 @@ class GustBoundaryReport(Report):
 
     n_modes: int
     t_end_s: float
+    actuator_limits: dict | None
     cases: list
     files: list
 
@@ -131,15 +136,17 @@ def _controller_file(controller, folder: Path) -> str:
 def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1.0, 2.0, 5.0, 10.0),
                   t_end: float = 40.0, step: float = 0.02, attitude_limit_deg: float = 45.0,
                   settle_fraction: float = 0.2, workers: int = 1, payload_kg: float | None = None,
-                  n_modes: int | None = None, out=None, scheduler: str | None = None,
+                  n_modes: int | None = None, spec=None, limits=None, out=None, scheduler: str | None = None,
                   on_case: Callable[[GustCase], None] | None = None) -> GustBoundaryReport:
     """Every DARPA gust of the grid ``ug`` [m/s] x ``tg`` [s] through the closed loop, each
     simulated over ``t_end`` [s] with the fixed ``step`` [s] and classified
     (:data:`OUTCOMES`), on ``workers`` worker processes (or the Dask scheduler at
     ``scheduler``).  ``model``: a model file or a loaded model; ``controller``: a
-    controller file, a loaded one, or None (designed by a worker into ``out``).  With
-    ``out``: ``gust_boundary.csv`` (case by case), ``gust_boundary.png`` and the
-    campaign's ``results.csv``; ``on_case`` is called with each case.
+    controller file, a loaded one, or None (designed by a worker into ``out`` with the
+    design file ``spec``, default the model's); ``limits``: actuator limits
+    (:class:`flexase.dynamics.actuators.ActuatorLimits`, None: none).  With ``out``:
+    ``gust_boundary.csv`` (case by case), ``gust_boundary.png`` and the campaign's
+    ``results.csv``; ``on_case`` is called with each case.
 
     Raises
     ------
@@ -176,14 +183,19 @@ def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1
             top["n_modes"] = int(n_modes)
         data = {"campaign": top, "grid": {"gust": [{"kind": "darpa", "u_g_m_s": [float(u) for u in ug],
                                                     "t_g_s": [float(t) for t in tg], "shape": "cosine"}]}}
+        if controller is None:
+            data["design"] = {} if spec is None else {"spec": str(Path(spec).resolve())}
         if payload_kg is not None:
             data["grid"]["payload_kg"] = [float(payload_kg)]
             if controller is None:
-                data["design"] = {"payload_kg": float(payload_kg)}
+                data["design"]["payload_kg"] = float(payload_kg)
         try:
-            spec = spec_from_dict(data, "gust-boundary", base=Path.cwd())
+            campaign = spec_from_dict(data, "gust-boundary", base=Path.cwd())
         except SpecError as exc:
             raise InputError(exc.reason) from None
+        applied = limits_option(limits)
+        if applied is not None:
+            campaign = dataclasses.replace(campaign, options={**campaign.options, "actuator_limits": applied})
         cases = []
         writer_file = (folder / "gust_boundary.csv").open("w", newline="") if out is not None else None
         writer = csv.DictWriter(writer_file, fieldnames=CSV_FIELDS) if writer_file is not None else None
@@ -201,7 +213,7 @@ def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1
                 on_case(case)
 
         try:
-            run_campaign(spec, folder, workers=workers, scheduler=scheduler, on_case=record, plots=False)
+            run_campaign(campaign, folder, workers=workers, scheduler=scheduler, on_case=record, plots=False)
         finally:
             if writer_file is not None:
                 writer_file.close()
@@ -211,7 +223,8 @@ def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1
         if out is not None:
             from flexase.io import plots
 
-            plots.plot_gust_boundary(cases, title=f"{loaded.name}: closed loop, DARPA gusts, {n} modes, {t_end:g} s",
-                                     path=folder / "gust_boundary.png")
+            limited = "" if applied is None else ", actuator limits"
+            plots.plot_gust_boundary(cases, title=f"{loaded.name}: closed loop, DARPA gusts, {n} modes, "
+                                                  f"{t_end:g} s{limited}", path=folder / "gust_boundary.png")
             files = list(GUST_BOUNDARY_FILES)
-    return GustBoundaryReport(n_modes=n, t_end_s=t_end, cases=cases, files=files)
+    return GustBoundaryReport(n_modes=n, t_end_s=t_end, actuator_limits=applied, cases=cases, files=files)

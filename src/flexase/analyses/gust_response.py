@@ -151,12 +151,13 @@ class GustResponseReport(Report):
 def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gust_tg: float = 1.0,
                                t_end: float = 20.0, step: float = 0.02, states: list[str] | None = None,
                                payload_kg: float | None = None, n_modes: int | None = None,
-                               out=None) -> GustResponseReport:
+                               spec=None, out=None) -> GustResponseReport:
     """DARPA gusts of the strengths ``ug`` [m/s] (non-zero) and duration ``gust_tg`` [s]
     through the closed loop (:func:`gust_responses`), over ``t_end`` [s] with the fixed
     ``step`` [s]; ``states`` the modal amplitudes to follow (default: the forward
     rigid-body mode and the first elastic mode's q2).  With ``out``: ``gust_response.csv``
-    and ``gust_response.png``.
+    and ``gust_response.png``.  Without ``controller`` one is designed into ``out`` with the
+    design file ``spec`` (default: the model's).
 
     Raises
     ------
@@ -175,7 +176,8 @@ def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gu
     limits.check_count(limits.STEPS, len(ug) * limits.run_steps(t_end, step), f"{len(ug)} closed-loop runs",
                        "run fewer strengths, lengthen --step or shorten --t-end")
     with interrupt.deferred() as interrupted:
-        loop, _ = darpa_gust_loop(model, controller, payload_kg=payload_kg, n_modes=n_modes, out=out)
+        loop, _ = darpa_gust_loop(model, controller, spec=spec, payload_kg=payload_kg, n_modes=n_modes,
+                                  out=out)
         n = loop.system.layout.n_modes
         if states is None:
             states = ["q1_2", f"q2_{int(loop.system.modes.elastic[0]) + 1}"]

@@ -10,7 +10,7 @@ from flexase.errors import InputError
 from flexase.model import values
 
 __all__ = ["INTERRUPTED", "UsageError", "aircraft_arguments", "closed_loop_arguments", "exit_status", "finite_float",
-           "positive_int", "print_report"]
+           "positive_float", "positive_int", "print_report", "spec_argument"]
 
 
 class UsageError(InputError):
@@ -31,6 +31,14 @@ def finite_float(text: str) -> float:
         return values.number(float(text), "value")
     except (ValueError, values.Invalid):
         raise argparse.ArgumentTypeError(f"must be a finite number, got {text}") from None
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        return values.number(float(text), "value", minimum=0.0, exclusive=True)
+    except (ValueError, values.Invalid):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text}") from None
 
 
 def print_report(report, as_json: bool, summary: str) -> None:
@@ -65,9 +73,16 @@ def aircraft_arguments(p, out: str) -> None:
     p.add_argument("--json", action="store_true")
 
 
+def spec_argument(p, when: str = "") -> None:
+    """``--spec FILE``: the H-infinity design file."""
+    p.add_argument("--spec", default=None,
+                   help=f"H-infinity design file (TOML){when}; default: <model>_hinf.toml beside the model file")
+
+
 def closed_loop_arguments(p, t_end: float, out: str) -> None:
     """Options shared by the in-process closed-loop commands."""
     aircraft_arguments(p, out)
     p.add_argument("--controller", default=None, help="controller file (.npz); designed if omitted")
+    spec_argument(p, " to design the controller with when --controller is omitted")
     p.add_argument("--t-end", type=finite_float, default=t_end, help="[s]")
     p.add_argument("--step", type=finite_float, default=0.02, help="time step [s]")

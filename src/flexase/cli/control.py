@@ -10,7 +10,7 @@ from flexase.analyses.design import design_hinf
 from flexase.analyses.gust_boundary import OUTCOMES, gust_boundary
 from flexase.analyses.gust_response import closed_loop_gust_responses
 from flexase.cli.common import (aircraft_arguments, closed_loop_arguments, exit_status, finite_float, note,
-                                positive_int, print_report)
+                                positive_float, positive_int, print_report, spec_argument)
 
 __all__ = ["add_commands"]
 
@@ -21,13 +21,31 @@ def _announce_design(args) -> None:
              "(reuse it with --controller)")
 
 
+def _design_summary(r, out) -> str:
+    cl = r.closed_loop
+    lines = [f"{r.spec}: gamma {r.gamma:.4g} (optimum {r.gamma_opt:.4g}), {r.order}-state design model of "
+             f"{r.n_states_full}; weighted norm {r.hinf_norm:.4g} (full order {r.hinf_norm_full:.4g})",
+             f"full-order closed loop: slowest decay {cl['slowest_decay_1_s']:.3f} 1/s below "
+             f"{cl['band_rad_s']:g} rad/s ({cl['slowest_decay_all_1_s']:.3f} 1/s over every pole), phugoid "
+             f"damping ratio {cl['phugoid_damping_ratio']:.3f}"]
+    gust = r.design_gust
+    if gust is not None:
+        peaks = ", ".join(f"{n} {v:.3g}" for n, v in gust["peak_commands"].items())
+        lines.append(f"design gust u_g {gust['u_g_m_s']:g} m/s, t_g {gust['t_g_s']:g} s ({gust['status']}): "
+                     f"peak command changes {peaks}")
+    for row in r.robustness:
+        state = {True: "stable", False: "UNSTABLE", None: f"no trim ({row.get('message', '')})"}[row["stable"]]
+        decay = "" if row["slowest_decay_1_s"] is None else f", slowest decay {row['slowest_decay_1_s']:.3f} 1/s"
+        lines.append(f"at {row['payload_kg']:g} kg: {state}{decay}")
+    lines.append(f"Bode error (<= 10 rad/s) truncation {r.bode_error['truncate']:.2%}, residualisation "
+                 f"{r.bode_error['matchdc']:.2%}; wrote {', '.join(r.files)} to {out}")
+    return "\n".join(lines)
+
+
 def cmd_design(args) -> int:
-    r = design_hinf(args.model, payload_kg=args.payload_kg, n_modes=args.n_modes, order=args.order, out=args.out)
-    print_report(r, args.json,
-                 f"gamma {r.gamma:.4g} (optimum {r.gamma_opt:.4g}), {r.order}-state design model of "
-                 f"{r.n_states_full}; full-order closed loop slowest decay {r.slowest_decay_1_s:.3f} 1/s; "
-                 f"Bode error (<= 10 rad/s) truncation {r.bode_error['truncate']:.2%}, residualisation "
-                 f"{r.bode_error['matchdc']:.2%}; wrote {', '.join(r.files)} to {args.out}")
+    r = design_hinf(args.model, args.spec, payload_kg=args.payload_kg, n_modes=args.n_modes,
+                    checks=not args.no_checks, out=args.out)
+    print_report(r, args.json, _design_summary(r, args.out))
     return 0
 
 
@@ -35,7 +53,8 @@ def cmd_contributions(args) -> int:
     _announce_design(args)
     r = closed_loop_contributions(args.model, controller=args.controller, gust_ug=args.gust_ug,
                                   gust_tg=args.gust_tg, t_end=args.t_end, step=args.step, rows=args.rows,
-                                  top=args.top, payload_kg=args.payload_kg, n_modes=args.n_modes, out=args.out)
+                                  top=args.top, payload_kg=args.payload_kg, n_modes=args.n_modes, spec=args.spec,
+                                  out=args.out)
     lines = [f"{r.status}; {r.n_modes} modes; largest energy changes (r.m.s., J):"]
     for row in sorted(r.energy, key=lambda row: -row["q1_rms_J"])[:5]:
         q2 = "-" if row["q2_rms_J"] is None else f"{row['q2_rms_J']:.3g}"
@@ -49,7 +68,7 @@ def cmd_gust_response(args) -> int:
     _announce_design(args)
     r = closed_loop_gust_responses(args.model, controller=args.controller, ug=args.ug, gust_tg=args.gust_tg,
                                    t_end=args.t_end, step=args.step, states=args.states,
-                                   payload_kg=args.payload_kg, n_modes=args.n_modes, out=args.out)
+                                   payload_kg=args.payload_kg, n_modes=args.n_modes, spec=args.spec, out=args.out)
     lines = []
     for case in r.cases:
         worst = max(case["nonlinearity"], key=case["nonlinearity"].get)
@@ -70,19 +89,29 @@ def cmd_gust_boundary(args) -> int:
             print(f"  u_g {case.u_g_m_s:6.3g} m/s  t_g {case.t_g_s:6.3g} s  {case.outcome:9s} {case.status}",
                   flush=True)
 
+    limits = None
+    if args.flap_limit_deg is not None or args.flap_rate_limit_deg_s is not None:
+        from flexase.dynamics.actuators import ActuatorLimits
+        from flexase.model import load_model
+
+        limits = ActuatorLimits.uniform([g.name for g in load_model(args.model).control_groups],
+                                        deflection_deg=args.flap_limit_deg, rate_deg_s=args.flap_rate_limit_deg_s)
     r = gust_boundary(args.model, controller=args.controller, ug=args.ug, tg=args.tg, t_end=args.t_end,
                       step=args.step, attitude_limit_deg=args.attitude_limit_deg,
                       settle_fraction=args.settle_fraction, workers=args.workers, payload_kg=args.payload_kg,
-                      n_modes=args.n_modes, out=args.out, on_case=report)
+                      n_modes=args.n_modes, spec=args.spec, limits=limits, out=args.out, on_case=report)
     counts = {o: sum(c.outcome == o for c in r.cases) for o in OUTCOMES}
     print_report(r, args.json, f"{counts}; wrote {', '.join(r.files)} to {args.out}")
     return 0
 
 
 def add_commands(sub) -> None:
-    p = sub.add_parser("design", help="H-infinity design at the trim: controller file + Fig. 11-13")
+    p = sub.add_parser("design", help="H-infinity design at the trim from a design file: controller file, "
+                                      "closed-loop checks, Fig. 11-13")
     aircraft_arguments(p, out="out/design")
-    p.add_argument("--order", type=positive_int, default=20, help="states of the reduced design model")
+    spec_argument(p)
+    p.add_argument("--no-checks", action="store_true",
+                   help="skip the nonlinear design-gust run and the other payloads of the design file's [checks]")
     p.set_defaults(func=cmd_design)
 
     p = sub.add_parser("contributions",
@@ -120,4 +149,8 @@ def add_commands(sub) -> None:
                    help="returned: every measurement's deviation over the last 20%% of the run below this "
                         "fraction of its peak")
     p.add_argument("--workers", type=positive_int, default=1, help="worker processes (a local Dask cluster)")
+    p.add_argument("--flap-limit-deg", type=positive_float, default=None,
+                   help="deflection limit of every control group [deg] (default: none)")
+    p.add_argument("--flap-rate-limit-deg-s", type=positive_float, default=None,
+                   help="rate limit of every control group [deg/s] (default: none)")
     p.set_defaults(func=cmd_gust_boundary)

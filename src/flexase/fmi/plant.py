@@ -32,6 +32,13 @@ position ``x_ref_m``, ``y_ref_m``, ``z_ref_m`` [m], attitude ``pitch_deg``, ``ro
 ``alpha_ref_deg`` [deg], and ``diverged`` (bool: the integration failed, an input was not
 finite, or the state left the model's range of validity, :mod:`flexase.dynamics.envelope`).
 
+Actuator limits (``limits``, :class:`flexase.dynamics.actuators.ActuatorLimits`; off by
+default, as in the paper): deflection and rate limits of the control groups, a thrust range
+of the engine groups.  The inputs are then commands: the plant clips them to the deflection
+limits and thrust ranges, and a rate-limited surface follows its command through a servo
+state (:mod:`flexase.dynamics.actuators`), integrated with the aircraft over each step;
+:meth:`AircraftPlant.applied_inputs` gives what the aircraft sees.
+
 Default modal basis (``n_modes=None``): the ``plant`` basis of :mod:`flexase.modal.basis`
 (a free-flying model: its 6 rigid-body modes plus the lowest symmetric elastic modes, all
 elastic modes if the model has no symmetry; a clamped model: its lowest modes).
@@ -46,6 +53,7 @@ from os import PathLike
 import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
+from flexase.dynamics.actuators import Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import integrate, iteration_solver
 from flexase.errors import PlantError, TrimFailed
@@ -159,6 +167,8 @@ class AircraftPlant:
     envelope : flexase.dynamics.envelope.Envelope or None
         The model's range of validity (angle of attack, attitude, rates): a state
         outside it marks the run as diverged (None: no envelope).
+    limits : ActuatorLimits, optional
+        Actuator limits by input name (module docstring); None: none.
 
     Raises
     ------
@@ -173,7 +183,8 @@ class AircraftPlant:
                  n_modes: int | None = None, gust_shape: str | None = "cosine",
                  darpa_u_g_m_s: float = 0.0, darpa_t_g_s: float = 1.0,
                  darpa_start_s: float = 0.0, max_step_s: float = DEFAULT_MAX_STEP_S,
-                 modal_bound: float = MODAL_BOUND, envelope: Envelope | None = DEFAULT_ENVELOPE):
+                 modal_bound: float = MODAL_BOUND, envelope: Envelope | None = DEFAULT_ENVELOPE,
+                 limits=None):
         base = model if isinstance(model, Model) else load_model(model)
         self.parameters = self._validated(base, airspeed, air_density, payload_kg, n_modes,
                                           gust_shape, darpa_u_g_m_s, darpa_t_g_s, darpa_start_s,
@@ -200,6 +211,11 @@ class AircraftPlant:
         self.output_units = {**self.measurements.units, **RIGID_BODY_OUTPUTS}
         self._nc = len(self.system.control_names)
         self._u = np.zeros(len(self.input_names))  # deg, N, then gust m/s
+        try:
+            self.actuators = Actuators(limits, self.input_names[:-1])
+        except ValueError as exc:
+            raise PlantError(f"actuator limits: {exc}") from None
+        self.servo = np.zeros(self.actuators.n_states)  # deflections of the rate-limited surfaces [rad]
         self.time = 0.0
         self.x = self.system.initial_state()
         self.x_ref = self.x.copy()
@@ -330,6 +346,11 @@ class AircraftPlant:
             self._u[self._nc:-1] = u[self._nc:]
         else:
             x0 = self.system.initial_state()
+        command, _ = self.system_inputs()
+        if self.trim is not None and self.actuators.violations(command):
+            raise PlantError(f"start_at_trim: the trim needs {'; '.join(self.actuators.violations(command))}, "
+                             "beyond the actuator limits")
+        self.servo = self.actuators.initial_state(command)
         self.x = x0
         self.x_ref = x0.copy()
         self.time = 0.0
@@ -383,7 +404,9 @@ class AircraftPlant:
         if self.system.gust_shapes == () and self._u[-1] != 0.0:
             return self._fail(f"doStep at t = {t:g} s: {GUST_INPUT} = {self._u[-1]:g} but the "
                               "plant has no gust shape")
-        u, _ = self.system_inputs()
+        command, _ = self.system_inputs()
+        act = self.actuators
+        u = act.clipped(command)
         n_gust = len(self.system.gust_shapes)
         system = self.system
 
@@ -392,16 +415,26 @@ class AircraftPlant:
             return np.concatenate([u, w])
 
         nu = system.n_inputs
-
-        def rhs(time, x, uw):
-            return system.rhs(x, uw[:nu], uw[nu:])
-
-        def jac(time, x, uw):
-            return system.jacobian(x, uw[:nu], uw[nu:])[0]
-
         lay = system.layout
-        if getattr(self, "_bound", None) is None:
-            bound = np.full(lay.size, np.inf)
+        n = lay.size
+        if act.n_states:  # the servo states of the rate-limited surfaces ride along
+            def rhs(time, s, uw):
+                return np.concatenate([system.rhs(s[:n], act.applied(s[n:], command), uw[nu:]),
+                                       act.state_rate(s[n:], command)])
+
+            def jac(time, s, uw):
+                jx, ju, _ = system.jacobian(s[:n], act.applied(s[n:], command), uw[nu:])
+                d_state = act.derivatives(s[n:], command)[1]
+                return np.block([[jx, ju[:, act.rated]], [np.zeros((act.n_states, n)), np.diag(d_state)]])
+        else:
+            def rhs(time, x, uw):
+                return system.rhs(x, uw[:nu], uw[nu:])
+
+            def jac(time, x, uw):
+                return system.jacobian(x, uw[:nu], uw[nu:])[0]
+
+        if getattr(self, "_bound", None) is None or self._bound.size != n + act.n_states:
+            bound = np.full(n + act.n_states, np.inf)
             bound[:lay.qa.stop] = self.parameters["modal_bound"]
             bound[lay.quat] = 10.0
             bound[lay.pos] = POSITION_BOUND
@@ -409,22 +442,32 @@ class AircraftPlant:
         bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
         watch = Watch(system, self.envelope, gust=(lambda time: packed(time)[nu:]), check_start=False)
-        res = watch.finish(integrate(rhs, jac, (t, t + h), self.x, h / n_sub, inputs=packed, x_bound=bound,
-                                     save_every=n_sub, jacobian_cache=self._jacobian_cache, condense=lay.qa,
-                                     on_step=watch))
+        res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
+                                     inputs=packed, x_bound=bound, save_every=n_sub,
+                                     jacobian_cache=self._jacobian_cache, condense=lay.qa, on_step=watch))
         stats = self.statistics
         for key, value in (("steps", res.n_steps), ("rhs_evaluations", res.n_rhs_evals),
                            ("jacobians", res.n_jacobian_evals), ("factorisations", res.n_factorisations),
                            ("solves", res.n_solves)):
             stats[key] += value
         self._outputs_cache = None
+        last = np.array(res.x[-1], float)
         if not res.success:
-            self.x = np.array(res.x[-1], float) if np.all(np.isfinite(res.x[-1])) else self.x
+            if np.all(np.isfinite(last)):
+                self.x, self.servo = last[:n], last[n:]
             self.time = float(res.t[-1])
             return self._fail(res.status)
-        self.x = np.array(res.x[-1], float)
+        self.x, self.servo = last[:n], last[n:]
         self.time = t + h
         return True
+
+    def applied_inputs(self) -> dict[str, float]:
+        """The control and engine inputs the aircraft sees now, after the actuator limits
+        (deg, N): the clipped commands, the servo deflections of the rate-limited surfaces."""
+        command, _ = self.system_inputs()
+        applied = self.actuators.applied(self.servo, command)
+        applied[:self._nc] = np.degrees(applied[:self._nc])
+        return {n: float(v) for n, v in zip(self.input_names[:-1], applied)}
 
     def _fail(self, message: str) -> bool:
         self.diverged = True
@@ -458,6 +501,7 @@ class AircraftPlant:
                           x_ref=self.x_ref.copy(), diverged=bool(self.diverged),
                           message=self.message,
                           extra={"initialized": self.initialized, "trim": self.trim,
+                                 "servo": self.servo.copy(),
                                  # the integrator's Jacobian and the step coefficient of its
                                  # factorisation: a restored run refactorises identically
                                  # and repeats the original bit for bit
@@ -488,4 +532,10 @@ class AircraftPlant:
         self.message = str(state.message)
         self.initialized = bool(state.extra.get("initialized", True))
         self.trim = state.extra.get("trim", self.trim)
+        servo = state.extra.get("servo")
+        self.servo = self.actuators.initial_state(self.system_inputs()[0]) if servo is None \
+            else np.asarray(servo, float).copy()
+        if self.servo.shape != (self.actuators.n_states,):
+            raise PlantError(f"servo state has {self.servo.size} entries, this plant has "
+                             f"{self.actuators.n_states} rate-limited surfaces")
         self._outputs_cache = None

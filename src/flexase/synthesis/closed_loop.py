@@ -9,6 +9,11 @@ with y(x) the nonlinear measurements (:mod:`flexase.dynamics.measurements`, rota
 from the trim) and the controller's commands converted from degrees to
 radians.  The same loop as the co-simulation of the two FMUs, without the
 communication step: the co-simulation converges to it as the step shrinks.
+
+With actuator limits (:class:`flexase.dynamics.actuators.ActuatorLimits`) the plant
+sees the commands clipped to the deflection limits and thrust ranges, and the
+rate-limited surfaces through their servo states a (appended to the state):
+``a' = clip(omega_a (clip(u) - a), -rate, rate)``, as in the plant FMU.
 """
 
 from __future__ import annotations
@@ -18,18 +23,21 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.dynamics.actuators import Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import IntegrationResult, integrate
-from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.measurements import MeasurementSet
+from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError
 
 
 @dataclass(frozen=True)
 class ClosedLoopResult:
-    """``integration`` holds the augmented states [x, z]; ``outputs`` (m, ny)
-    the measurements, ``commands`` (m, nu) the controller outputs (deg, N),
-    with their names; ``plant_inputs`` (m, n_inputs) the plant's inputs
-    [rad, N] and ``gusts`` (m, n_gust) the gust intensities [m/s]."""
+    """``integration`` holds the augmented states [x, z, a] (a: actuator states, if
+    any); ``outputs`` (m, ny) the measurements, ``commands`` (m, nu) the controller
+    outputs (deg, N), with their names; ``plant_inputs`` (m, n_inputs) the inputs the
+    plant sees, after the actuator limits [rad, N], and ``gusts`` (m, n_gust) the gust
+    intensities [m/s]."""
 
     integration: IntegrationResult
     outputs: np.ndarray
@@ -55,11 +63,19 @@ class ClosedLoop:
     the measurements at ``x_trim``, so the loop starts with zero deviation even
     if the controller was designed on another model; its commands u0 are kept,
     as in the co-simulation (:attr:`command_mismatch` is the step they make at
-    t = 0 against ``u_trim``).
+    t = 0 against ``u_trim``).  ``limits``: actuator limits (None: none); the
+    servo states start at rest at the trim deflections.
+
+    Raises
+    ------
+    ValueError
+        Controller signals that are not the plant's.
+    InputError
+        Bad actuator limits, or a trim outside them.
     """
 
     def __init__(self, system: AeroelasticSystem, x_trim: np.ndarray, u_trim: np.ndarray, controller,
-                 align_operating_point: bool = True):
+                 align_operating_point: bool = True, limits=None):
         import dataclasses
 
         self.system = system
@@ -93,6 +109,14 @@ class ClosedLoop:
         self.command_mismatch = self._map @ controller.u0 - np.where(commanded, u_trim, 0.0)
         if align_operating_point:
             self.controller = dataclasses.replace(controller, y0=self.measure(self.x_trim))
+        try:
+            self.actuators = Actuators(limits, expected)
+        except ValueError as exc:
+            raise InputError(f"actuator limits: {exc}") from None
+        outside = self.actuators.violations(self.u_trim)
+        if outside:
+            raise InputError(f"actuator limits: the trim needs {'; '.join(outside)}")
+        self.n_act = self.actuators.n_states
 
     def measure(self, x: np.ndarray) -> np.ndarray:
         """Controller inputs y(x) (ny,) in the controller's order."""
@@ -105,23 +129,37 @@ class ClosedLoop:
         k = self.controller
         return k.u0 + k.C @ z + k.D @ (self.measure(x) - k.y0)
 
+    def _split(self, state):
+        n, m = self.n_plant, self.n_plant + self.n_ctrl
+        return state[:n], state[n:m], state[m:]
+
     def rhs(self, state, w):
-        x, z = state[:self.n_plant], state[self.n_plant:]
+        x, z, a = self._split(state)
         k = self.controller
         dy = self.measure(x) - k.y0
-        u = self._held + self._map @ (k.u0 + k.C @ z + k.D @ dy)
-        return np.concatenate([self.system.rhs(x, u, w), k.A @ z + k.B @ dy])
+        command = self._held + self._map @ (k.u0 + k.C @ z + k.D @ dy)
+        u = self.actuators.applied(a, command)
+        return np.concatenate([self.system.rhs(x, u, w), k.A @ z + k.B @ dy,
+                               self.actuators.state_rate(a, command)])
 
     def jacobian(self, state, w):
-        x, z = state[:self.n_plant], state[self.n_plant:]
+        x, z, a = self._split(state)
         k = self.controller
+        act = self.actuators
         dy = self.measure(x) - k.y0
-        u = self._held + self._map @ (k.u0 + k.C @ z + k.D @ dy)
-        jx, ju, _ = self.system.jacobian(x, u, w)
+        command = self._held + self._map @ (k.u0 + k.C @ z + k.D @ dy)
+        jx, ju, _ = self.system.jacobian(x, act.applied(a, command), w)
         m = self._measurement_jacobian(x)
-        top = np.hstack([jx + ju @ self._map @ k.D @ m, ju @ self._map @ k.C])
-        bottom = np.hstack([k.B @ m, k.A])
-        return np.vstack([top, bottom])
+        d_applied, d_rate_state, d_rate_command = act.derivatives(a, command)
+        dc_dx, dc_dz = self._map @ k.D @ m, self._map @ k.C  # d command / d (x, z)
+        ju_c = ju * d_applied  # through the clipped commands
+        ju_a = ju[:, act.rated]  # through the servo states
+        top = np.hstack([jx + ju_c @ dc_dx, ju_c @ dc_dz, ju_a])
+        middle = np.hstack([k.B @ m, k.A, np.zeros((self.n_ctrl, self.n_act))])
+        rated = act.rated
+        bottom = np.hstack([d_rate_command[:, None] * dc_dx[rated], d_rate_command[:, None] * dc_dz[rated],
+                            np.diag(d_rate_state)])
+        return np.vstack([top, middle, bottom])
 
     def _measurement_jacobian(self, x, h=1e-7):
         base = self.measure(x)
@@ -136,11 +174,13 @@ class ClosedLoop:
     def linearised(self, states: list[str] = ()):
         """The loop linearised about the trim, as a ``control.StateSpace``.
 
-        States [dx (linear plant states [q1, q2, qa, Psi]), z], inputs the gust
-        intensities (n_gust,) [m/s], outputs the controller's measurement
-        deviations y - y0 (SI, angles in rad), its command deviations (deg,
-        N), named after the controller's signals, and the deviations of the
-        plant states named in ``states`` (e.g. ``"q1_2"``, ``"q2_7"``).
+        States [dx (linear plant states [q1, q2, qa, Psi]), z, a (servo states of
+        the rate-limited surfaces)], inputs the gust intensities (n_gust,) [m/s],
+        outputs the controller's measurement deviations y - y0 (SI, angles in rad),
+        its command deviations (deg, N), named after the controller's signals, and
+        the deviations of the plant states named in ``states`` (e.g. ``"q1_2"``,
+        ``"q2_7"``).  Actuator limits are inactive in the linear loop (it stays at the
+        trim); a rate-limited surface is its servo's first-order lag.
         """
         import control
 
@@ -152,16 +192,26 @@ class ClosedLoop:
         linear = linearise(self.system, self.x_trim, held_u, rotations=True)
         c_all, names = output_matrix(self.system, linear)
         c = c_all[self._rows]
-        b_u = linear.b_u @ self._map  # per unit command (deg, N)
-        a = np.block([[linear.a + b_u @ k.D @ c, b_u @ k.C], [k.B @ c, k.A]])
-        b = np.vstack([linear.b_w, np.zeros((self.n_ctrl, linear.b_w.shape[1]))])
+        free = np.ones(self.system.n_inputs)
+        rated = self.actuators.rated
+        free[rated] = 0.0
+        b_u = (linear.b_u * free) @ self._map  # per unit command (deg, N), surfaces without a servo
+        b_a = linear.b_u[:, rated]  # per rad of servo deflection
+        omega = self.actuators.bandwidth
+        na = self.n_act
+        map_a = self._map[rated]
+        a = np.block([[linear.a + b_u @ k.D @ c, b_u @ k.C, b_a],
+                      [k.B @ c, k.A, np.zeros((self.n_ctrl, na))],
+                      [omega * map_a @ k.D @ c, omega * map_a @ k.C, -omega * np.eye(na)]])
+        b = np.vstack([linear.b_w, np.zeros((self.n_ctrl + na, linear.b_w.shape[1]))])
         unknown = [n for n in states if n not in linear.state_names]
         if unknown:
             raise ValueError(f"states {unknown} are not linear states of the plant")
         picks = np.zeros((len(states), len(a)))
         for i, name in enumerate(states):
             picks[i, linear.state_names.index(name)] = 1.0
-        outputs = np.vstack([np.hstack([c, np.zeros((len(c), self.n_ctrl))]), np.hstack([k.D @ c, k.C]), picks])
+        outputs = np.vstack([np.hstack([c, np.zeros((len(c), self.n_ctrl + na))]),
+                             np.hstack([k.D @ c, k.C, np.zeros((len(k.C), na))]), picks])
         gusts = [f"gust_{i + 1}" for i in range(b.shape[1])]
         return control.ss(a, b, outputs, np.zeros((outputs.shape[0], b.shape[1])), inputs=gusts,
                           outputs=list(k.input_names) + list(k.output_names) + list(states))
@@ -186,25 +236,28 @@ class ClosedLoop:
             return np.zeros(ng) if gust is None else np.asarray(gust(t), float)
 
         lay = self.system.layout
-        bound = np.full(self.n_plant + self.n_ctrl, np.inf)
+        bound = np.full(self.n_plant + self.n_ctrl + self.n_act, np.inf)
         bound[:lay.qa.stop] = modal_bound
-        state0 = np.concatenate([self.x_trim, np.zeros(self.n_ctrl)])
+        state0 = np.concatenate([self.x_trim, np.zeros(self.n_ctrl), self.actuators.initial_state(self.u_trim)])
         watch = Watch(self.system, envelope, gust=inputs, interrupted=interrupted, stop=stop)
         result = watch.finish(integrate(lambda t, s, w: self.rhs(s, w), lambda t, s, w: self.jacobian(s, w),
                                         (0.0, float(t_end)), state0, step, inputs=inputs, x_bound=bound,
                                         on_step=watch))
-        outputs = np.array([self.measure(s[:self.n_plant]) for s in result.x])
-        commands = np.array([self.commands(s[:self.n_plant], s[self.n_plant:]) for s in result.x])
-        plant_inputs = self._held[None, :] + commands @ self._map.T
+        parts = [self._split(s) for s in result.x]
+        outputs = np.array([self.measure(x) for x, _, _ in parts])
+        commands = np.array([self.commands(x, z) for x, z, _ in parts])
+        plant_inputs = np.array([self.actuators.applied(a, self._held + self._map @ c)
+                                 for (_, _, a), c in zip(parts, commands)])
         gusts = np.array([inputs(t) for t in result.t]).reshape(len(result.t), ng)
         return ClosedLoopResult(result, outputs, commands, list(self.controller.input_names),
                                 list(self.controller.output_names), plant_inputs, gusts)
 
 
-def darpa_closed_loop(structure, controller, n_modes: int) -> ClosedLoop:
+def darpa_closed_loop(structure, controller, n_modes: int, limits=None) -> ClosedLoop:
     """The trimmed free-flying aircraft of ``structure`` (``n_modes`` modes,
     :func:`flexase.solvers.trim.trimmed_aircraft`) with the DARPA spanwise gust shape
-    (eq. 45), closed by ``controller`` (a loaded controller file).
+    (eq. 45), closed by ``controller`` (a loaded controller file), with actuator
+    ``limits`` (None: none).
 
     Raises
     ------
@@ -215,4 +268,4 @@ def darpa_closed_loop(structure, controller, n_modes: int) -> ClosedLoop:
     from flexase.solvers.trim import trimmed_aircraft
 
     system, result = trimmed_aircraft(structure, n_modes, [GustShape.cosine()])
-    return ClosedLoop(system, result.state, result.inputs, controller)
+    return ClosedLoop(system, result.state, result.inputs, controller, limits=limits)

@@ -1,16 +1,27 @@
-"""H-infinity controller design on the reduced linear model (paper Sec. III.B).
+"""H-infinity controller design on the reduced linear model (paper Sec. III.B, eq. 43-44).
 
-The generalised plant (eq. 43) with constant diagonal weights:
+The problem comes from a design file (:mod:`flexase.synthesis.spec`): the measurements y the
+controller reads, the controls u it drives, the disturbance channels d, and the weights of
+each.  The generalised plant of eq. 43 with frequency-dependent weights (eq. 44):
 
-    inputs   [w_d (gust intensities), w_m (measurement noise), u (controls)]
-    outputs  [W_s y (weighted measurements), W_u u (weighted controls), y + W_m w_m]
+    inputs   [w_d (disturbances), w_m (measurement noise), u (controls)]
+    outputs  [W_s y, W_u u, y + W_m w_m],      d = W_d w_d,
 
-with W_s = 1/y_max, W_u = 1/u_max (the allowed excursions), W_d the design
-gust and W_m the noise level.  The optimal gamma is found by slycot's
-``sb10ad`` bisection; the central controller is then synthesised at
-gamma = (1 + margin) gamma_opt (at the optimum the controller is
-ill-conditioned: measured, ||A_K|| ~ 1e10), and checked: closed-loop poles with the reduced
-and with the full-order model, and the H-infinity norm by a frequency sweep.
+where a gust channel d enters through the gust's input matrix and a control-input channel
+through that control's (an actuator error).  The plant is the symmetric linear model about
+the trim, limited to the poles below the design band (:func:`flexase.synthesis.reduction.
+band_limited`) and reduced by balanced truncation with every channel scaled by its weight
+(outputs by the peak of ``W_s``, controls by the allowed excursion ``1 / W_u(0)``, gusts
+by the peak of ``W_d``).  The weights and the interconnection are python-control systems
+(``control.tf``/``ss``, ``append`` and series products; ``augw`` forms the sensitivity
+problem of a tracking loop, not eq. 43, so it is not used).  The synthesis is slycot's
+``sb10ad``: its bisection finds gamma_opt and the central controller is synthesised at
+``(1 + margin) gamma_opt`` (at the optimum the controller is ill-conditioned, ||A_K|| ~
+1e10).  With a decay rate alpha the synthesis is made on the plant shifted by alpha
+(A + alpha I, weights included) and the controller is shifted back (A_K - alpha I): the
+reduced closed loop then has every pole left of -alpha (alpha-stability).  Checks: the
+closed-loop poles with the reduced and with the full-order model, and the weighted
+closed-loop norm of both (slycot ``ab13dd``, unshifted).
 """
 
 from __future__ import annotations
@@ -19,44 +30,59 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexase.dynamics.system import AeroelasticSystem
-from flexase.errors import DesignFailed, InputError, TrimFailed
-from flexase.solvers.linear import linearise
 from flexase.dynamics.measurements import output_matrix
-from flexase.synthesis.reduction import balanced_reduction, symmetric_states
+from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import DesignFailed, TrimFailed
+from flexase.solvers.linear import linearise
 from flexase.solvers.trim import TrimResult
+from flexase.synthesis.reduction import band_limited, scaled_balanced_reduction, symmetric_states
+from flexase.synthesis.spec import DesignSpec
+
+__all__ = ["DesignModel", "HinfDesign", "closed_loop_matrix", "design", "design_for_structure", "design_model",
+           "generalised_plant", "reduce_model", "signal_to_si", "synthesise", "weighted_norm"]
 
 
 @dataclass(frozen=True)
-class Weights:
-    """Constant weights (SI units, angles in rad).
+class DesignModel:
+    """The full-order linear model of the symmetric motion about a trim, with the
+    channels of a design file.
 
-    ``output_max`` (ny,) allowed measurement excursions; ``input_max`` (nu,)
-    allowed control excursions; ``noise`` (ny,) measurement noise;
-    ``gust`` (nw,) design gust intensities [m/s].
+    ``a`` (n, n); ``b_u`` (n, nu) per control [per rad, per N]; ``b_w`` (n, ng) per gust
+    shape [per m/s]; ``c`` (ny, n) the measurements (SI, angles in rad); their names
+    ``measurement_names``, ``control_names`` (``<group>_deg`` / ``<group>_N``),
+    ``gust_names`` and the ``state_names`` (n,).
     """
 
-    output_max: np.ndarray
-    input_max: np.ndarray
-    noise: np.ndarray
-    gust: np.ndarray
+    a: np.ndarray
+    b_u: np.ndarray
+    b_w: np.ndarray
+    c: np.ndarray
+    measurement_names: list
+    control_names: list
+    gust_names: list
+    state_names: list
+
+    def statespace(self):
+        """``control.StateSpace`` with inputs [u, gusts] and the measurements."""
+        import control
+
+        ny, nu, nw = self.c.shape[0], self.b_u.shape[1], self.b_w.shape[1]
+        return control.ss(self.a, np.hstack([self.b_u, self.b_w]), self.c, np.zeros((ny, nu + nw)))
 
 
 @dataclass(frozen=True)
 class HinfDesign:
     """A synthesised controller and its checks.
 
-    ``a, b, c, d``: controller from measurement deviations y - y0 (SI) to
-    control deviations u - u0 (rad, N); ``gamma`` the synthesis level,
-    ``gamma_opt`` the optimum; ``poles_reduced`` / ``poles_full`` closed-loop
-    poles with the reduced / full-order symmetric model; ``hinf_norm`` /
-    ``hinf_norm_full`` the weighted closed-loop norm by frequency sweep with
-    the reduced / the full-order model (the synthesis bounds only the first
-    by gamma; inf if the full-order loop is unstable); ``order`` of the
-    reduced model; ``input_names`` (measurements) and ``output_names``
-    (controls); ``full_model`` the full-order symmetric model it was designed
-    on (:class:`DesignModel`) and ``reduced_model`` its balanced truncation
-    (``control.StateSpace``, inputs [u, w]).
+    ``a, b, c, d``: controller from measurement deviations y - y0 (SI) to control
+    deviations u - u0 (rad, N); ``gamma`` the synthesis level and ``gamma_opt`` its optimum
+    (of the shifted problem when ``decay_rate_1_s`` > 0); ``poles_reduced`` /
+    ``poles_full`` closed-loop poles with the reduced / full-order symmetric model;
+    ``hinf_norm`` / ``hinf_norm_full`` the (unshifted) weighted closed-loop norm with the
+    reduced / full-order model (inf if that loop is unstable); ``order`` of the reduced
+    model; ``input_names`` (measurements) and ``output_names`` (controls); ``full_model``
+    (:class:`DesignModel`) and ``reduced_model`` (``control.StateSpace``, inputs [u,
+    gusts]); ``spec`` the design file.
     """
 
     a: np.ndarray
@@ -73,66 +99,144 @@ class HinfDesign:
     order: int
     input_names: list
     output_names: list
-    full_model: "DesignModel"
+    full_model: DesignModel
     reduced_model: object
+    spec: DesignSpec
 
     @property
     def stable(self) -> bool:
         return bool(np.all(self.poles_full.real < 0.0))
 
-
-def default_weights(system: AeroelasticSystem, measurement_names, gust_count: int) -> Weights:
-    """Weights of the paper's design intent: flaps within 10 deg, thrust
-    within 20 N (symmetric) / 10 N (differential), a 5 m/s gust, outputs
-    scaled to 1 m/s, 2 kN m and 5 deg, noise 1% of those."""
-    scale = {"v": 1.0, "w": 0.1, "f": 500.0, "M": 2000.0, "P": np.radians(5.0)}
-    y_max = np.array([scale[name.split("_")[0][0]] if name[0] != "P" else scale["P"]
-                      for name in _quantities(system, measurement_names)])
-    u_max = np.array([np.radians(10.0)] * len(system.control_names)
-                     + [20.0 if "symmetric" in e and "differential" not in e else 10.0
-                        for e in system.engine_names])
-    return Weights(y_max, u_max, 0.01 * y_max, np.full(gust_count, 5.0))
+    @property
+    def controller(self) -> tuple:
+        """(A_K, B_K, C_K, D_K)."""
+        return self.a, self.b, self.c, self.d
 
 
-def _quantities(system, names):
-    by_name = {m.name: m.quantity for m in system.structure.model.measurements}
-    return [by_name.get(n, n) for n in names]
+def signal_to_si(name: str) -> float:
+    """SI units per unit of a control signal: rad per deg for ``*_deg``, 1 for ``*_N``."""
+    return np.radians(1.0) if name.endswith("_deg") else 1.0
 
 
-def generalised_plant(a, b_u, b_w, c, weights: Weights):
-    """(A, B, C, D) of eq. 43 with constant weights; B = [B1 | B2]."""
-    ny, nu, nw = c.shape[0], b_u.shape[1], b_w.shape[1]
-    n = a.shape[0]
-    ws = np.diag(1.0 / weights.output_max)
-    wu = np.diag(1.0 / weights.input_max)
-    wm = np.diag(weights.noise)
-    wd = np.diag(weights.gust)
-    b1 = np.hstack([b_w @ wd, np.zeros((n, ny))])
-    c1 = np.vstack([ws @ c, np.zeros((nu, n))])
-    d11 = np.zeros((ny + nu, nw + ny))
-    d12 = np.vstack([np.zeros((ny, nu)), wu])
-    d21 = np.hstack([np.zeros((ny, nw)), wm])
-    bb = np.hstack([b1, b_u])
-    cc = np.vstack([c1, c])
-    dd = np.block([[d11, d12], [d21, np.zeros((ny, nu))]])
-    return a, bb, cc, dd
+def design_model(system: AeroelasticSystem, trim_result: TrimResult, spec: DesignSpec) -> DesignModel:
+    """Linearise about the trim (with the reference-node rotations), keep the states of
+    the symmetric motion (:func:`flexase.synthesis.reduction.symmetric_states`) and the
+    measurements and controls of ``spec``; the gust inputs are the system's gust shapes
+    (built from ``spec``'s gusts, in that order).
+
+    Raises
+    ------
+    TrimFailed
+        If the trim did not converge.
+    DesignSpecError
+        A measurement or control of ``spec`` the model does not have.
+    """
+    if not trim_result.converged:
+        raise TrimFailed(f"design: the trim did not converge ({trim_result.message})")
+    linear = linearise(system, trim_result.state, trim_result.inputs, rotations=True)
+    c_meas, names = output_matrix(system, linear)
+    names = list(names)
+    rows = []
+    for i, m in enumerate(spec.measurements):
+        if m.name not in names:
+            raise spec.error(f"measurement[{i}].name", f"no measurement '{m.name}' in model "
+                             f"{system.structure.model.name} (defined: {', '.join(names)})")
+        rows.append(names.index(m.name))
+    inputs = [f"{n}_deg" for n in system.control_names] + [f"{n}_N" for n in system.engine_names]
+    columns = []
+    for j, u in enumerate(spec.controls):
+        if u.name not in inputs:
+            raise spec.error(f"control[{j}].name", f"no control input '{u.name}' in model "
+                             f"{system.structure.model.name} (inputs: {', '.join(inputs)})")
+        columns.append(inputs.index(u.name))
+    keep = symmetric_states(system, linear)
+    return DesignModel(linear.a[np.ix_(keep, keep)], linear.b_u[np.ix_(keep, columns)], linear.b_w[keep],
+                       c_meas[np.ix_(rows, keep)], [names[i] for i in rows], [u.name for u in spec.controls],
+                       [g.name for g in system.gust_shapes], [linear.state_names[i] for i in keep])
 
 
-def synthesise(a, b, c, d, n_controls: int, n_measurements: int, margin: float = 0.1):
-    """Central H-infinity controller at (1 + margin) gamma_opt (slycot sb10ad).
+def reduce_model(model: DesignModel, spec: DesignSpec, method: str = "truncate"):
+    """The design model of the synthesis: ``model`` limited to ``spec.band_rad_s`` and
+    reduced to ``spec.order`` states by balanced truncation with every channel scaled by
+    its weight (module docstring; unscaled if ``spec.reduction_scaling`` is ``"none"``);
+    a ``control.StateSpace`` with inputs [u, gusts].  ``method``: ``"truncate"`` (the
+    synthesis's) or ``"matchdc"`` (residualisation, for comparison)."""
+    gust_weight = {d.gust: d.weight for d in spec.gusts}
+    input_scale = [signal_to_si(u.name) / u.weight.dc_gain for u in spec.controls]
+    input_scale += [gust_weight[name].peak for name in model.gust_names]
+    output_scale = [1.0 / m.performance.peak for m in spec.measurements]
+    if spec.reduction_scaling == "none":
+        input_scale, output_scale = np.ones(len(input_scale)), np.ones(len(output_scale))
+    limited = band_limited(model.statespace(), spec.band_rad_s)
+    return scaled_balanced_reduction(limited, spec.order, input_scale, output_scale, method)
+
+
+def _identity(n: int):
+    import control
+
+    return control.ss([], [], [], np.eye(n))
+
+
+def generalised_plant(reduced, spec: DesignSpec, gust_names):
+    """Eq. 43 with the weights of ``spec`` as a ``control.StateSpace``.
+
+    ``reduced``: the plant (``control.StateSpace``, inputs [u (spec's controls, rad, N),
+    gusts (``gust_names``)], outputs the spec's measurements, SI, no feed-through).
+    Returns P with inputs [w_d (spec's disturbances), w_m (ny), u (nu)] and outputs
+    [W_s y (ny), W_u u (nu), y + W_m w_m (ny)].
+    """
+    import control
+
+    a, b, c = np.asarray(reduced.A), np.asarray(reduced.B), np.asarray(reduced.C)
+    ny, nu, n = c.shape[0], len(spec.controls), a.shape[0]
+    b_u = b[:, :nu]
+    controls = [u.name for u in spec.controls]
+    b_d = np.column_stack([b[:, nu + list(gust_names).index(d.gust)] if d.gust is not None
+                           else b_u[:, controls.index(d.control)] for d in spec.disturbances])
+    nd = b_d.shape[1]
+    d = np.zeros((2 * ny + nu, nd + ny + nu))
+    d[ny:ny + nu, nd + ny:] = np.eye(nu)
+    d[ny + nu:, nd:nd + ny] = np.eye(ny)
+    plant = control.ss(a, np.hstack([b_d, np.zeros((n, ny)), b_u]), np.vstack([c, np.zeros((nu, n)), c]), d)
+    w_s = [m.performance.statespace() for m in spec.measurements]
+    w_u = [u.weight.statespace(1.0 / signal_to_si(u.name)) for u in spec.controls]  # per deg -> per rad
+    w_d = [dist.weight.statespace(1.0 if dist.gust is not None else signal_to_si(dist.control))
+           for dist in spec.disturbances]
+    w_m = [m.noise.statespace() for m in spec.measurements]
+    left = control.append(*w_s, *w_u, _identity(ny))
+    right = control.append(*w_d, *w_m, _identity(nu))
+    return left * plant * right
+
+
+def synthesise(plant, n_controls: int, n_measurements: int, margin: float = 0.1, decay_rate: float = 0.0):
+    """Central H-infinity controller of the generalised plant ``plant``
+    (``control.StateSpace``, the last ``n_controls`` inputs and ``n_measurements`` outputs
+    are u and y) at ``(1 + margin) gamma_opt`` (slycot ``sb10ad``), synthesised on the plant
+    shifted by ``decay_rate`` [1/s] and shifted back.
 
     Returns
     -------
     (ak, bk, ck, dk), gamma, gamma_opt
+
+    Raises
+    ------
+    DesignFailed
+        If sb10ad finds no stabilising controller (the message is slycot's).
     """
     from slycot import sb10ad
+    from slycot.exceptions import SlycotError
 
+    a, b, c, d = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C, plant.D))
+    shifted = a + decay_rate * np.eye(len(a))
     n, m = b.shape
     p = c.shape[0]
-    gamma_opt = sb10ad(n, m, p, n_controls, n_measurements, 1e8, a, b, c, d, job=1)[0]
-    gamma = (1.0 + margin) * gamma_opt
-    out = sb10ad(n, m, p, n_controls, n_measurements, gamma, a, b, c, d, job=4)
-    return tuple(out[1:5]), float(gamma), float(gamma_opt)
+    try:
+        gamma_opt = float(sb10ad(n, m, p, n_controls, n_measurements, 1e8, shifted, b, c, d, job=1)[0])
+        gamma = (1.0 + margin) * gamma_opt
+        ak, bk, ck, dk = sb10ad(n, m, p, n_controls, n_measurements, gamma, shifted, b, c, d, job=4)[1:5]
+    except SlycotError as exc:
+        raise DesignFailed(f"design: H-infinity synthesis failed: {' '.join(str(exc).split())}") from None
+    return (ak - decay_rate * np.eye(len(ak)), bk, ck, dk), float(gamma), gamma_opt
 
 
 def closed_loop_matrix(a, b_u, c, controller) -> np.ndarray:
@@ -141,118 +245,57 @@ def closed_loop_matrix(a, b_u, c, controller) -> np.ndarray:
     return np.block([[a + b_u @ dk @ c, b_u @ ck], [bk @ c, ak]])
 
 
-def hinf_norm_sweep(a, b, c, d, controller, n_w: int, n_y: int, frequencies=None) -> float:
-    """Peak over frequency of the largest singular value of the weighted
-    closed loop w -> z (lower LFT of the generalised plant and the controller)."""
-    ak, bk, ck, dk = controller
-    nu = ck.shape[0]
-    b1, b2 = b[:, :n_w], b[:, n_w:]
-    nz = c.shape[0] - n_y
-    c1, c2 = c[:nz], c[nz:]
-    d11, d12, d21 = d[:nz, :n_w], d[:nz, n_w:], d[nz:, :n_w]
-    acl = np.block([[a + b2 @ dk @ c2, b2 @ ck], [bk @ c2, ak]])
-    bcl = np.vstack([b1 + b2 @ dk @ d21, bk @ d21])
-    ccl = np.hstack([c1 + d12 @ dk @ c2, d12 @ ck])
-    dcl = d11 + d12 @ dk @ d21
-    del nu
-    if frequencies is None:
-        frequencies = np.logspace(-3, 3, 600)
-    eye = np.eye(len(acl))
-    peak = 0.0
-    for w in frequencies:
-        g = ccl @ np.linalg.solve(1j * w * eye - acl, bcl) + dcl
-        peak = max(peak, float(np.linalg.svd(g, compute_uv=False)[0]))
-    return peak
+def weighted_norm(plant, controller, n_controls: int, n_measurements: int) -> float:
+    """H-infinity norm of the lower LFT of the generalised plant ``plant`` and the
+    controller (A_K, B_K, C_K, D_K): w -> z (slycot ``ab13dd``); inf if unstable."""
+    import control
+
+    loop = plant.lft(control.ss(*controller), n_controls, n_measurements)
+    if loop.nstates and np.max(np.linalg.eigvals(np.asarray(loop.A)).real) >= 0.0:
+        return float("inf")
+    return float(control.linfnorm(loop, tol=1e-6)[0])
 
 
-@dataclass(frozen=True)
-class DesignModel:
-    """The full-order linear model of the symmetric motion about a trim.
-
-    ``a`` (n, n), ``b_u`` (n, nu) [per rad, per N], ``b_w`` (n, nw) [per m/s],
-    ``c`` (ny, n) the measurements (SI, angles in rad), with their
-    ``measurement_names``; ``state_names`` (n,).
-    """
-
-    a: np.ndarray
-    b_u: np.ndarray
-    b_w: np.ndarray
-    c: np.ndarray
-    measurement_names: list
-    state_names: list
-
-    def statespace(self):
-        """``control.StateSpace`` with inputs [u, w] and the measurements."""
-        import control
-
-        ny, nu, nw = self.c.shape[0], self.b_u.shape[1], self.b_w.shape[1]
-        return control.ss(self.a, np.hstack([self.b_u, self.b_w]), self.c, np.zeros((ny, nu + nw)))
-
-
-def design_model(system: AeroelasticSystem, trim_result: TrimResult) -> DesignModel:
-    """Linearise about the trim (with the reference-node rotations) and keep
-    the states of the symmetric motion (:func:`flexase.synthesis.reduction.symmetric_states`)."""
-    if not trim_result.converged:
-        raise TrimFailed(f"design: the trim did not converge ({trim_result.message})")
-    linear = linearise(system, trim_result.state, trim_result.inputs, rotations=True)
-    c_meas, names = output_matrix(system, linear)
-    keep = symmetric_states(system, linear)
-    return DesignModel(linear.a[np.ix_(keep, keep)], linear.b_u[keep], linear.b_w[keep], c_meas[:, keep],
-                       list(names), [linear.state_names[i] for i in keep])
-
-
-def design(system: AeroelasticSystem, trim_result: TrimResult, *, order: int = 20,
-           weights: Weights | None = None, margin: float = 0.1,
-           decay_rate: float = 0.0) -> HinfDesign:
-    """Linearise about the trim, keep the symmetric motion, reduce by balanced
-    truncation to ``order`` states and synthesise the H-infinity controller.
-
-    ``decay_rate`` [1/s]: the synthesis is made on the plant with A shifted by
-    +decay_rate I, so the closed loop of the reduced model decays at least
-    that fast.  Off by default: measured on the flying wing, 0.02 1/s raises
-    the slowest full-order closed-loop decay from 0.081 to 0.098 1/s with 30
-    modes but destabilises a 16-mode design, whose reduced model is too poor.
+def design(system: AeroelasticSystem, trim_result: TrimResult, spec: DesignSpec) -> HinfDesign:
+    """The H-infinity controller of ``spec`` for ``system`` at ``trim_result``: design
+    model, band limitation and scaled balanced truncation, generalised plant, synthesis
+    and checks (module docstring).
 
     Raises
     ------
     TrimFailed
         If the trim did not converge.
+    DesignSpecError
+        A channel of ``spec`` the model does not have.
     DesignFailed
-        If the controller does not stabilise the full-order model.
+        If the synthesis fails or the controller does not stabilise the full-order model.
     """
-    model = design_model(system, trim_result)
-    a, b_u, b_w, c, names = model.a, model.b_u, model.b_w, model.c, model.measurement_names
-    nu, nw, ny = b_u.shape[1], b_w.shape[1], c.shape[0]
-    if nw == 0:
-        raise InputError("design: the system needs gust shapes (disturbance inputs)")
-    weights = default_weights(system, names, nw) if weights is None else weights
-    reduced = balanced_reduction(model.statespace(), order)
+    model = design_model(system, trim_result, spec)
+    nu, ny = model.b_u.shape[1], model.c.shape[0]
+    reduced = reduce_model(model, spec)
+    plant = generalised_plant(reduced, spec, model.gust_names)
+    controller, gamma, gamma_opt = synthesise(plant, nu, ny, spec.gamma_margin, spec.decay_rate_1_s)
     ar, br, cr = np.asarray(reduced.A), np.asarray(reduced.B), np.asarray(reduced.C)
-    gp = generalised_plant(ar, br[:, :nu], br[:, nu:], cr, weights)
-    shifted = (gp[0] + decay_rate * np.eye(len(ar)),) + gp[1:]
-    controller, gamma, gamma_opt = synthesise(*shifted, nu, ny, margin)
     poles_reduced = np.linalg.eigvals(closed_loop_matrix(ar, br[:, :nu], cr, controller))
-    poles_full = np.linalg.eigvals(closed_loop_matrix(a, b_u, c, controller))
-    norm = hinf_norm_sweep(*gp, controller, nw + ny, ny)
+    poles_full = np.linalg.eigvals(closed_loop_matrix(model.a, model.b_u, model.c, controller))
     stable_full = bool(np.all(poles_full.real < 0.0))
-    norm_full = (hinf_norm_sweep(*generalised_plant(a, b_u, b_w, c, weights), controller, nw + ny, ny)
+    norm_full = (weighted_norm(generalised_plant(model.statespace(), spec, model.gust_names), controller, nu, ny)
                  if stable_full else np.inf)
     result = HinfDesign(*controller, gamma=gamma, gamma_opt=gamma_opt, poles_reduced=poles_reduced,
-                        poles_full=poles_full, open_loop_poles_full=np.linalg.eigvals(a),
-                        hinf_norm=norm, hinf_norm_full=norm_full, order=ar.shape[0], input_names=names,
-                        output_names=[f"{n}_deg" for n in system.control_names]
-                        + [f"{n}_N" for n in system.engine_names], full_model=model, reduced_model=reduced)
+                        poles_full=poles_full, open_loop_poles_full=np.linalg.eigvals(model.a),
+                        hinf_norm=weighted_norm(plant, controller, nu, ny), hinf_norm_full=norm_full,
+                        order=ar.shape[0], input_names=model.measurement_names, output_names=model.control_names,
+                        full_model=model, reduced_model=reduced, spec=spec)
     if not result.stable:
         worst = poles_full[np.argmax(poles_full.real)]
         raise DesignFailed(f"design: the controller does not stabilise the full-order model "
-                         f"(pole {worst.real:+.4f}{worst.imag:+.4f}i)")
+                           f"(pole {worst.real:+.4f}{worst.imag:+.4f}i)")
     return result
 
 
-def design_for_structure(structure, n_modes: int, order: int = 20):
-    """Trim the free-flying aircraft of ``structure`` on ``n_modes`` modes
-    with the paper's two design disturbances (spanwise 1-cos and uniform
-    gusts) and design its H-infinity controller.
+def design_for_structure(structure, n_modes: int, spec: DesignSpec):
+    """Trim the free-flying aircraft of ``structure`` on ``n_modes`` modes with the gust
+    shapes of ``spec`` and design its H-infinity controller.
 
     Returns
     -------
@@ -261,5 +304,6 @@ def design_for_structure(structure, n_modes: int, order: int = 20):
     from flexase.aero.gust import GustShape
     from flexase.solvers.trim import trimmed_aircraft
 
-    system, result = trimmed_aircraft(structure, n_modes, [GustShape.one_minus_cos(), GustShape.uniform()])
-    return system, result, design(system, result, order=order)
+    shapes = [getattr(GustShape, d.gust)() for d in spec.gusts]
+    system, result = trimmed_aircraft(structure, n_modes, shapes)
+    return system, result, design(system, result, spec)

@@ -1,9 +1,10 @@
 """Model reduction of the linear aeroelastic model (paper Sec. III.B, IV.C).
 
 Balanced truncation or residualisation (python-control ``balred``, which
-splits off the unstable part, e.g. the phugoid, and keeps it whole), and the
-Hankel singular values of the stable part (``hankel_singular_values``
-refuses unstable systems).
+splits off the unstable part, e.g. the phugoid, and keeps it whole), with the
+channels scaled to their nominal sizes; the band limitation before it (a
+spectral projection on the poles below a frequency); and the Hankel singular
+values of the stable part (``hankel_singular_values`` refuses unstable systems).
 """
 
 from __future__ import annotations
@@ -46,34 +47,75 @@ def symmetric_states(system: AeroelasticSystem, linear: LinearModel) -> np.ndarr
     return np.array([i for i, name in enumerate(linear.state_names) if name not in drop])
 
 
+def spectral_part(sys, keep):
+    """The part of ``sys`` (a ``control.StateSpace``) on the poles selected by
+    ``keep(re, im) -> bool``: the real Schur form sorted so that the kept poles come
+    first, the coupling to the others removed by a Sylvester equation, the rest
+    dropped.  The kept part has exactly the kept poles and their residues.
+
+    Returns
+    -------
+    control.StateSpace
+        With the inputs, outputs and feed-through of ``sys``; no states if none is kept.
+    """
+    import control
+    import scipy.linalg as la
+
+    a, b, c = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
+    d = np.asarray(sys.D)
+    if len(a) == 0:
+        return sys
+    _, z, k = la.schur(a, output="real", sort=keep)
+    if k == 0:
+        return control.ss([], [], [], d)
+    a_t = z.T @ a @ z
+    tr = np.eye(len(a))
+    if k < len(a):
+        # Decouple the kept block from the rest: solve A11 X - X A22 = -A12.
+        tr[:k, k:] = la.solve_sylvester(a_t[:k, :k], -a_t[k:, k:], -a_t[:k, k:])
+    tinv = 2.0 * np.eye(len(a)) - tr  # the inverse of [[I, X], [0, I]]
+    a_d = tinv @ a_t @ tr
+    return control.ss(a_d[:k, :k], (tinv @ z.T @ b)[:k], (c @ z @ tr)[:, :k], d)
+
+
+def band_limited(sys, band_rad_s: float):
+    """:func:`spectral_part` of ``sys`` on its poles of modulus below ``band_rad_s``
+    [rad/s] (all of them for ``inf``): drops the structural modes far above the
+    controller's bandwidth, whose light damping would otherwise give them Hankel
+    singular values that balanced truncation keeps."""
+    if not np.isfinite(band_rad_s):
+        return sys
+    return spectral_part(sys, lambda re, im: np.hypot(re, im) < band_rad_s)
+
+
 def stable_hankel_singular_values(sys) -> np.ndarray:
     """Hankel singular values of the stable part of ``sys`` (a
     ``control.StateSpace``), descending; the unstable poles (count them with
     ``np.sum(sys.poles().real >= 0)``) have none."""
     import control
-    import scipy.linalg as la
 
-    a, b, c = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
-    t, z, sdim = la.schur(a, output="real", sort="lhp")
-    k = sdim
-    if k == 0:
+    stable = spectral_part(sys, lambda re, im: re < 0.0)
+    if stable.nstates == 0:
         return np.zeros(0)
-    a_t = z.T @ a @ z
-    # Decouple the stable block from the unstable one: solve A11 X - X A22 = -A12.
-    if k < len(a):
-        x = la.solve_sylvester(a_t[:k, :k], -a_t[k:, k:], -a_t[:k, k:])
-        tr = np.eye(len(a))
-        tr[:k, k:] = x
-        tinv = np.eye(len(a))
-        tinv[:k, k:] = -x
-    else:
-        tr = tinv = np.eye(len(a))
-    a_d = tinv @ a_t @ tr
-    b_d = tinv @ z.T @ b
-    c_d = c @ z @ tr
-    stable = control.ss(a_d[:k, :k], b_d[:k], c_d[:, :k], np.zeros((c.shape[0], b.shape[1])))
+    stable = control.ss(stable.A, stable.B, stable.C, np.zeros_like(np.asarray(stable.D)))
     hsv = np.asarray(control.hankel_singular_values(stable))
     return np.sort(hsv.real)[::-1]  # real by definition; a complex dtype carries only round-off
+
+
+def scaled_balanced_reduction(sys, order: int, input_scale, output_scale, method: str = "truncate"):
+    """:func:`balanced_reduction` of ``sys`` with its inputs multiplied by
+    ``input_scale`` (n_in,) and its outputs divided by ``output_scale`` (n_out,) while
+    balancing, so that every channel counts by its nominal size, then scaled back: the
+    result has the inputs and outputs (and units) of ``sys``."""
+    import control
+
+    si = np.asarray(input_scale, float)
+    so = np.asarray(output_scale, float)
+    scaled = control.ss(sys.A, np.asarray(sys.B) * si, np.asarray(sys.C) / so[:, None],
+                        np.asarray(sys.D) * si / so[:, None])
+    red = balanced_reduction(scaled, order, method)
+    return control.ss(red.A, np.asarray(red.B) / si, np.asarray(red.C) * so[:, None],
+                      np.asarray(red.D) / si * so[:, None])
 
 
 def balanced_reduction(sys, order: int, method: str = "truncate"):

@@ -140,7 +140,8 @@ class CaseSettings:
         the campaign engine installs them on every worker with a worker plugin, so the
         tasks stay small).
     options : dict
-        Plant and closed-loop options, handed to the loop builder untouched (none yet).
+        Plant and closed-loop options: ``actuator_limits`` (:func:`limits_option`; absent:
+        none), on both routes.
     """
 
     model_file: bytes
@@ -355,6 +356,27 @@ class _Plant:
     flap_columns: list
 
 
+def limits_option(limits) -> dict | None:
+    """The ``actuator_limits`` option of :class:`flexase.dynamics.actuators.ActuatorLimits`
+    (JSON-able: it goes into the case ids), or None when ``limits`` is None or limits nothing."""
+    if limits is None or not limits.active:
+        return None
+    return {"deflection_deg": dict(limits.deflection_deg), "rate_deg_s": dict(limits.rate_deg_s),
+            "thrust_N": {k: [float(v) for v in pair] for k, pair in limits.thrust_N.items()},
+            "bandwidth_rad_s": float(limits.bandwidth_rad_s)}
+
+
+def actuator_limits(settings: CaseSettings):
+    """The :class:`flexase.dynamics.actuators.ActuatorLimits` of ``settings.options`` (None: none)."""
+    from flexase.dynamics.actuators import ActuatorLimits
+
+    given = settings.options.get("actuator_limits")
+    if given is None:
+        return None
+    return ActuatorLimits(dict(given["deflection_deg"]), dict(given["rate_deg_s"]),
+                          {k: tuple(v) for k, v in given["thrust_N"].items()}, given["bandwidth_rad_s"])
+
+
 def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
     from flexase.aero.gust import GustShape
     from flexase.dynamics.measurements import MeasurementSet
@@ -371,7 +393,7 @@ def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
     system, trim = trimmed_aircraft(structure, n, [getattr(GustShape, case.gust_shape)()])
     controller = load_controller(materialise(settings.controller_file, "controller.npz"))
     controller = dataclasses.replace(controller, u0=trim_commands(controller, system, trim.inputs))
-    loop = ClosedLoop(system, trim.state, trim.inputs, controller)
+    loop = ClosedLoop(system, trim.state, trim.inputs, controller, limits=actuator_limits(settings))
     moment = bending_moment_name(model, settings.bending_moment)
     chosen = [m for m in model.measurements if m.name == moment]
     if moment is not None and not chosen:

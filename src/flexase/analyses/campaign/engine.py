@@ -80,7 +80,7 @@ def campaign_identity(spec: CampaignSpec, model_file: bytes, controller_file: by
                 "t_end_s": spec.t_end_s, "attitude_limit_deg": spec.attitude_limit_deg,
                 "settle_fraction": spec.settle_fraction, "bending_moment": spec.bending_moment,
                 "options": spec.options,
-                "controller": digest(controller_file) if controller_file is not None else {"design": spec.design}}
+                "controller": digest(controller_file) if controller_file is not None else {"design": _design(spec)}}
     if spec.plant_fmu is not None:
         identity["fmus"] = [digest(spec.plant_fmu.read_bytes()), digest(spec.controller_fmu.read_bytes())]
     return identity
@@ -128,19 +128,25 @@ def start_client(workers: int | None = None, scheduler: str | None = None):
             cluster.close()
 
 
+def _design(spec: CampaignSpec) -> dict:
+    """The design options of ``controller = "design"``, the design file by its content."""
+    return {**spec.design, "spec": digest(spec.design_spec.read_bytes())}
+
+
 def _designed_controller(spec: CampaignSpec, client, out: Path, model_file: bytes) -> bytes:
     """The designed controller: ``out/controller.npz`` if it was designed from the same
     model and options, else designed now by a worker and written there."""
     from flexase.analyses.campaign.preparation import design_controller
 
     path, source = out / "controller.npz", out / "controller.json"
-    wanted = {"model": digest(model_file), "n_modes": spec.n_modes, **spec.design}
+    wanted = {"model": digest(model_file), "n_modes": spec.n_modes, **_design(spec)}
     if path.is_file() and source.is_file():
         with contextlib.suppress(ValueError):
             if json.loads(source.read_text()) == wanted:
                 return path.read_bytes()
-    data = client.submit(design_controller, model_file, spec.model_path.name, n_modes=spec.n_modes,
-                         pure=False, key=f"design-{uuid.uuid4().hex[:8]}", **spec.design).result()
+    data = client.submit(design_controller, model_file, spec.model_path.name, spec.design_spec.read_bytes(),
+                         spec.design_spec.name, n_modes=spec.n_modes, pure=False,
+                         key=f"design-{uuid.uuid4().hex[:8]}", **spec.design).result()
     path.write_bytes(data)
     source.write_text(json.dumps(wanted) + "\n")
     return data

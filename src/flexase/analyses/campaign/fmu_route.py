@@ -69,6 +69,19 @@ def attitude_change_from_euler_deg(pitch_deg, roll_deg, yaw_deg) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
+def limit_parameters(limits: dict | None) -> dict:
+    """The plant FMU's parameters of an ``actuator_limits`` option
+    (:func:`flexase.analyses.campaign.case.limits_option`; None: none)."""
+    if limits is None:
+        return {}
+    out = {f"{name[:-len('_deg')]}_limit_deg": v for name, v in limits["deflection_deg"].items()}
+    out.update({f"{name[:-len('_deg')]}_rate_limit_deg_s": v for name, v in limits["rate_deg_s"].items()})
+    for name, (low, high) in limits["thrust_N"].items():
+        out[f"{name[:-len('_N')]}_min_N"], out[f"{name[:-len('_N')]}_max_N"] = low, high
+    out["actuator_bandwidth_rad_s"] = limits["bandwidth_rad_s"]
+    return out
+
+
 def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> CaseResult:
     """Co-simulate one case (see the module docstring)."""
     from flexase.fmi.cosim import cosimulate
@@ -82,6 +95,7 @@ def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> C
                   "darpa_t_g_s": case.duration_s, "darpa_start_s": 0.0, "max_step_s": settings.step_s}
     if settings.n_modes is not None:
         parameters["n_modes"] = settings.n_modes
+    parameters.update(limit_parameters(settings.options.get("actuator_limits")))
     result = cosimulate(plant_fmu, controller_fmu, step=settings.step_s, t_end=settings.t_end_s,
                         gust=parameters, start_at_trim=True, align_commands=True)
     if len(result) == 0:

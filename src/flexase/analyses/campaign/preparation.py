@@ -16,17 +16,17 @@ from flexase.analyses.campaign.case import materialise, pin_blas_threads
 __all__ = ["build_fmus", "design_controller"]
 
 
-def design_controller(model_file: bytes, model_name: str, *, n_modes: int | None = None,
-                      payload_kg: float | None = None, order: int = 20) -> bytes:
-    """The controller file (bytes) of the H-infinity design of the model at its trim
-    (:func:`flexase.analyses.design.design_controller_file`)."""
+def design_controller(model_file: bytes, model_name: str, spec_file: bytes, spec_name: str, *,
+                      n_modes: int | None = None, payload_kg: float | None = None) -> bytes:
+    """The controller file (bytes) of the H-infinity design of the model at its trim with
+    the design file ``spec_file`` (:func:`flexase.analyses.design.design_controller_file`)."""
     from flexase.analyses.design import design_controller_file
 
     pin_blas_threads()
     with tempfile.TemporaryDirectory(prefix="flexase-design-") as folder:
         path = Path(folder) / "controller.npz"
-        design_controller_file(materialise(model_file, model_name), path, payload_kg=payload_kg,
-                               n_modes=n_modes, order=order)
+        design_controller_file(materialise(model_file, model_name), path, materialise(spec_file, spec_name),
+                               payload_kg=payload_kg, n_modes=n_modes)
         return path.read_bytes()
 
 

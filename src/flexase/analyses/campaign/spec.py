@@ -39,11 +39,13 @@ from dataclasses import asdict, dataclass, field
 from itertools import product
 from pathlib import Path
 
-from flexase.analyses.campaign.case import GUST_KINDS, SETTLE_WINDOW, CaseParameters
+from flexase.analyses.campaign.case import GUST_KINDS, SETTLE_WINDOW, CaseParameters, limits_option
+from flexase.dynamics.actuators import ActuatorLimits
 from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
 from flexase.fmi.plant import GUST_SHAPES
 from flexase.model import load_model, values
+from flexase.synthesis.spec import default_spec_path, load_design_spec
 
 __all__ = ["CampaignSpec", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
 
@@ -53,7 +55,8 @@ SPEC_TABLES = {
                  ("route", "n_modes", "step_s", "attitude_limit_deg", "settle_fraction", "bending_moment")),
     "grid": (("gust",), ("payload_kg", "airspeed_m_s")),
     "grid.gust": (("kind", "u_g_m_s"), ("t_g_s", "gradient_length_m", "shape")),
-    "design": ((), ("payload_kg", "order")),
+    "design": ((), ("payload_kg", "spec")),
+    "limits": ((), ("deflection_deg", "rate_deg_s", "bandwidth_rad_s")),
     "fmu": (("plant", "controller"), ()),
 }
 """(required, optional) keys of every table of a spec file."""
@@ -81,7 +84,7 @@ class CampaignSpec:
     model_path : Path
     controller_path : Path or None
         None: designed by a worker at the start (``controller = "design"``) with the
-        ``design`` options (``payload_kg``, ``order``).
+        ``design`` options (``payload_kg``) and the design file ``design_spec``.
     route : {"in-process", "fmu"}
     n_modes : int or None
     step_s, t_end_s, attitude_limit_deg, settle_fraction : float
@@ -90,8 +93,12 @@ class CampaignSpec:
     gusts : tuple of GustAxes
     plant_fmu, controller_fmu : Path or None
         Prebuilt FMUs of the ``fmu`` route (None: a worker builds them).
+    design_spec : Path or None
+        The H-infinity design file of ``controller = "design"`` (``design.spec``, default
+        the model's ``<model stem>_hinf.toml``).
     options : dict
-        Plant and closed-loop options handed to every case (none defined yet).
+        Plant and closed-loop options handed to every case: ``actuator_limits`` (the
+        ``[limits]`` table, :func:`flexase.analyses.campaign.case.limits_option`).
     """
 
     path: Path
@@ -110,6 +117,7 @@ class CampaignSpec:
     design: dict = field(default_factory=dict)
     plant_fmu: Path | None = None
     controller_fmu: Path | None = None
+    design_spec: Path | None = None
     options: dict = field(default_factory=dict)
 
     def cases(self) -> list[CaseParameters]:
@@ -188,7 +196,7 @@ def spec_from_dict(data: dict, path, base: Path | None = None) -> CampaignSpec:
 
 
 def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
-    values.table(data, "", required=("campaign", "grid"), optional=("design", "fmu"))
+    values.table(data, "", required=("campaign", "grid"), optional=("design", "fmu", "limits"))
     top = values.table(data["campaign"], "campaign", *SPEC_TABLES["campaign"])
     model_path = _file(top["model"], "campaign.model", base)
     try:
@@ -258,18 +266,35 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
                                  f"{SETTLE_WINDOW:.0%} of the run (t_end_s = {t_end:g}) must come after it")
         gusts.append(axes)
 
-    design = {}
-    if "design" in data:
-        if controller_path is not None:
-            raise values.Invalid("design", "only with campaign.controller = \"design\"")
-        table = values.table(data["design"], "design", *SPEC_TABLES["design"])
+    design, design_spec = {}, None
+    if "design" in data and controller_path is not None:
+        raise values.Invalid("design", "only with campaign.controller = \"design\"")
+    if controller_path is None:
+        table = values.table(data.get("design", {}), "design", *SPEC_TABLES["design"])
         if "payload_kg" in table:
             if model.payload is None:
                 raise values.Invalid("design.payload_kg", f"{model_path} has no [payload] table")
             design["payload_kg"] = values.number(table["payload_kg"], "design.payload_kg", minimum=0.0,
                                                  maximum=model.payload.max_mass)
-        if "order" in table:
-            design["order"] = values.integer(table["order"], "design.order", minimum=2)
+        if "spec" in table:
+            design_spec = _file(table["spec"], "design.spec", base)
+        else:
+            design_spec = default_spec_path(model_path)
+            if not design_spec.is_file():
+                raise values.Invalid("design.spec", f"the model's design file {design_spec} does not exist; "
+                                                    "give one")
+        try:
+            load_design_spec(design_spec)
+        except InputError as exc:
+            raise values.Invalid("design.spec", str(exc)) from None
+    options = {}
+    if "limits" in data:
+        table = values.table(data["limits"], "limits", *SPEC_TABLES["limits"])
+        limit = {k: values.number(table[k], f"limits.{k}", minimum=0.0, exclusive=True)
+                 for k in ("deflection_deg", "rate_deg_s", "bandwidth_rad_s") if k in table}
+        limits = ActuatorLimits.uniform([g.name for g in model.control_groups], **limit)
+        if limits.active:
+            options["actuator_limits"] = limits_option(limits)
     plant_fmu = controller_fmu = None
     if "fmu" in data:
         if route != "fmu":
@@ -280,4 +305,5 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     return CampaignSpec(path=path, model_path=model_path, controller_path=controller_path, route=route,
                         n_modes=n_modes, step_s=step, t_end_s=t_end, attitude_limit_deg=limit, settle_fraction=settle,
                         bending_moment=moment, payloads_kg=payloads, airspeeds_m_s=airspeeds, gusts=tuple(gusts),
-                        design=design, plant_fmu=plant_fmu, controller_fmu=controller_fmu)
+                        design=design, plant_fmu=plant_fmu, controller_fmu=controller_fmu,
+                        design_spec=design_spec, options=options)
