@@ -23,9 +23,11 @@ def test_small_gusts_follow_the_linear_loop_and_depart_in_proportion(loop):
     """Two independent paths, the nonlinear closed loop and the linearised
     one: a 0.01 m/s gust agrees with the linear response to 1% in every
     channel; the quadratic couplings make the departure of the normalised
-    response grow in proportion to u_g (0.02 -> 0.1 m/s: 5x, within 3%)."""
+    response grow in proportion to u_g (0.02 -> 0.1 m/s: 5x, within 3%).  The step resolves
+    the controller's fastest modes (~77 rad/s); at 0.02 s TR-BDF2's damping of them leaves
+    a floor of ~1e-3 in the departures of v3 and M2, which the controller keeps small."""
     closed, _ = loop
-    names, units, (tiny, small, larger) = gust_responses(closed, [0.01, 0.02, 0.1], 1.0, 8.0, 0.02,
+    names, units, (tiny, small, larger) = gust_responses(closed, [0.01, 0.02, 0.1], 1.0, 5.0, 0.01,
                                                          states=["q1_2", "q2_7"])
     assert names[-2:] == ["q1_2", "q2_7"] and len(units) == len(names)
     assert all(r.status == "completed" for r in (tiny, small, larger))
@@ -33,7 +35,7 @@ def test_small_gusts_follow_the_linear_loop_and_depart_in_proportion(loop):
     ratio = larger.nonlinearity / small.nonlinearity
     big = larger.nonlinearity > 1e-3  # channels with a measurable departure
     assert big.any()
-    np.testing.assert_allclose(ratio[big], 5.0, rtol=0.03)  # measured 4.97-5.00
+    np.testing.assert_allclose(ratio[big], 5.0, rtol=0.03)  # measured 4.96-5.02
 
 
 def test_state_names_are_checked(loop):

@@ -256,9 +256,10 @@ def test_nan_input_is_rejected_and_host_survives(wing_fmu):
     ({"n_modes": 0}, "n_modes"),
     ({"gust_shape": 7}, "gust_shape"),
     ({"darpa_t_g_s": math.nan}, "darpa_t_g_s"),
+    ({"flap_symmetric_limit_deg": -1.0}, "flap_symmetric_limit_deg"),
 ])
 def test_bad_parameter_is_logged_and_steps_are_refused(goland_fmu, wing_fmu, params, name):
-    host = _Host(wing_fmu if name == "payload_kg" else goland_fmu)
+    host = _Host(wing_fmu if name in ("payload_kg", "flap_symmetric_limit_deg") else goland_fmu)
     fmu = host.new("p", params)
     assert any(name in m for m in host.errors("p"))
     with pytest.raises(FMICallException) as info:
@@ -266,6 +267,47 @@ def test_bad_parameter_is_logged_and_steps_are_refused(goland_fmu, wing_fmu, par
     assert info.value.status == 2
     assert any("doStep" in m and name in m for m in host.errors("p"))
     _close(fmu)
+
+
+def test_actuator_limit_parameters_reach_the_plant(wing_fmu):
+    """Off by default; set, the FMU steps as the in-process plant with the same limits (the
+    plant's limits are checked against analytic answers in tests/test_actuators.py), and
+    its state carries the servo."""
+    from flexase.dynamics.actuators import ActuatorLimits
+    from flexase.fmi.plant import AircraftPlant
+
+    v = {x.name: x for x in read_model_description(str(wing_fmu)).modelVariables}
+    for group in ("flap_symmetric", "flap_differential"):
+        assert v[f"{group}_limit_deg"].unit == "deg" and float(v[f"{group}_limit_deg"].start) == 0.0
+        rate = v[f"{group}_rate_limit_deg_s"]
+        assert rate.unit == "deg/s" and rate.causality == "parameter"
+    assert v["thrust_symmetric_max_N"].unit == "N" and float(v["thrust_symmetric_max_N"].start) == 0.0
+    assert float(v["actuator_bandwidth_rad_s"].start) == 50.0
+    host = _Host(wing_fmu)
+    params = {**FAST, "flap_symmetric_limit_deg": 10.0, "flap_symmetric_rate_limit_deg_s": 20.0,
+              "thrust_symmetric_min_N": 0.0, "thrust_symmetric_max_N": 60.0}
+    command = {"flap_symmetric_deg": lambda t: 30.0, "thrust_symmetric_N": lambda t: 100.0}
+    limited = _run(host, f := host.new("limited", params), WING_OUTPUTS, 10, 0.02, command)
+    state = f.getFMUstate()
+    f.doStep(0.2, 0.02)
+    expected = f.getReal(host.vr(WING_OUTPUTS))
+    f.setFMUstate(state)
+    f.doStep(0.2, 0.02)
+    assert f.getReal(host.vr(WING_OUTPUTS)) == expected
+    f.freeFMUstate(state)
+    _close(f)
+    free = _run(host, f := host.new("free", FAST), WING_OUTPUTS, 10, 0.02, command)
+    _close(f)
+    plant = AircraftPlant(MODELS / "flying_wing.toml", n_modes=FAST["n_modes"], limits=ActuatorLimits(
+        {"flap_symmetric_deg": 10.0}, {"flap_symmetric_deg": 20.0}, {"thrust_symmetric_N": (0.0, 60.0)}))
+    plant.initialize(start_at_trim=True)
+    rows = [[plant.outputs()[n] for n in WING_OUTPUTS]]
+    for k in range(10):
+        plant.set_inputs({"flap_symmetric_deg": 30.0, "thrust_symmetric_N": 100.0})
+        assert plant.do_step(0.02 * k, 0.02)
+        rows.append([plant.outputs()[n] for n in WING_OUTPUTS])
+    assert np.array_equal(limited, np.array(rows))
+    assert np.abs(free - limited).max() > 1e-3 * np.abs(free).max()
 
 
 def test_fmu_state_get_set_and_serialize(goland_fmu):
