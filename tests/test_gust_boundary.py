@@ -89,7 +89,8 @@ def test_gust_boundary_cli_on_two_workers(capsys, models_dir, controller16, tmp_
                  "--attitude-limit-deg", "0.05", "--workers", "2", "--out", str(tmp_path), "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1], parse_constant=_strict)
-    assert set(out) == {"n_modes", "t_end_s", "cases", "files"} and out["n_modes"] == MODES
+    assert set(out) == {"n_modes", "t_end_s", "actuator_limits", "cases", "files"} and out["n_modes"] == MODES
+    assert out["actuator_limits"] is None
     assert [c["t_g_s"] for c in out["cases"]] == [1.0, 2.0]
     assert [c["outcome"] for c in out["cases"]] == ["diverged", "diverged"]
     assert out["cases"][0]["settle_ratio"] is None

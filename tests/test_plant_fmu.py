@@ -283,6 +283,12 @@ def test_actuator_limit_parameters_reach_the_plant(wing_fmu):
         assert rate.unit == "deg/s" and rate.causality == "parameter"
     assert v["thrust_symmetric_max_N"].unit == "N" and float(v["thrust_symmetric_max_N"].start) == 0.0
     assert float(v["actuator_bandwidth_rad_s"].start) == 50.0
+    from flexase.analyses.campaign.fmu_route import limit_parameters
+
+    campaign = limit_parameters({"deflection_deg": {"flap_symmetric_deg": 10.0}, "rate_deg_s":
+                                 {"flap_differential_deg": 20.0}, "thrust_N": {"thrust_symmetric_N": [0.0, 60.0]},
+                                 "bandwidth_rad_s": 40.0})  # a campaign's [limits] on the fmu route
+    assert set(campaign) <= set(v) and all(v[n].causality == "parameter" for n in campaign)
     host = _Host(wing_fmu)
     params = {**FAST, "flap_symmetric_limit_deg": 10.0, "flap_symmetric_rate_limit_deg_s": 20.0,
               "thrust_symmetric_min_N": 0.0, "thrust_symmetric_max_N": 60.0}
