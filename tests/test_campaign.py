@@ -103,7 +103,7 @@ def test_the_grid_and_its_case_ids(models_dir, controller16):
 def test_a_limits_table_limits_the_flaps_of_every_case(models_dir, controller16):
     """``[limits]`` puts the same deflection and rate limits on every control group of the
     model (the ``actuator_limits`` option), changes the case ids, and acts in the
-    in-process loop: with a 0.3 deg deflection limit the same gust bends the wing more."""
+    in-process loop: with a 1.5 deg deflection limit (the trim needs 1.2) the same gust bends the wing more."""
     from flexase.analyses.campaign import case_id, run_case
     from flexase.analyses.campaign.case import CaseSettings
     from flexase.analyses.campaign.engine import campaign_identity
@@ -111,10 +111,10 @@ def test_a_limits_table_limits_the_flaps_of_every_case(models_dir, controller16)
 
     data = _spec(models_dir, controller16, u_g=(2.0,), t_end=2.0)
     plain = spec_from_dict(data, "test")
-    limited = spec_from_dict({**data, "limits": {"deflection_deg": 0.3, "rate_deg_s": 20.0}}, "test")
+    limited = spec_from_dict({**data, "limits": {"deflection_deg": 1.5, "rate_deg_s": 20.0}}, "test")
     groups = [f"{g.name}_deg" for g in load_model(models_dir / "flying_wing.toml").control_groups]
     assert plain.options == {}
-    assert limited.options["actuator_limits"] == {"deflection_deg": {g: 0.3 for g in groups},
+    assert limited.options["actuator_limits"] == {"deflection_deg": {g: 1.5 for g in groups},
                                                   "rate_deg_s": {g: 20.0 for g in groups}, "thrust_N": {},
                                                   "bandwidth_rad_s": 50.0}
     model, controller = plain.model_path.read_bytes(), controller16.read_bytes()
@@ -124,7 +124,7 @@ def test_a_limits_table_limits_the_flaps_of_every_case(models_dir, controller16)
     rows = [run_case(case, CaseSettings(model, "flying_wing.toml", controller, 16, 0.05, 2.0, options=s.options))
             for s in (plain, limited)]
     assert [r.status for r in rows] == ["completed", "completed"]
-    assert abs(rows[1].peak_M2_change_N_m) > 1.05 * abs(rows[0].peak_M2_change_N_m)
+    assert abs(rows[1].peak_M2_change_N_m) > 1.02 * abs(rows[0].peak_M2_change_N_m)  # 4% here
 
 # --------------------------------------------------------------------------------------
 # the example campaign on a 2-worker LocalCluster
