@@ -58,7 +58,7 @@ def test_a_dive_is_stopped_and_called_diverged(models_dir, controller16):
 
 
 def test_a_small_gust_returns_to_trim(models_dir, tmp_path):
-    """With the plant FMU's 30-mode basis (the 16-mode design damps the phugoid too little
+    """With a 30-mode basis (the 16-mode design damps the phugoid too little
     to settle within a test's time)."""
     from flexase.analyses.design import design_controller_file
 

@@ -12,7 +12,7 @@ from flexase.analyses.design import design_controller_file
 from flexase.synthesis.reduction import stable_hankel_singular_values
 from flexase.solvers.trim import trim
 
-N_MODES = 30  # the plant FMU's default basis (6 rigid + 24 symmetric)
+N_MODES = 30  # 6 rigid + 24 symmetric: quick; the FMU default (150) in tests/test_main_job.py
 REQUIRED_DECAY_1_S = 0.2
 REQUIRED_PHUGOID_DAMPING = 0.3
 

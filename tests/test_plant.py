@@ -160,7 +160,7 @@ def test_plant_names_and_defaults(models_dir):
                                   "yaw_deg", "alpha_ref_deg"]
     from flexase.model import load_model
     wing = load_model(models_dir / "flying_wing.toml")
-    assert default_n_modes(wing, "plant") == 30
+    assert default_n_modes(wing, "plant") == 150
     assert input_names(wing) == ["flap_symmetric_deg", "flap_differential_deg",
                                  "thrust_symmetric_N", "thrust_differential_N", "gust_velocity_m_s"]
 

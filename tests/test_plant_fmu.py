@@ -132,7 +132,7 @@ def test_plant_fmus_validate_and_name_variables(wing_fmu, goland_fmu):
     assert v["diverged"].type == "Boolean" and v["diverged"].variability == "discrete"
     assert v["M2_mid"].unit == "N.m" and v["Psi1_mid"].unit == "rad"
     assert v["flap_symmetric_deg"].unit == "deg" and v["thrust_symmetric_N"].unit == "N"
-    assert v["start_at_trim"].start == "true" and v["n_modes"].start == "30"
+    assert v["start_at_trim"].start == "true" and v["n_modes"].start == "150"
     assert float(v["payload_kg"].max) == 227.0
     gv = {x.name: x for x in read_model_description(str(goland_fmu)).modelVariables}
     assert gv["start_at_trim"].start == "false" and gv["n_modes"].start == "12"

@@ -18,7 +18,8 @@ purpose         default
                 within 0.005 deg (alpha) and 0.05 deg (flap) of 300 modes (README)
 ``plant``       6 rigid + :data:`PLANT_ELASTIC_MODES_FREE` symmetric for a free model,
                 :data:`PLANT_MODES_CLAMPED` for a clamped one: the plant FMU, the
-                in-process closed loop and the H-infinity design
+                in-process closed loop and the H-infinity design (150 modes for the
+                flying wing: trim within 0.05 deg of 300 modes, as ``flight``)
 ==============  ====================================================================
 """
 
@@ -36,7 +37,7 @@ __all__ = ["BasisError", "FLIGHT_MODES", "FLUTTER_MODES", "PLANT_ELASTIC_MODES_F
 STATIC_MODES = 150
 FLUTTER_MODES = 12
 FLIGHT_MODES = 150
-PLANT_ELASTIC_MODES_FREE = 24
+PLANT_ELASTIC_MODES_FREE = 144
 PLANT_MODES_CLAMPED = 12
 N_RIGID = 6
 PURPOSES = ("static", "flutter", "flight", "plant")
