@@ -4,12 +4,12 @@
 * :class:`InputError` -- bad input (a model file, a parameter, a design or campaign
   file, a controller file, an option): the command-line interface exits with status 2;
 
-  * :class:`ModelError` -- a model file is malformed or non-physical (file, table path, reason);
+  * :class:`FileError` -- a file is malformed (file, where, reason): :class:`ModelError` a
+    model file (malformed or non-physical), :class:`SpecError` a campaign spec file and its
+    subclass :class:`DesignSpecError` an H-infinity design file;
   * :class:`PlantError` -- a plant parameter out of range;
   * :class:`ControllerFileError` -- a controller file is malformed;
   * :class:`BasisError` -- a number of modes outside the admissible range;
-  * :class:`SpecError` -- a campaign spec file is malformed (file, key, reason);
-    :class:`DesignSpecError`, its subclass, an H-infinity design file;
   * :class:`ResourceError` -- a request beyond a documented limit (file size, nodes, modes,
     steps, sweep points, memory; :mod:`flexase.limits`), refused before anything is allocated;
 
@@ -25,8 +25,8 @@ existed), so ``except ValueError`` keeps catching them.
 
 from __future__ import annotations
 
-__all__ = ["BasisError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FlexaseError", "InputError",
-           "ModelError", "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
+__all__ = ["BasisError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FileError", "FlexaseError",
+           "InputError", "ModelError", "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
 
 
 class FlexaseError(ValueError):
@@ -41,16 +41,18 @@ class SolverError(FlexaseError):
     """A solver failed on valid input: no convergence, no stabilising design (CLI exit status 1)."""
 
 
-class ModelError(InputError):
-    """A model file is malformed or non-physical.
+class FileError(InputError):
+    """A file the user gave is malformed: a model file (:class:`ModelError`) or a spec file
+    (:class:`SpecError`).
 
     Parameters
     ----------
     path : str
-        The model file.
+        The file.
     where : str
-        The table path inside the file, e.g. ``"section.wing.EI2"`` or
-        ``"beam[0].segment[1].length"`` ("" for the file as a whole).
+        Where inside it: a model file's table path (``"section.wing.EI2"``,
+        ``"beam[0].segment[1].length"``) or a spec file's key (``"grid.gust[1].t_g_s"``);
+        ``""`` for the file as a whole.
     reason : str
         What is wrong.
     """
@@ -60,6 +62,10 @@ class ModelError(InputError):
         self.where = where
         self.reason = reason
         super().__init__(f"{self.path}: {where}: {reason}" if where else f"{self.path}: {reason}")
+
+
+class ModelError(FileError):
+    """A model file is malformed or non-physical (``where``: the table path)."""
 
 
 class PlantError(InputError):
@@ -74,24 +80,9 @@ class BasisError(InputError):
     """A number of modes outside the admissible range (the message gives the range)."""
 
 
-class SpecError(InputError):
-    """A spec file (a campaign's or an H-infinity design's TOML file) is malformed.
-
-    Parameters
-    ----------
-    path : str
-        The spec file.
-    where : str
-        The key, e.g. ``"grid.gust[1].t_g_s"``.
-    reason : str
-        What is wrong.
-    """
-
-    def __init__(self, path: str, where: str, reason: str):
-        self.path = str(path)
-        self.where = where
-        self.reason = reason
-        super().__init__(f"{self.path}: {where}: {reason}" if where else f"{self.path}: {reason}")
+class SpecError(FileError):
+    """A spec file (a campaign's or an H-infinity design's TOML file) is malformed
+    (``where``: the key, e.g. ``"grid.gust[1].t_g_s"``)."""
 
 
 class DesignSpecError(SpecError):
