@@ -69,6 +69,18 @@ def test_a_fifo_or_a_device_is_refused_without_reading(tmp_path, capsys):
     refuse(capsys, "modes", tmp_path, match="is a folder")
 
 
+
+def test_a_fifo_as_a_spec_or_design_file_is_refused(tmp_path, capsys):
+    """The campaign spec and the design file go through the model file's reader: a FIFO is
+    refused at once instead of blocking the open."""
+    fifo = tmp_path / "spec.toml"
+    os.mkfifo(fifo)
+    start = time.monotonic()
+    refuse(capsys, "campaign", fifo, match=f"{re.escape(str(fifo))}: is not a regular file")
+    refuse(capsys, "design", str(MODELS / "flying_wing.toml"), "--spec", fifo,
+           match=f"{re.escape(str(fifo))}: is not a regular file")
+    assert time.monotonic() - start < 5.0
+
 def test_a_file_beyond_the_size_limit_is_refused(tmp_path, capsys, monkeypatch):
     path = tmp_path / "big.toml"
     path.write_text((MODELS / "goland.toml").read_text() + "#" * (2 * 2 ** 20))

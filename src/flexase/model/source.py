@@ -1,9 +1,10 @@
-"""Reading a model file: a regular file of bounded size, UTF-8 text, TOML.
+"""Reading a TOML input file (a model file, a campaign spec, a design file): a regular file
+of bounded size, UTF-8 text, TOML.
 
 The checks come before the file is read: a FIFO would block the open, ``/dev/zero`` never
 ends, a huge file would fill memory; a file nested beyond Python's recursion limit would
-crash the TOML parser.  Every problem is one :class:`flexase.errors.ModelError` naming the
-file.
+crash the TOML parser.  Every problem is one :class:`flexase.errors.FileError` (by default
+a :class:`flexase.errors.ModelError`) naming the file.
 """
 
 from __future__ import annotations
@@ -14,20 +15,27 @@ import stat
 import tomllib
 
 from flexase import limits
-from flexase.errors import ModelError
+from flexase.errors import FileError, ModelError
 from flexase.model.values import Invalid
 
 __all__ = ["TOO_DEEP", "read_document"]
 
-TOO_DEEP = "arrays or tables nested too deeply (a model file nests a few levels: NODE tables in arrays)"
+TOO_DEEP = "arrays or tables nested too deeply (an input file nests a few levels, e.g. NODE tables in arrays)"
 
 
-def read_document(path) -> dict:
-    """The parsed TOML document of the model file ``path``.
+def read_document(path, error: type[FileError] = ModelError) -> dict:
+    """The parsed TOML document of the input file ``path``.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    error : subclass of flexase.errors.FileError
+        What to raise (``error(path, where, reason)``): ModelError for a model file,
+        SpecError / DesignSpecError for a spec file.
 
     Raises
     ------
-    ModelError
+    error
         The file is missing, unreadable, not a regular file, larger than
         :data:`flexase.limits.FILE_SIZE`, not UTF-8, not TOML, or nested too deeply.
     """
@@ -35,17 +43,17 @@ def read_document(path) -> dict:
     try:
         return tomllib.loads(_read_text(path))
     except OSError as exc:
-        raise ModelError(path_str, "", f"cannot read the file: {exc.strerror or exc}") from None
+        raise error(path_str, "", f"cannot read the file: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
-        raise ModelError(path_str, "", f"the file is not UTF-8 text: {exc}") from None
+        raise error(path_str, "", f"the file is not UTF-8 text: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         match = re.search(r"line (\d+)", str(exc))
         where = f"line {match.group(1)}" if match else ""
-        raise ModelError(path_str, where, f"TOML syntax error: {exc}") from None
+        raise error(path_str, where, f"TOML syntax error: {exc}") from None
     except RecursionError:
-        raise ModelError(path_str, "", TOO_DEEP) from None
+        raise error(path_str, "", TOO_DEEP) from None
     except Invalid as exc:
-        raise ModelError(path_str, exc.where, exc.reason) from None
+        raise error(path_str, exc.where, exc.reason) from None
 
 
 def _read_text(path) -> str:
@@ -59,7 +67,7 @@ def _read_text(path) -> str:
     """
     info = os.stat(path)
     if stat.S_ISDIR(info.st_mode):
-        raise Invalid("", "is a folder, not a model file")
+        raise Invalid("", "is a folder, not a TOML file")
     if not stat.S_ISREG(info.st_mode):
         raise Invalid("", "is not a regular file (a FIFO, socket or device): give a TOML file")
     limit = int(limits.FILE_SIZE.value())

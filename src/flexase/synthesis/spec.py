@@ -21,14 +21,13 @@ m/s): ``W_s`` and ``W_u`` in 1/unit, ``W_m`` and ``W_d`` in units.
 from __future__ import annotations
 
 import math
-import re
-import tomllib
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 
 from flexase.errors import DesignSpecError
 from flexase.model import values as val
+from flexase.model.source import read_document
 from flexase.model.values import Invalid
 
 __all__ = ["CONTROL_SUFFIXES", "GUST_SHAPES", "REDUCTION_SCALINGS", "Control", "DesignChecks", "DesignGust",
@@ -214,17 +213,7 @@ def load_design_spec(path: str | PathLike) -> DesignSpec:
         out-of-range key, a duplicate name, or weights the synthesis cannot use.
     """
     path_str = str(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except OSError as exc:
-        raise DesignSpecError(path_str, "", f"cannot read the file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise DesignSpecError(path_str, "", f"the file is not UTF-8 text: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        match = re.search(r"line (\d+)", str(exc))
-        raise DesignSpecError(path_str, f"line {match.group(1)}" if match else "",
-                              f"TOML syntax error: {exc}") from None
+    raw = read_document(path, DesignSpecError)
     try:
         return _read_spec(raw, path_str)
     except Invalid as exc:

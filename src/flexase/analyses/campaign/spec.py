@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import tomllib
 from dataclasses import asdict, dataclass, field
 from itertools import product
 from pathlib import Path
@@ -45,6 +44,7 @@ from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
 from flexase.fmi.plant import GUST_SHAPES
 from flexase.model import load_model, values
+from flexase.model.source import read_document
 from flexase.synthesis.spec import default_spec_path, load_design_spec
 
 __all__ = ["CampaignSpec", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
@@ -151,15 +151,7 @@ def load_spec(path) -> CampaignSpec:
         range, a model or controller file that does not exist, a bad model file.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SpecError(path, "", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(path, "", f"cannot read it: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(path, "", f"not valid TOML: {exc}") from None
-    return spec_from_dict(data, path)
+    return spec_from_dict(read_document(path, SpecError), path)
 
 
 def _values(value, where: str, *, minimum=None, exclusive=False) -> tuple:
