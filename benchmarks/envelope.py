@@ -33,14 +33,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from flexase.aero.gust import darpa_intensity
-    from flexase.analyses.design import design_controller_file
-    from flexase.analyses.gust_boundary import GustCaseRunner
+    from flexase.analyses.design import darpa_gust_loop, design_controller_file
     from flexase.dynamics.envelope import DEFAULT_ENVELOPE
     from flexase.fmi.plant import AircraftPlant
 
     controller = Path(tempfile.mkdtemp(prefix="flexase-bench-")) / "controller.npz"
     design_controller_file(MODEL, controller, n_modes=args.modes)
-    loop = GustCaseRunner.from_files(MODEL, controller, args.modes).loop
+    loop, _ = darpa_gust_loop(MODEL, controller, n_modes=args.modes)
     plant = AircraftPlant(MODEL, n_modes=args.modes, darpa_u_g_m_s=2.0)
     plant.initialize(start_at_trim=True)
     start_state = plant.get_state()
