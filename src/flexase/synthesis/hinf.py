@@ -118,6 +118,13 @@ def signal_to_si(name: str) -> float:
     return np.radians(1.0) if name.endswith("_deg") else 1.0
 
 
+def _position(spec, key: str, name: str, available: list, what: str, model: str) -> int:
+    """Index of ``name`` in ``available``; a DesignSpecError at ``key`` naming what the model has."""
+    if name not in available:
+        raise spec.error(key, f"no {what} in model {model} (available: {', '.join(available)})")
+    return available.index(name)
+
+
 def design_model(system: AeroelasticSystem, trim_result: TrimResult, spec: DesignSpec) -> DesignModel:
     """Linearise about the trim (with the reference-node rotations), keep the states of
     the symmetric motion (:func:`flexase.synthesis.reduction.symmetric_states`) and the
@@ -136,19 +143,12 @@ def design_model(system: AeroelasticSystem, trim_result: TrimResult, spec: Desig
     linear = linearise(system, trim_result.state, trim_result.inputs, rotations=True)
     c_meas, names = output_matrix(system, linear)
     names = list(names)
-    rows = []
-    for i, m in enumerate(spec.measurements):
-        if m.name not in names:
-            raise spec.error(f"measurement[{i}].name", f"no measurement '{m.name}' in model "
-                             f"{system.structure.model.name} (defined: {', '.join(names)})")
-        rows.append(names.index(m.name))
+    model = system.structure.model.name
+    rows = [_position(spec, f"measurement[{i}].name", m.name, names, f"measurement '{m.name}'", model)
+            for i, m in enumerate(spec.measurements)]
     inputs = [f"{n}_deg" for n in system.control_names] + [f"{n}_N" for n in system.engine_names]
-    columns = []
-    for j, u in enumerate(spec.controls):
-        if u.name not in inputs:
-            raise spec.error(f"control[{j}].name", f"no control input '{u.name}' in model "
-                             f"{system.structure.model.name} (inputs: {', '.join(inputs)})")
-        columns.append(inputs.index(u.name))
+    columns = [_position(spec, f"control[{j}].name", u.name, inputs, f"control input '{u.name}'", model)
+               for j, u in enumerate(spec.controls)]
     keep = symmetric_states(system, linear)
     return DesignModel(linear.a[np.ix_(keep, keep)], linear.b_u[np.ix_(keep, columns)], linear.b_w[keep],
                        c_meas[np.ix_(rows, keep)], [names[i] for i in rows], [u.name for u in spec.controls],
