@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
-from fmpy import calloc, extract, free, read_model_description, simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
+from fmi_host import Host, fmi_status
 from flexase.fmi.build import build_controller_fmu
 from flexase.fmi.controller_file import (ControllerFileError, load_controller, save_controller,
                                          validate_controller)
@@ -62,31 +62,6 @@ def ctrl_npz(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def controller_fmu(ctrl_npz, tmp_path_factory) -> Path:
     return build_controller_fmu(ctrl_npz, tmp_path_factory.mktemp("ctrl_fmu"))
-
-
-class _Host:
-    """Minimal fmpy host collecting log messages."""
-
-    def __init__(self, fmu_path: Path):
-        self.md = read_model_description(str(fmu_path))
-        self.dir = extract(str(fmu_path))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages: list[tuple[int, str]] = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(
-            lambda env, inst, status, cat, msg: self.messages.append((status, msg.decode())))
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.callbacks = cb
-
-    def new(self, name: str) -> FMU2Slave:
-        fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                        modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        return fmu
 
 
 # --------------------------------------------------------------------------------------
@@ -246,31 +221,31 @@ def test_simulate_fmu_step_response(controller_fmu):
 
 
 def test_nan_input_is_rejected_and_host_survives(controller_fmu):
-    host = _Host(controller_fmu)
+    host = Host(controller_fmu)
     fmu = host.new("bad")
-    fmu.setReal([host.vr["M2_root"]], [math.nan])
+    fmu.setReal([host.ref("M2_root")], [math.nan])
     with pytest.raises(FMICallException) as info:
         fmu.doStep(0.0, 0.01)
     assert info.value.status == 2  # fmi2Discard: pythonfmu cannot return fmi2Error
-    errors = [m for s, m in host.messages if s == 3]
+    errors = [m for _, s, m in host.messages if s == 3]
     assert errors and all("M2_root" in m for m in errors)
     assert any("doStep" in m and "M2_root=nan" in m for m in errors)
     fmu.terminate()
     fmu.freeInstance()
 
     fmu = host.new("good")
-    fmu.setReal([host.vr["M2_root"], host.vr["v3_mid"]], [Y0[1] + 1.0, Y0[0]])
+    fmu.setReal([host.ref("M2_root"), host.ref("v3_mid")], [Y0[1] + 1.0, Y0[0]])
     fmu.doStep(0.0, 0.01)
-    out = fmu.getReal([host.vr[n] for n in OUT])
+    out = fmu.getReal(host.vr(OUT))
     assert all(np.isfinite(out))
     fmu.terminate()
     fmu.freeInstance()
 
 
 def test_fmu_state_get_set_and_serialize(controller_fmu):
-    host = _Host(controller_fmu)
+    host = Host(controller_fmu)
     fmu = host.new("state")
-    vr_in, vr_out = [host.vr[n] for n in IN], [host.vr[n] for n in OUT]
+    vr_in, vr_out = host.vr(IN), host.vr(OUT)
     fmu.setReal(vr_in, list(Y0 + [0.1, 1.0]))
     fmu.doStep(0.0, 0.05)
     state = fmu.getFMUstate()
@@ -290,25 +265,16 @@ def test_fmu_state_get_set_and_serialize(controller_fmu):
     fmu.freeInstance()
 
 
-def _status(call, *args) -> int:
-    """The FMI status of an fmpy call (fmpy raises for discard, error and fatal)."""
-    try:
-        call(*args)
-    except FMICallException as exc:
-        return exc.status
-    return 0
-
-
 def test_fixed_operating_point_set_after_initialisation_is_ignored(controller_fmu):
     """y0.* set after initialisation used to be accepted silently."""
-    host = _Host(controller_fmu)
+    host = Host(controller_fmu)
     fmu = host.new("fixed")
-    vr_y0, vr_out = host.vr["y0.v3_mid"], [host.vr[n] for n in OUT]
+    vr_y0, vr_out = host.ref("y0.v3_mid"), host.vr(OUT)
     before = fmu.getReal(vr_out)
     fmu.setReal([vr_y0], [Y0[0] + 5.0])
     assert fmu.getReal([vr_y0]) == [Y0[0]]
-    assert "'y0.v3_mid' is fixed" in [m for s, m in host.messages if s == 3][-1]
-    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    assert "'y0.v3_mid' is fixed" in [m for _, s, m in host.messages if s == 3][-1]
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 0
     assert fmu.getReal(vr_out) == before  # inputs at y0: no deviation, u = u0
     fmu.terminate()
     fmu.freeInstance()
@@ -317,28 +283,28 @@ def test_fixed_operating_point_set_after_initialisation_is_ignored(controller_fm
 def test_controller_refuses_calls_out_of_sequence_and_stays_usable(controller_fmu):
     """doStep before initialisation, h <= 0 and time jumps are refused (logged, fmi2Discard);
     a garbage state is refused (it used to be fmi2Fatal)."""
-    host = _Host(controller_fmu)
+    host = Host(controller_fmu)
     fmu = FMU2Slave(guid=host.md.guid, unzipDirectory=host.dir,
                     modelIdentifier=host.md.coSimulation.modelIdentifier, instanceName="seq")
     fmu.instantiate(callbacks=host.callbacks, loggingOn=True)
     fmu.setupExperiment(startTime=1.0)
 
     def last_error():
-        return [m for s, m in host.messages if s == 3][-1]
+        return [m for _, s, m in host.messages if s == 3][-1]
 
-    assert _status(fmu.doStep, 1.0, 0.01) == 2 and "in instantiated" in last_error()
+    assert fmi_status(fmu.doStep, 1.0, 0.01) == 2 and "in instantiated" in last_error()
     fmu.enterInitializationMode()
-    fmu.setReal([host.vr["y0.v3_mid"]], [Y0[0]])  # allowed in initialisation mode
+    fmu.setReal([host.ref("y0.v3_mid")], [Y0[0]])  # allowed in initialisation mode
     fmu.exitInitializationMode()
-    vr_in, vr_out = [host.vr[n] for n in IN], [host.vr[n] for n in OUT]
+    vr_in, vr_out = host.vr(IN), host.vr(OUT)
     fmu.setReal(vr_in, list(Y0 + [0.1, 1.0]))
     for h in (0.0, -0.01, math.nan):
-        assert _status(fmu.doStep, 1.0, h) == 2 and "positive and finite" in last_error()
-    assert _status(fmu.doStep, 0.0, 0.01) == 2 and "t = 1.0 s" in last_error()
-    assert _status(fmu.doStep, 1.0, 0.01) == 0
+        assert fmi_status(fmu.doStep, 1.0, h) == 2 and "positive and finite" in last_error()
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 2 and "t = 1.0 s" in last_error()
+    assert fmi_status(fmu.doStep, 1.0, 0.01) == 0
     good = fmu.getFMUstate()
     # a huge step is bounded work (scaling and squaring) and reaches the steady state
-    assert _status(fmu.doStep, 1.01, 1e6) == 0
+    assert fmi_status(fmu.doStep, 1.01, 1e6) == 0
     dy = np.array([0.1, 1.0])
     z_ss = -np.linalg.solve(A_K, B_K @ dy)
     np.testing.assert_allclose(fmu.getReal(vr_out), U0 + C_K @ z_ss + D_K @ dy, rtol=1e-9)
@@ -346,9 +312,9 @@ def test_controller_refuses_calls_out_of_sequence_and_stays_usable(controller_fm
     bad = fmu.deSerializeFMUstate(b"\x00 not a state")
     fmu.setFMUstate(bad)
     assert "fmi2SetFMUstate ignored" in last_error()
-    assert _status(fmu.doStep, 1.01, 0.01) == 2 and "invalid state" in last_error()
+    assert fmi_status(fmu.doStep, 1.01, 0.01) == 2 and "invalid state" in last_error()
     fmu.setFMUstate(good)
-    assert _status(fmu.doStep, 1.01, 0.01) == 0
+    assert fmi_status(fmu.doStep, 1.01, 0.01) == 0
     for state in (good, bad):
         fmu.freeFMUstate(state)
     fmu.terminate()

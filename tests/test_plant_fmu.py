@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description, simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Terminated)
+from fmpy.fmi2 import FMU2Slave, fmi2Terminated
 from fmpy.validation import validate_fmu
 
+from fmi_host import Host, fmi_status
 from flexase.fmi.build import build_plant_fmu
 from flexase.fmi.controller_file import save_controller
 
@@ -64,47 +64,7 @@ def goland_fmu(tmp_path_factory) -> Path:
     return build_plant_fmu(model, folder)
 
 
-class _Host:
-    """Minimal fmpy host: one extracted FMU, instances that log into ``messages``."""
-
-    def __init__(self, fmu_path: Path):
-        self.md = read_model_description(str(fmu_path))
-        self.dir = extract(str(fmu_path))
-        self.var = {v.name: v for v in self.md.modelVariables}
-        self.messages: list[tuple[str, int, str]] = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: self.messages.append(
-            (inst.decode(), status, msg.decode())))
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.callbacks = cb
-
-    def vr(self, names):
-        return [self.var[n].valueReference for n in names]
-
-    def new(self, name: str, params: dict | None = None, init: bool = True) -> FMU2Slave:
-        fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                        modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
-        fmu.setupExperiment(startTime=0.0)
-        for key, value in (params or {}).items():
-            v = self.var[key]
-            if v.type == "Real":
-                fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
-                fmu.setInteger([v.valueReference], [int(value)])
-            else:
-                fmu.setBoolean([v.valueReference], [bool(value)])
-        if init:
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-        return fmu
-
-    def errors(self, instance: str) -> list[str]:
-        return [m for i, s, m in self.messages if i == instance and s >= 3]
-
-
-def _run(host: _Host, fmu: FMU2Slave, names, n_steps: int, h: float, inputs=None) -> np.ndarray:
+def _run(host: Host, fmu: FMU2Slave, names, n_steps: int, h: float, inputs=None) -> np.ndarray:
     rows = [fmu.getReal(host.vr(names))]
     for k in range(n_steps):
         if inputs:
@@ -210,7 +170,7 @@ def test_simulate_fmu_from_trim(wing_fmu):
 
 
 def test_calculated_trim_parameters_and_inputs(wing_fmu):
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = host.new("trim", FAST)
     alpha, thrust, flap = fmu.getReal(host.vr(["alpha_deg", "thrust_per_engine_N", "flap_deg"]))
     assert 2.0 < alpha < 8.0 and 10.0 < thrust < 100.0 and -10.0 < flap < 10.0
@@ -222,7 +182,7 @@ def test_calculated_trim_parameters_and_inputs(wing_fmu):
 
 
 def test_goland_fmu_without_trim_and_gust(goland_fmu):
-    host = _Host(goland_fmu)
+    host = Host(goland_fmu)
     fmu = host.new("g", {"n_modes": 6, "darpa_u_g_m_s": 3.0, "darpa_t_g_s": 0.1})
     rows = _run(host, fmu, GOLAND_OUTPUTS, 4, 0.025)
     assert rows[0].tolist() == [0.0, 0.0, 0.0]
@@ -232,7 +192,7 @@ def test_goland_fmu_without_trim_and_gust(goland_fmu):
 
 
 def test_nan_input_is_rejected_and_host_survives(wing_fmu):
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = host.new("bad", FAST)
     fmu.setReal(host.vr(["flap_symmetric_deg"]), [math.nan])
     errors = host.errors("bad")
@@ -259,7 +219,7 @@ def test_nan_input_is_rejected_and_host_survives(wing_fmu):
     ({"flap_symmetric_limit_deg": -1.0}, "flap_symmetric_limit_deg"),
 ])
 def test_bad_parameter_is_logged_and_steps_are_refused(goland_fmu, wing_fmu, params, name):
-    host = _Host(wing_fmu if name in ("payload_kg", "flap_symmetric_limit_deg") else goland_fmu)
+    host = Host(wing_fmu if name in ("payload_kg", "flap_symmetric_limit_deg") else goland_fmu)
     fmu = host.new("p", params)
     assert any(name in m for m in host.errors("p"))
     with pytest.raises(FMICallException) as info:
@@ -289,7 +249,7 @@ def test_actuator_limit_parameters_reach_the_plant(wing_fmu):
                                  {"flap_differential_deg": 20.0}, "thrust_N": {"thrust_symmetric_N": [0.0, 60.0]},
                                  "bandwidth_rad_s": 40.0})  # a campaign's [limits] on the fmu route
     assert set(campaign) <= set(v) and all(v[n].causality == "parameter" for n in campaign)
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     params = {**FAST, "flap_symmetric_limit_deg": 10.0, "flap_symmetric_rate_limit_deg_s": 20.0,
               "thrust_symmetric_min_N": 0.0, "thrust_symmetric_max_N": 60.0}
     command = {"flap_symmetric_deg": lambda t: 30.0, "thrust_symmetric_N": lambda t: 100.0}
@@ -317,7 +277,7 @@ def test_actuator_limit_parameters_reach_the_plant(wing_fmu):
 
 
 def test_fmu_state_get_set_and_serialize(goland_fmu):
-    host = _Host(goland_fmu)
+    host = Host(goland_fmu)
     names = GOLAND_OUTPUTS
     fmu = host.new("s", {"n_modes": 6, "darpa_u_g_m_s": 3.0, "darpa_t_g_s": 0.1})
     fmu.doStep(0.0, 0.02)
@@ -341,7 +301,7 @@ def test_fmu_state_get_set_and_serialize(goland_fmu):
 
 
 def test_two_plant_fmus_in_one_process_do_not_interfere(wing_fmu, goland_fmu):
-    wing, goland = _Host(wing_fmu), _Host(goland_fmu)
+    wing, goland = Host(wing_fmu), Host(goland_fmu)
     gust = {"gust_velocity_m_s": lambda t: 2.0 * (t > 0.0)}
     g_params = {"n_modes": 6}
     alone_w = _run(wing, f := wing.new("w1", FAST), WING_OUTPUTS, 3, 0.02, gust)
@@ -402,16 +362,7 @@ def _deadline(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
-def _status(call, *args) -> int:
-    """The FMI status of an fmpy call (fmpy raises for discard, error and fatal)."""
-    try:
-        call(*args)
-    except FMICallException as exc:
-        return exc.status
-    return 0
-
-
-def _bare(host: _Host, name: str, logging: bool = True) -> FMU2Slave:
+def _bare(host: Host, name: str, logging: bool = True) -> FMU2Slave:
     fmu = FMU2Slave(guid=host.md.guid, unzipDirectory=host.dir,
                     modelIdentifier=host.md.coSimulation.modelIdentifier, instanceName=name)
     fmu.instantiate(callbacks=host.callbacks, loggingOn=logging)
@@ -420,17 +371,17 @@ def _bare(host: _Host, name: str, logging: bool = True) -> FMU2Slave:
 
 def test_huge_steps_are_refused_at_once_and_the_instance_goes_on(wing_fmu):
     """doStep(0, 1e6) and max_step_s = 1e-9 used to integrate for hours."""
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = host.new("big", FAST)
     with _deadline(300):
-        assert _status(fmu.doStep, 0.0, 1e6) == 2
+        assert fmi_status(fmu.doStep, 0.0, 1e6) == 2
     assert "1e+08 internal steps" in host.errors("big")[-1] and "max_step_s" in host.errors("big")[-1]
     assert fmu.getBoolean(host.vr(["diverged"])) == [False]
-    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 0
     _close(fmu)
     fmu = host.new("tiny", {**FAST, "max_step_s": 1e-9})
     with _deadline(300):
-        assert _status(fmu.doStep, 0.0, 0.01) == 2
+        assert fmi_status(fmu.doStep, 0.0, 0.01) == 2
     assert "max_step_s = 1e-09" in host.errors("tiny")[-1]
     assert fmu.getBoolean(host.vr(["diverged"])) == [False]
     _close(fmu)
@@ -438,13 +389,13 @@ def test_huge_steps_are_refused_at_once_and_the_instance_goes_on(wing_fmu):
 
 def test_bad_step_sizes_are_refused_without_spoiling_the_instance(wing_fmu):
     """h = 0 and h < 0 used to mark the plant diverged, refusing every later step."""
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = host.new("h", FAST)
     for h in (0.0, -0.01, math.nan, math.inf):
-        assert _status(fmu.doStep, 0.0, h) == 2
+        assert fmi_status(fmu.doStep, 0.0, h) == 2
         assert "step size must be positive and finite" in host.errors("h")[-1]
     assert fmu.getBoolean(host.vr(["diverged"])) == [False]
-    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 0
     assert all(np.isfinite(fmu.getReal(host.vr(WING_OUTPUTS))))
     _close(fmu)
 
@@ -452,47 +403,47 @@ def test_bad_step_sizes_are_refused_without_spoiling_the_instance(wing_fmu):
 def test_calls_out_of_the_fmi_sequence_are_refused_and_logged(wing_fmu):
     """doStep before or inside initialisation, and time jumping 0.01 -> 5 -> 0, used to be
     accepted silently."""
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = _bare(host, "seq")
     fmu.setupExperiment(startTime=0.0)
     fmu.setInteger(host.vr(["n_modes"]), [FAST["n_modes"]])
-    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 2
     assert "in instantiated" in host.errors("seq")[-1]
     fmu.enterInitializationMode()
-    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 2
     assert "in initialisation mode" in host.errors("seq")[-1]
     fmu.exitInitializationMode()
-    assert _status(fmu.doStep, 0.0, 0.01) == 0
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 0
     for t in (5.0, 0.0):
-        assert _status(fmu.doStep, t, 0.01) == 2
+        assert fmi_status(fmu.doStep, t, 0.01) == 2
         assert "must be where the previous step ended, t = 0.01 s" in host.errors("seq")[-1]
-    assert _status(fmu.doStep, 0.01, 0.01) == 0
+    assert fmi_status(fmu.doStep, 0.01, 0.01) == 0
     payload = fmu.getReal(host.vr(["payload_kg"]))
     fmu.setReal(host.vr(["payload_kg"]), [0.0])  # fixed after initialisation: ignored
     assert fmu.getReal(host.vr(["payload_kg"])) == payload
     assert "'payload_kg' is fixed" in host.errors("seq")[-1]
     fmu.enterInitializationMode()  # a second initialisation: ignored
     assert "fmi2EnterInitializationMode ignored" in host.errors("seq")[-1]
-    assert _status(fmu.doStep, 0.02, 0.01) == 0
+    assert fmi_status(fmu.doStep, 0.02, 0.01) == 0
     fmu.terminate()
-    assert _status(fmu.doStep, 0.03, 0.01) == 2 and "terminated" in host.errors("seq")[-1]
+    assert fmi_status(fmu.doStep, 0.03, 0.01) == 2 and "terminated" in host.errors("seq")[-1]
     fmu.freeInstance()
 
 
 def test_bad_parameter_gives_a_non_ok_first_step_with_logging_off(wing_fmu):
     """Logging off: the status still reports it; pythonfmu then drops every message."""
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = _bare(host, "quiet", logging=False)
     fmu.setDebugLogging(False, [])
     fmu.setupExperiment(startTime=0.0)
     fmu.setReal(host.vr(["payload_kg"]), [1000.0])
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()  # pythonfmu: fmi2OK (only an exception, fmi2Fatal, is non-OK)
-    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 2
     assert fmu.getBooleanStatus(fmi2Terminated)
     assert host.messages == []
     fmu.setDebugLogging(True, [])
-    assert _status(fmu.doStep, 0.0, 0.01) == 2
+    assert fmi_status(fmu.doStep, 0.0, 0.01) == 2
     assert "payload_kg = 1000" in host.errors("quiet")[-1]
     _close(fmu)
 
@@ -500,7 +451,7 @@ def test_bad_parameter_gives_a_non_ok_first_step_with_logging_off(wing_fmu):
 def test_state_rollback_repeats_the_run_bit_for_bit(wing_fmu):
     """30 modes, u_g = 1 m/s: getFMUstate/setFMUstate (and serialisation) used to differ
     from the original run by ~1 ulp (3.6e-12)."""
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = host.new("rb", {"darpa_u_g_m_s": 1.0, "darpa_t_g_s": 1.0})
     h = 0.01
     for k in range(20):
@@ -531,7 +482,7 @@ def test_state_rollback_repeats_the_run_bit_for_bit(wing_fmu):
 
 def test_garbage_state_is_refused_and_the_instance_recovers(goland_fmu):
     """Deserialising garbage used to be fmi2Fatal (the instance released)."""
-    host = _Host(goland_fmu)
+    host = Host(goland_fmu)
     fmu = host.new("g", {"n_modes": 4})
     fmu.doStep(0.0, 0.01)
     good = fmu.getFMUstate()
@@ -539,11 +490,11 @@ def test_garbage_state_is_refused_and_the_instance_recovers(goland_fmu):
         bad = fmu.deSerializeFMUstate(blob)  # fmi2OK: pythonfmu cannot give fmi2Error
         fmu.setFMUstate(bad)
         assert "fmi2SetFMUstate ignored" in host.errors("g")[-1]
-        assert _status(fmu.doStep, 0.01, 0.01) == 2
+        assert fmi_status(fmu.doStep, 0.01, 0.01) == 2
         assert "invalid state" in host.errors("g")[-1]
         fmu.freeFMUstate(bad)
         fmu.setFMUstate(good)
-        assert _status(fmu.doStep, 0.01, 0.01) == 0
+        assert fmi_status(fmu.doStep, 0.01, 0.01) == 0
         fmu.setFMUstate(good)
     fmu.freeFMUstate(good)
     _close(fmu)
@@ -577,7 +528,7 @@ def test_a_50_ms_darpa_gust_sets_diverged_in_the_fmu(wing_fmu):
     """The FMU ran 30 s of a 50 m/s DARPA gust with every status OK (pitch 89.99 deg, alpha
     27 deg); now doStep is discarded once a strip's angle of attack passes 15 deg, `diverged`
     turns true and the log names the reason."""
-    host = _Host(wing_fmu)
+    host = Host(wing_fmu)
     fmu = host.new("gust50", {**FAST, "darpa_u_g_m_s": 50.0, "darpa_t_g_s": 1.0})
     h, t = 0.01, 0.0
     try:
