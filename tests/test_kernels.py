@@ -182,8 +182,9 @@ def test_compiled_code_is_cached_by_content(tmp_path):
         import numpy as np
         import {module} as k
         shape, rates = k.compiled()
-        q2 = np.ones(1); phi2 = np.zeros((1, 12))
-        args = (q2, phi2, np.tile(np.eye(6), (1, 1, 1)), np.ones(1), np.array([1]), np.array([0]),
+        q2 = np.ones(1); phi1 = np.zeros((1, 12))
+        args = (q2, np.ones(1), np.array([0]), phi1, np.zeros((1, 2, 6, 12)), np.array([[0, 1]]),
+                np.tile(np.eye(6), (1, 1, 1)), np.ones(1), np.array([1]), np.array([0]),
                 np.array([0]), np.array([False]), np.tile(np.eye(3), (1, 1, 1)), np.tile(np.eye(3), (1, 1, 1)),
                 np.zeros((1, 3)), 0, np.array([1.0, 0, 0, 0]), np.zeros(3), np.empty((1, 2, 6)),
                 np.empty((1, 2, 6)), np.empty((2, 3)), np.empty((2, 3, 3)))

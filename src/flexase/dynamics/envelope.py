@@ -77,6 +77,12 @@ def strip_velocities(system, x: np.ndarray, w: np.ndarray | None = None) -> np.n
     """Velocity of every strip relative to the air, in the strip axes, (S, 6) [m/s, rad/s]
     (gust intensities ``w`` (n_gust,) [m/s] included, through the model's own gust
     projection, eq. 31-32)."""
+    q = _air_amplitudes(system, x, w)
+    return (q @ system.phi1_aero.reshape(len(q), -1)).reshape(-1, 6)
+
+
+def _air_amplitudes(system, x, w):
+    """Modal velocities relative to the air (Na,) (freestream mode's included)."""
     lay = system.layout
     q = np.array(x[lay.q1], float)
     if w is not None and len(system.gust_shapes) and np.any(w):
@@ -84,7 +90,7 @@ def strip_velocities(system, x: np.ndarray, w: np.ndarray | None = None) -> np.n
         q = q + q1g @ np.asarray(w, float)
     if system.freestream:
         q = np.append(q, system.airspeed)
-    return (q @ system.phi1_aero.reshape(len(q), -1)).reshape(-1, 6)
+    return q
 
 
 class _Checker:
@@ -101,11 +107,13 @@ class _Checker:
             arms = (mesh.positions[nodes] - mesh.positions[ref]) @ mesh.node_frames[ref]
             self.arms, self.arms2 = arms, np.sum(arms * arms, axis=1)  # strips from the reference node, its frame
             self.y = mesh.positions[nodes, 1]
+            # the in-plane velocity components (v2, v3) of every strip per mode (Na, 2 S)
+            self.in_plane = np.ascontiguousarray(system.phi1_aero[:, :, 1:3]).reshape(len(system.phi1_aero), -1)
 
     def __call__(self, system, x, w, envelope) -> str | None:
         if self.aero:
-            v = strip_velocities(system, x, w)
-            alpha = np.degrees(np.arctan2(-v[:, 2], v[:, 1]))
+            v = (_air_amplitudes(system, x, w) @ self.in_plane).reshape(-1, 2)
+            alpha = np.degrees(np.arctan2(-v[:, 1], v[:, 0]))
             i = int(np.argmax(np.abs(alpha)))
             if not abs(alpha[i]) <= envelope.max_alpha_deg:
                 return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {self.y[i]:.2f} m, beyond "

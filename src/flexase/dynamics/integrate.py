@@ -299,8 +299,8 @@ def iteration_solver(J, dh: float, condense: slice | None = None) -> Callable[[n
     Returns
     -------
     callable
-        ``solve(r) -> z`` (sparse ``splu`` for a sparse ``J``; else the condensed solve,
-        or a dense LU).  The same arguments give bit-identical solutions, which is how a
+        ``solve(r) -> z`` (sparse ``splu`` for a sparse ``J``; else the condensed solve
+        with the explicit inverse of the Schur complement, or a dense LU).  The same arguments give bit-identical solutions, which is how a
         restored plant state repeats the original run exactly.
     """
     n = J.shape[0]
@@ -343,8 +343,13 @@ def _condensed_solver(m: np.ndarray, condense: slice):
     m_kd, m_dk = np.ascontiguousarray(m_kd[rows]), np.ascontiguousarray(m_dk[:, cols])
     schur = m[np.ix_(keep, keep)]
     schur[np.ix_(rows, cols)] -= m_kd @ (m_dk / d[:, None])
-    lu, piv = sla.lu_factor(schur, check_finite=False)
+    # the explicit inverse: one matrix-vector product per solution reads the
+    # matrix once, faster than the two triangular solves of an LU (the
+    # Newton iterations need the solution only to rounding)
+    schur_inverse = sla.inv(schur, check_finite=False)
     inv_d = 1.0 / d
+    if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
+        rows = slice(int(rows[0]), int(rows[-1]) + 1)
     # rows of m_dk with at most one non-zero (lag states driven by one modal
     # velocity each): a gather instead of a matrix product, with the same sums
     sparse = bool(np.all(np.count_nonzero(m_dk, axis=1) <= 1))
@@ -355,7 +360,7 @@ def _condensed_solver(m: np.ndarray, condense: slice):
         y = r[start:stop] * inv_d
         rk = np.concatenate((r[:start], r[stop:]))  # the kept states: [0, start) then [stop, n)
         rk[rows] -= m_kd @ y
-        zk = dgetrs(lu, piv, rk, overwrite_b=1)[0]
+        zk = schur_inverse @ rk
         out = np.empty(n)
         out[:start] = zk[:start]
         out[stop:] = zk[start:]

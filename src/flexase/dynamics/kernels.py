@@ -147,40 +147,79 @@ def _vector_matrix(q, a, out):
             out[i] += c * a[j, i]
 
 
-@_jit(fastmath={"reassoc"})
-def _matrix_vector(a, v, out):
-    """out = a @ v, a dot product per row (sums reordered for SIMD)."""
-    for i in range(a.shape[0]):
-        s = 0.0
-        for j in range(v.shape[0]):
-            s += a[i, j] * v[j]
-        out[i] = s
+@_jit()
+def _project_nodes(q1a, c2, phi1, x1n, y):
+    """x1n = q1a @ phi1 and y = c2 @ phi1 in one pass over phi1 (a BLAS product)."""
+    coefficients = np.empty((2, q1a.shape[0]))
+    coefficients[0] = q1a
+    coefficients[1] = c2
+    both = np.dot(coefficients, phi1)
+    x1n[:] = both[0]
+    y[:] = both[1]
 
 
 @_jit()
-def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
-                 root, quat, p_root, x2g, strain, pos, rot):
-    """x2 and strains at the Gauss points, positions and orientations of all nodes.
+def _displacement_weights(q2, omega_e, elastic, n_rows, c2):
+    """c2 (n_rows,): q2_k / omega_k on the row of phi1 of elastic mode k, else 0:
+    ``c2 @ phi1`` is the nodal displacement field whose resultants are x2."""
+    for j in range(n_rows):
+        c2[j] = 0.0
+    for k in range(q2.shape[0]):
+        c2[elastic[k]] = q2[k] / omega_e[k]
 
-    Parameters
-    ----------
-    q2 : (Ne,)
-    phi2 : (Ne, 12 E)
-        Force modes at the Gauss points (element frames).
-    compliance : (E, 6, 6)
-    lengths : (E,) [m]
-    nodes, parents, element, reverse, rel_a, rel_b, offset :
-        The tree of :class:`flexase.structure.recovery.StrainPath`.
-    root : int
-    quat : (4,), p_root : (3,)
-        Pose of the root node: quaternion (any norm) of its frame, position [m].
-    x2g, strain : (E, 2, 6) out
-    pos : (n_nodes, 3) out [m]
-    rot : (n_nodes, 3, 3) out
-    """
+
+@_jit()
+def _gauss_forces(y, recovery, ends, x2g):
+    """x2 (E, 2, 6) at the Gauss points from the nodal field y (6 n_nodes,) in
+    nodal frames: ``recovery`` (E, 2, 6, 12) maps the element's two nodal
+    6-vectors to its Gauss-point resultants (phi2 = recovery phi1 / omega)."""
+    for e in range(ends.shape[0]):
+        o0 = 6 * ends[e, 0]
+        o1 = 6 * ends[e, 1]
+        for g in range(2):
+            for a in range(6):
+                s = 0.0
+                for b in range(6):
+                    s += recovery[e, g, a, b] * y[o0 + b] + recovery[e, g, a, 6 + b] * y[o1 + b]
+                x2g[e, g, a] = s
+
+
+@_jit()
+def _gauss_forces_transposed(g3, recovery, ends, h):
+    """h (6 n_nodes,) = the transpose of :func:`_gauss_forces` applied to g3 (12 E,):
+    ``phi1 @ h / omega`` is ``phi2 @ g3``."""
+    for i in range(h.shape[0]):
+        h[i] = 0.0
+    for e in range(ends.shape[0]):
+        o0 = 6 * ends[e, 0]
+        o1 = 6 * ends[e, 1]
+        for g in range(2):
+            og = 12 * e + 6 * g
+            for a in range(6):
+                c = g3[og + a]
+                for b in range(6):
+                    h[o0 + b] += recovery[e, g, a, b] * c
+                    h[o1 + b] += recovery[e, g, a, 6 + b] * c
+
+
+@_jit()
+def _project_modes(phi1, n, elastic, omega_e, load, h, dq1, dq2):
+    """dq1 = phi1[:n] @ load and dq2 = phi2 @ g3 (as phi1[elastic] @ h / omega)
+    in one pass over the rows of phi1 (a BLAS product)."""
+    vectors = np.empty((load.shape[0], 2))
+    vectors[:, 0] = load
+    vectors[:, 1] = h
+    both = np.dot(phi1[:n], vectors)
+    dq1[:] = both[:, 0]
+    for k in range(elastic.shape[0]):
+        dq2[k] = both[elastic[k], 1] / omega_e[k]
+
+
+@_jit()
+def _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, root,
+                       quat, p_root, strain, pos, rot):
+    """Strains at the Gauss points of x2g and the deformed shape (see :func:`shape_kernel`)."""
     n_el = lengths.shape[0]
-    flat = np.empty(12 * n_el)
-    _vector_matrix(q2, phi2, flat)
     expo = np.empty((n_el, 3, 3))
     chord = np.empty((n_el, 3))
     k = np.empty((3, 3))
@@ -188,8 +227,6 @@ def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse
     row = np.empty(3)
     for e in range(n_el):
         for g in range(2):
-            for a in range(6):
-                x2g[e, g, a] = flat[12 * e + 6 * g + a]
             for a in range(6):
                 strain[e, g, a] = 0.0
             for b in range(6):
@@ -288,11 +325,47 @@ def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse
 
 
 @_jit()
-def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi1, n, phi2, phi1_ref,
-                 elastic, omega_e, thrust, nodal_mass, mass_translation, g0, x2g, strain, weights, ends,
-                 element_turn, gauss_shape, rot, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates,
-                 kappa_phi, control_map, norm_gain, ref, dx, i_q2, i_qa, i_quat):
-    """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``.
+def shape_kernel(q2, omega_e, elastic, phi1, recovery, ends, compliance, lengths, nodes, parents, element,
+                 reverse, rel_a, rel_b, offset, root, quat, p_root, x2g, strain, pos, rot):
+    """x2 and strains at the Gauss points, positions and orientations of all nodes.
+
+    Parameters
+    ----------
+    q2 : (Ne,)
+    omega_e : (Ne,) [rad/s], elastic : (Ne,) int
+        Frequencies of the elastic modes and their rows in phi1.
+    phi1 : (Na, 6 n_nodes)
+        Velocity modes at the nodes (nodal frames).
+    recovery : (E, 2, 6, 12)
+        Gauss-point resultants (element frame) from the element's two nodal
+        6-vectors in nodal frames (see :func:`_gauss_forces`).
+    ends : (E, 2) int
+    compliance : (E, 6, 6)
+    lengths : (E,) [m]
+    nodes, parents, element, reverse, rel_a, rel_b, offset :
+        The tree of :class:`flexase.structure.recovery.StrainPath`.
+    root : int
+    quat : (4,), p_root : (3,)
+        Pose of the root node: quaternion (any norm) of its frame, position [m].
+    x2g, strain : (E, 2, 6) out
+    pos : (n_nodes, 3) out [m]
+    rot : (n_nodes, 3, 3) out
+    """
+    c2 = np.empty(phi1.shape[0])
+    _displacement_weights(q2, omega_e, elastic, phi1.shape[0], c2)
+    y = np.dot(c2, phi1)
+    _gauss_forces(y, recovery, ends, x2g)
+    _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, root,
+                       quat, p_root, strain, pos, rot)
+
+
+@_jit()
+def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi1, n, omega_e, elastic,
+                 recovery, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn,
+                 gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi,
+                 control_map, norm_gain, ref, x2g, strain, rot, dx, i_q2, i_qa, i_quat):
+    """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``,
+    for a shape already computed by :func:`shape_kernel` (the gust case).
 
     Parameters
     ----------
@@ -303,12 +376,13 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
         ``air_moves`` (a gust), the strips' velocities (else q1a's).
     q2 : (Ne,), qa : (n_lag, Na), quat : (4,)
     u_controls, u_engines : (n_controls,) [rad], (n_engines,) [N]
-    phi1 : (Na, 6 n_nodes); phi2 : (Ne, 12 E)
-        Modes; the first ``n`` of phi1 have an equation.
+    phi1 : (Na, 6 n_nodes)
+        Velocity modes; the first ``n`` have an equation.  The force modes are
+        ``phi2 = recovery phi1[elastic] / omega_e`` (see :func:`_gauss_forces`).
+    omega_e : (Ne,) [rad/s], elastic : (Ne,) int, recovery : (E, 2, 6, 12)
+        As in :func:`shape_kernel`.
     phi1_ref : (N, 6)
         Modes at the reference node.
-    x2g, strain : (E, 2, 6)
-        From :func:`shape_kernel`; ``rot`` its orientations.
     element_turn : (E, 2, 3, 3)
         E^T N_k: nodal frame of the element's node k to the element frame.
     gauss_shape : (2, 2)
@@ -317,13 +391,87 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
         Lag-state input and flap deflection of every strip; the other
         arguments as in :class:`flexase.dynamics.system.AeroelasticSystem`
         (no strips: empty).
+    x2g, strain : (E, 2, 6)
+        From :func:`shape_kernel`; ``rot`` its orientations.
     dx : out
         ``i_q2``, ``i_qa``, ``i_quat``: start of those blocks.
     """
+    size = phi1.shape[1]
+    x1n = np.empty(size)
+    if air_moves:
+        x1s = np.empty(size)
+        _project_nodes(q1a, qstar, phi1, x1n, x1s)
+    else:
+        _vector_matrix(q1a, phi1, x1n)
+        x1s = x1n
+    _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, n, omega_e, elastic, recovery,
+           phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
+           turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
+           strain, rot, dx, i_q2, i_qa, i_quat)
+
+
+@_jit()
+def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, n, omega_e, elastic, recovery, phi1_ref, thrust,
+               nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn, quadratic,
+               control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, compliance, lengths,
+               nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat):
+    """dx/dt (size of x,) of eq. 34 without gust, shape included: :func:`shape_kernel`
+    and :func:`rates_kernel` with one pass over phi1 for x1 and the displacement
+    field together.
+
+    Parameters
+    ----------
+    x : (size,)
+        State; q1 first, then q2 from ``i_q2``, the lag states from ``i_qa``,
+        the quaternion and the position from ``i_quat``.
+    u : (n_controls + n_engines,)
+        Control deflections [rad] then engine thrusts [N].
+    airspeed : float [m/s], freestream : bool
+        With ``freestream`` the last row of phi1 is the freestream mode, of
+        amplitude ``airspeed``.
+    The others as in :func:`shape_kernel` and :func:`rates_kernel`.
+    """
+    ne = omega_e.shape[0]
+    na = phi1.shape[0]
+    q1a = np.empty(na)
+    q1a[:n] = x[:n]
+    if freestream:
+        q1a[n] = airspeed
+    q2 = x[i_q2:i_q2 + ne]
+    n_lag = lag_rates.shape[0]
+    qa = x[i_qa:i_qa + n_lag * na].reshape((n_lag, na))
+    quat = x[i_quat:i_quat + 4]
+    p_root = x[i_quat + 4:i_quat + 7]
+    c2 = np.empty(na)
+    _displacement_weights(q2, omega_e, elastic, na, c2)
+    x1n = np.empty(phi1.shape[1])
+    y = np.empty(phi1.shape[1])
+    _project_nodes(q1a, c2, phi1, x1n, y)
+    n_el = ends.shape[0]
+    x2g = np.empty((n_el, 2, 6))
+    strain = np.empty((n_el, 2, 6))
+    pos = np.empty((nodal_mass.shape[0], 3))
+    rot = np.empty((nodal_mass.shape[0], 3, 3))
+    _gauss_forces(y, recovery, ends, x2g)
+    _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
+                       quat, p_root, strain, pos, rot)
+    dx = np.empty(x.shape[0])
+    _rates(x1n, x1n, q1a, q1a, q2, qa, quat, u[:n_controls], u[n_controls:], phi1, n, omega_e, elastic, recovery,
+           phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
+           turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
+           strain, rot, dx, i_q2, i_qa, i_quat)
+    return dx
+
+
+@_jit()
+def _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, n, omega_e, elastic, recovery,
+           phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
+           turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
+           strain, rot, dx, i_q2, i_qa, i_quat):
+    """The body of :func:`rates_kernel` with x1 at the nodes (``x1n``) and the
+    strips' velocities (``x1s``) given (6 n_nodes,)."""
     n_nodes = nodal_mass.shape[0]
     n_el = ends.shape[0]
-    x1n = np.empty(6 * n_nodes)
-    _vector_matrix(q1a, phi1, x1n)
     load = np.empty(6 * n_nodes)
     g3 = np.empty(12 * n_el)
     p = np.empty(6)
@@ -406,19 +554,14 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
                                     * xin[3 * half + 1] + element_turn[e, k, 2, i] * xin[3 * half + 2])
     n_strips = s_nodes.shape[0]
     if n_strips:
-        if air_moves:
-            x1s = np.empty(6 * n_nodes)
-            _vector_matrix(qstar, phi1, x1s)
-        else:
-            x1s = x1n
         n_lag = lag_rates.shape[0]
-        lam = np.zeros((n_lag, n_strips))  # qa @ kappa_phi
-        delta = np.zeros(n_strips)  # u_controls @ control_map
+        # lag-state gain of every strip, lag_weights @ (qa @ kappa_phi), as (lag_weights @ qa) @ kappa_phi
+        weighted = np.zeros(qa.shape[1])
         for j in range(n_lag):
             for i in range(qa.shape[1]):
-                c = qa[j, i]
-                for st in range(n_strips):
-                    lam[j, st] += c * kappa_phi[i, st]
+                weighted[i] += lag_weights[j] * qa[j, i]
+        gains = np.dot(weighted, kappa_phi)
+        delta = np.zeros(n_strips)  # u_controls @ control_map
         for j in range(u_controls.shape[0]):
             c = u_controls[j]
             for st in range(n_strips):
@@ -436,9 +579,7 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
             for i in range(3):
                 for j in range(3):
                     outer[3 * i + j] = xs[i] * xs[j]
-            gain = 0.0
-            for j in range(lag_weights.shape[0]):
-                gain += lam[j, st] * lag_weights[j]
+            gain = gains[st]
             for i in range(3):
                 s = 0.0
                 for j in range(9):
@@ -449,16 +590,17 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
                 f[i] = s + t * gain
             for b in range(6):
                 load[o + b] += turn[st, 0, b] * f[0] + turn[st, 1, b] * f[1] + turn[st, 2, b] * f[2]
+    ne = q2.shape[0]
+    h = np.empty(6 * n_nodes)
+    _gauss_forces_transposed(g3, recovery, ends, h)
     dq1 = np.empty(n)
-    _matrix_vector(phi1[:n], load, dq1)
+    dq2 = np.empty(ne)
+    _project_modes(phi1, n, elastic, omega_e, load, h, dq1, dq2)
     for i in range(n):
         s = dq1[i]
         for j in range(u_engines.shape[0]):
             s += thrust[i, j] * u_engines[j]
         dx[i] = s
-    ne = q2.shape[0]
-    dq2 = np.empty(ne)
-    _matrix_vector(phi2, g3, dq2)
     for i in range(ne):
         dx[elastic[i]] -= omega_e[i] * q2[i]
         dx[i_q2 + i] = dq2[i] + omega_e[i] * q1a[elastic[i]]
