@@ -19,7 +19,16 @@ class CompiledRates:
 
     def __init__(self, system):
         self.system = system
-        self.data = kernel_data(system)
+        self.data = d = kernel_data(system)
+        lay, path = system.layout, system._path
+        # the arguments of rhs_kernel after (x, u), looked up once
+        self._rhs_constants = (d.n_controls, float(system.airspeed), bool(system.freestream), d.phi1, lay.n_modes,
+                               d.omega_e, d.elastic, d.recovery, d.phi1_ref, d.thrust, d.nodal_mass,
+                               d.mass_translation, d.g0, d.weights, d.ends, d.element_turn, d.gauss_shape,
+                               d.strip_nodes, d.turn, d.quadratic, d.control, d.lag, d.lag_weights, d.lag_rates,
+                               d.kappa_phi, d.control_map, kin.NORM_GAIN, d.reference_node, d.compliance,
+                               d.lengths, path.nodes, path.parents, path.element, path.reverse, path.rel_a,
+                               path.rel_b, path.offset, lay.q2.start, lay.qa.start, lay.quat.start)
 
     @classmethod
     def of(cls, system) -> "CompiledRates | None":
@@ -48,15 +57,8 @@ class CompiledRates:
         x = np.ascontiguousarray(x, dtype=float)
         u = d.no_inputs if u is None else np.ascontiguousarray(u, dtype=float)
         nc = d.n_controls
-        if w is None or not d.gust or not np.any(w):
-            path = system._path
-            return kernels.rhs_kernel(x, u, nc, system.airspeed, system.freestream, d.phi1, lay.n_modes, d.omega_e,
-                                      d.elastic, d.recovery, d.phi1_ref, d.thrust, d.nodal_mass, d.mass_translation,
-                                      d.g0, d.weights, d.ends, d.element_turn, d.gauss_shape, d.strip_nodes, d.turn,
-                                      d.quadratic, d.control, d.lag, d.lag_weights, d.lag_rates, d.kappa_phi,
-                                      d.control_map, kin.NORM_GAIN, d.reference_node, d.compliance, d.lengths,
-                                      path.nodes, path.parents, path.element, path.reverse, path.rel_a, path.rel_b,
-                                      path.offset, lay.q2.start, lay.qa.start, lay.quat.start)
+        if w is None or not d.gust or not np.asarray(w).any():
+            return kernels.rhs_kernel(x, u, *self._rhs_constants)
         q1, q2, qa, quat, pos = system.split(x)
         q1a = np.append(q1, system.airspeed) if system.freestream else q1
         dx = np.empty(lay.size)

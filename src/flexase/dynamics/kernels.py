@@ -3,7 +3,7 @@
 :class:`~flexase.dynamics.system.AeroelasticSystem` evaluates its right-hand
 side either by numpy (the vectorised nodal path of ``system.py``,
 ``structure/recovery.py``, ``modal/couplings.py`` and ``aero/pointwise.py``)
-or, when numba is installed, by the two loops of this module, compiled once
+or, when numba is installed, by the loops of this module, compiled once
 and cached on disk:
 
 * :func:`shape_kernel`: x2 and the strains at the Gauss points of q2, and the
@@ -13,7 +13,16 @@ and cached on disk:
 * :func:`rates_kernel`: the nodal loads (gravity, Gamma1, Gamma2 returned
   from the Gauss points to the nodes, strip loads of eq. 16), the Gauss-point
   integrand of Gamma3, their projections on the modes, and the rates of
-  q1, q2, the lag states, the quaternion and the position.
+  q1, q2, the lag states, the quaternion and the position;
+* :func:`rhs_kernel`: both for a state without gust, from the state vector.
+
+The force modes are not stored: ``phi2 = recovery phi1 / omega`` (the
+resultants of each elastic mode's shape, element by element), so a
+right-hand side reads the velocity modes twice (one BLAS product each way,
+x1 and the displacement field together, then the projections of the nodal
+loads and of the Gamma3 integrand together) instead of reading phi1 and the
+twice larger phi2 twice each; at 150 modes and more that traffic is what
+a right-hand side costs.
 
 They compute the same quantities as the numpy path with the same formulas
 point by point; only the order of the floating-point sums differs
@@ -60,7 +69,7 @@ def enabled() -> bool:
 
 
 def compiled():
-    """``(shape_kernel, rates_kernel)`` compiled by numba, or None (numba missing,
+    """``(shape_kernel, rates_kernel)`` compiled by numba (:func:`rhs_kernel` too), or None (numba missing,
     or ``FLEXASE_NUMBA=0`` when this module was first imported).  The first call
     of each loads it from the cache or compiles it (seconds)."""
     return (shape_kernel, rates_kernel) if _numba is not None else None
