@@ -182,9 +182,8 @@ def test_compiled_code_is_cached_by_content(tmp_path):
         import numpy as np
         import {module} as k
         shape, rates = k.compiled()
-        q2 = np.ones(1); phi1 = np.zeros((1, 12))
-        args = (q2, np.ones(1), np.array([0]), phi1, np.zeros((1, 2, 6, 12)), np.array([[0, 1]]),
-                np.tile(np.eye(6), (1, 1, 1)), np.ones(1), np.array([1]), np.array([0]),
+        q2 = np.ones(1); phi2 = np.zeros((1, 12))
+        args = (q2, phi2, np.tile(np.eye(6), (1, 1, 1)), np.ones(1), np.array([1]), np.array([0]),
                 np.array([0]), np.array([False]), np.tile(np.eye(3), (1, 1, 1)), np.tile(np.eye(3), (1, 1, 1)),
                 np.zeros((1, 3)), 0, np.array([1.0, 0, 0, 0]), np.zeros(3), np.empty((1, 2, 6)),
                 np.empty((1, 2, 6)), np.empty((2, 3)), np.empty((2, 3, 3)))
@@ -198,24 +197,3 @@ def test_compiled_code_is_cached_by_content(tmp_path):
     assert list(cache.rglob("*.nbi"))
     assert (int(first[1]), int(first[2])) == (0, 1)  # compiled
     assert (int(second[1]), int(second[2])) == (1, 0)  # loaded, not compiled
-
-
-def test_force_modes_are_rebuilt_from_the_velocity_modes(flying_wing, goland):
-    """The kernels use phi2 = recovery phi1 / omega instead of phi2: it holds for a
-    free and a clamped model (to rounding: 1e-11 of the largest), and a phi2 that is not the velocity
-    modes' resultants is refused rather than silently replaced."""
-    from flexase.dynamics.compiled import _check_force_modes, kernel_data
-
-    for structure, n in ((flying_wing, 30), (goland, 10)):
-        system = _pair(structure, n)[0]
-        data = kernel_data(system)
-        modes = system.structural_modes
-        nodal = data.phi1[data.elastic].reshape(len(data.elastic), -1, 6)
-        pairs = np.concatenate([nodal[:, data.ends[:, 0]], nodal[:, data.ends[:, 1]]], axis=-1)
-        rebuilt = np.einsum("egak,mek->mega", data.recovery, pairs) / data.omega_e[:, None, None, None]
-        # rounding of the resultants of nodal differences (strains of 2 m elements): ~2e-12
-        assert _relative(rebuilt, modes.phi2) <= 1e-11
-        broken = modes.phi2.copy()
-        broken[-1, 3, 1, 4] += 1e-6 * np.abs(broken).max()
-        with pytest.raises(RuntimeError, match="force modes"):
-            _check_force_modes(broken, data.phi1, data.elastic, data.omega_e, data.recovery, data.ends)

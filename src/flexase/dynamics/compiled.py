@@ -22,8 +22,8 @@ class CompiledRates:
         self.data = d = kernel_data(system)
         lay, path = system.layout, system._path
         # the arguments of rhs_kernel after (x, u), looked up once
-        self._rhs_constants = (d.n_controls, float(system.airspeed), bool(system.freestream), d.phi1, lay.n_modes,
-                               d.omega_e, d.elastic, d.recovery, d.phi1_ref, d.thrust, d.nodal_mass,
+        self._rhs_constants = (d.n_controls, float(system.airspeed), bool(system.freestream), d.phi1, d.phi2,
+                               lay.n_modes, d.omega_e, d.elastic, d.phi1_ref, d.thrust, d.nodal_mass,
                                d.mass_translation, d.g0, d.weights, d.ends, d.element_turn, d.gauss_shape,
                                d.strip_nodes, d.turn, d.quadratic, d.control, d.lag, d.lag_weights, d.lag_rates,
                                d.kappa_phi, d.control_map, kin.NORM_GAIN, d.reference_node, d.compliance,
@@ -44,9 +44,9 @@ class CompiledRates:
         strain = np.empty((d.n_elements, 2, 6))
         positions = np.empty((d.n_nodes, 3))
         rotations = np.empty((d.n_nodes, 3, 3))
-        kernels.shape_kernel(q2, d.omega_e, d.elastic, d.phi1, d.recovery, d.ends, d.compliance, d.lengths,
-                             path.nodes, path.parents, path.element, path.reverse, path.rel_a, path.rel_b,
-                             path.offset, d.reference_node, quat, pos, x2g, strain, positions, rotations)
+        kernels.shape_kernel(q2, d.phi2, d.compliance, d.lengths, path.nodes, path.parents, path.element,
+                             path.reverse, path.rel_a, path.rel_b, path.offset, d.reference_node, quat, pos, x2g,
+                             strain, positions, rotations)
         return positions, rotations, x2g, strain
 
     def rhs(self, x, u, w):
@@ -65,8 +65,8 @@ class CompiledRates:
         positions, rotations, x2g, strain = self.shape(q2, quat, pos)
         q1g = system.gust_matrix(DeformedShape(positions, rotations), quat)[0]
         qstar = system._aero_amplitudes(q1, q1g @ np.asarray(w, dtype=float))
-        kernels.rates_kernel(q1a, qstar, True, q2, qa, quat, u[:nc], u[nc:], d.phi1, lay.n_modes,
-                             d.omega_e, d.elastic, d.recovery, d.phi1_ref, d.thrust, d.nodal_mass,
+        kernels.rates_kernel(q1a, qstar, True, q2, qa, quat, u[:nc], u[nc:], d.phi1, d.phi2, lay.n_modes,
+                             d.omega_e, d.elastic, d.phi1_ref, d.thrust, d.nodal_mass,
                              d.mass_translation, d.g0, d.weights, d.ends, d.element_turn, d.gauss_shape,
                              d.strip_nodes, d.turn, d.quadratic, d.control, d.lag, d.lag_weights, d.lag_rates,
                              d.kappa_phi, d.control_map, kin.NORM_GAIN, d.reference_node, x2g, strain, rotations,
@@ -85,7 +85,7 @@ class KernelData:
     g0: np.ndarray            # (3,) gravity [m/s^2]
     phi1: np.ndarray          # (Na, 6 n_nodes) velocity modes (freestream included)
     phi1_ref: np.ndarray      # (N, 6) at the reference node
-    recovery: np.ndarray      # (E, 2, 6, 12) Gauss-point resultants from the element's nodal 6-vectors
+    phi2: np.ndarray          # (Ne, 12 E) force modes at the Gauss points
     elastic: np.ndarray       # (Ne,) int rows of phi1
     compliance: np.ndarray    # (E, 6, 6)
     lengths: np.ndarray       # (E,)
@@ -132,53 +132,15 @@ def kernel_data(system) -> KernelData:
     turn = np.stack([np.einsum("eia,eib->eab", mesh.element_frames, mesh.node_frames[ends[:, k]])
                      for k in range(2)], axis=1)
     gauss_shape = np.array([[1.0 - xi, xi] for xi in GAUSS_POINTS])
-    recovery = nodal_recovery(system.structure.fe.element_recovery, turn)
     phi1 = c(modes.phi1_flat)
     elastic = c(modes.elastic, dtype=np.int64)
-    _check_force_modes(modes.phi2, phi1, elastic, system.omega_e, recovery, ends)
     return KernelData(system.reference_node, c(system.omega_e, dtype=float), c(system.thrust_matrix),
                       c(system._mass_translation), c(system.g0), phi1,
-                      c(system.modes.phi1[:, system.reference_node, :]), recovery, elastic,
+                      c(system.modes.phi1[:, system.reference_node, :]),
+                      c(modes.phi2_flat) if ne else np.zeros((0, 12 * mesh.n_elements)), elastic,
                       c(modes.compliance), c(mesh.element_lengths, dtype=float), c(modes.nodal_mass),
                       c(modes.gauss_weights), c(mesh.element_nodes, dtype=np.int64), c(turn), c(gauss_shape),
                       *strips, nc,
                       bool(system.layout_strips is not None and len(system.gust_shapes)), np.zeros(system.n_inputs),
                       mesh.n_nodes, mesh.n_elements)
 
-
-def nodal_recovery(element_recovery: np.ndarray, element_turn: np.ndarray) -> np.ndarray:
-    """Gauss-point resultants from the element's two nodal 6-vectors in nodal frames.
-
-    Parameters
-    ----------
-    element_recovery : ndarray, shape (E, 2, 6, 12)
-        Resultants [f; m] (element frame) from the element's local dofs
-        (:attr:`flexase.structure.fem.FEModel.element_recovery`).
-    element_turn : ndarray, shape (E, 2, 3, 3)
-        E^T N_k of the element's two nodes.
-
-    Returns
-    -------
-    ndarray, shape (E, 2, 6, 12)
-        ``recovery[e, g] @ [v_0; v_1]``, v_k a nodal 6-vector [translation;
-        rotation] in the frame of node k: the force mode of a velocity mode
-        (times its frequency), ``phi2 = recovery phi1 / omega``.
-    """
-    blocks = np.repeat(element_turn, 2, axis=1)  # (E, 4, 3, 3): node 0 twice, node 1 twice
-    out = np.empty_like(element_recovery)
-    for b in range(4):
-        out[..., 3 * b:3 * b + 3] = element_recovery[..., 3 * b:3 * b + 3] @ blocks[:, b][:, None]
-    return np.ascontiguousarray(out)
-
-
-def _check_force_modes(phi2, phi1, elastic, omega_e, recovery, ends, rtol=1e-10):
-    """Raise if ``phi2 = recovery phi1[elastic] / omega`` does not hold (the kernels
-    use it instead of phi2)."""
-    if not len(elastic):
-        return
-    nodal = phi1[elastic].reshape(len(elastic), -1, 6)
-    pairs = np.concatenate([nodal[:, ends[:, 0]], nodal[:, ends[:, 1]]], axis=-1)  # (Ne, E, 12)
-    rebuilt = np.einsum("egak,mek->mega", recovery, pairs) / np.asarray(omega_e)[:, None, None, None]
-    error = np.abs(rebuilt - phi2).max()
-    if not error <= rtol * np.abs(phi2).max():
-        raise RuntimeError(f"force modes are not the resultants of the velocity modes (difference {error:.3g})")

@@ -300,8 +300,9 @@ def iteration_solver(J, dh: float, condense: slice | None = None) -> Callable[[n
     -------
     callable
         ``solve(r) -> z`` (sparse ``splu`` for a sparse ``J``; else the condensed solve
-        with the explicit inverse of the Schur complement, or a dense LU).  The same arguments give bit-identical solutions, which is how a
-        restored plant state repeats the original run exactly.
+        with the explicit inverse of the Schur complement, or a dense LU).  The same
+        arguments give bit-identical solutions, which is how a restored plant state
+        repeats the original run exactly.
     """
     n = J.shape[0]
     if sp.issparse(J):

@@ -16,13 +16,14 @@ and cached on disk:
   q1, q2, the lag states, the quaternion and the position;
 * :func:`rhs_kernel`: both for a state without gust, from the state vector.
 
-The force modes are not stored: ``phi2 = recovery phi1 / omega`` (the
-resultants of each elastic mode's shape, element by element), so a
-right-hand side reads the velocity modes twice (one BLAS product each way,
-x1 and the displacement field together, then the projections of the nodal
-loads and of the Gamma3 integrand together) instead of reading phi1 and the
-twice larger phi2 twice each; at 150 modes and more that traffic is what
-a right-hand side costs.
+Each right-hand side reads the mode shapes four times (x1 = q1 phi1, x2 =
+q2 phi2, and the projections of the nodal loads and of the Gamma3 integrand),
+each a BLAS product; with a gust the two products with phi1 (structure and
+air) are one.  (Rebuilding x2 from the velocity modes, phi2 = recovery phi1 /
+omega, would read half as much but loses digits: the shear resultant is the
+stiffness times a small difference of large nodal terms, and the remainder
+checks of tests/test_contributions.py and the finite-difference Jacobian of
+tests/test_system.py see that noise.)
 
 They compute the same quantities as the numpy path with the same formulas
 point by point; only the order of the floating-point sums differs
@@ -146,82 +147,14 @@ def _jit(**options):
 # Kernels: plain loops (numba nopython mode); see the module notes.
 # ----------------------------------------------------------------------------
 @_jit()
-def _vector_matrix(q, a, out):
-    """out = q @ a, a row by row (contiguous: vectorised without reordering sums)."""
-    for i in range(out.shape[0]):
-        out[i] = 0.0
-    for j in range(q.shape[0]):
-        c = q[j]
-        for i in range(out.shape[0]):
-            out[i] += c * a[j, i]
-
-
-@_jit()
 def _project_nodes(q1a, c2, phi1, x1n, y):
-    """x1n = q1a @ phi1 and y = c2 @ phi1 in one pass over phi1 (a BLAS product)."""
+    """x1n = q1a @ phi1 and y = c2 @ phi1 in one pass over phi1 (one BLAS product)."""
     coefficients = np.empty((2, q1a.shape[0]))
     coefficients[0] = q1a
     coefficients[1] = c2
     both = np.dot(coefficients, phi1)
     x1n[:] = both[0]
     y[:] = both[1]
-
-
-@_jit()
-def _displacement_weights(q2, omega_e, elastic, n_rows, c2):
-    """c2 (n_rows,): q2_k / omega_k on the row of phi1 of elastic mode k, else 0:
-    ``c2 @ phi1`` is the nodal displacement field whose resultants are x2."""
-    for j in range(n_rows):
-        c2[j] = 0.0
-    for k in range(q2.shape[0]):
-        c2[elastic[k]] = q2[k] / omega_e[k]
-
-
-@_jit()
-def _gauss_forces(y, recovery, ends, x2g):
-    """x2 (E, 2, 6) at the Gauss points from the nodal field y (6 n_nodes,) in
-    nodal frames: ``recovery`` (E, 2, 6, 12) maps the element's two nodal
-    6-vectors to its Gauss-point resultants (phi2 = recovery phi1 / omega)."""
-    for e in range(ends.shape[0]):
-        o0 = 6 * ends[e, 0]
-        o1 = 6 * ends[e, 1]
-        for g in range(2):
-            for a in range(6):
-                s = 0.0
-                for b in range(6):
-                    s += recovery[e, g, a, b] * y[o0 + b] + recovery[e, g, a, 6 + b] * y[o1 + b]
-                x2g[e, g, a] = s
-
-
-@_jit()
-def _gauss_forces_transposed(g3, recovery, ends, h):
-    """h (6 n_nodes,) = the transpose of :func:`_gauss_forces` applied to g3 (12 E,):
-    ``phi1 @ h / omega`` is ``phi2 @ g3``."""
-    for i in range(h.shape[0]):
-        h[i] = 0.0
-    for e in range(ends.shape[0]):
-        o0 = 6 * ends[e, 0]
-        o1 = 6 * ends[e, 1]
-        for g in range(2):
-            og = 12 * e + 6 * g
-            for a in range(6):
-                c = g3[og + a]
-                for b in range(6):
-                    h[o0 + b] += recovery[e, g, a, b] * c
-                    h[o1 + b] += recovery[e, g, a, 6 + b] * c
-
-
-@_jit()
-def _project_modes(phi1, n, elastic, omega_e, load, h, dq1, dq2):
-    """dq1 = phi1[:n] @ load and dq2 = phi2 @ g3 (as phi1[elastic] @ h / omega)
-    in one pass over the rows of phi1 (a BLAS product)."""
-    vectors = np.empty((load.shape[0], 2))
-    vectors[:, 0] = load
-    vectors[:, 1] = h
-    both = np.dot(phi1[:n], vectors)
-    dq1[:] = both[:, 0]
-    for k in range(elastic.shape[0]):
-        dq2[k] = both[elastic[k], 1] / omega_e[k]
 
 
 @_jit()
@@ -334,21 +267,24 @@ def _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, revers
 
 
 @_jit()
-def shape_kernel(q2, omega_e, elastic, phi1, recovery, ends, compliance, lengths, nodes, parents, element,
-                 reverse, rel_a, rel_b, offset, root, quat, p_root, x2g, strain, pos, rot):
+def _gauss_forces(q2, phi2, x2g):
+    """x2g (E, 2, 6) = q2 @ phi2 (a BLAS product)."""
+    if q2.shape[0]:
+        x2g[:] = np.dot(q2, phi2).reshape(x2g.shape)
+    else:
+        x2g[:] = 0.0
+
+
+@_jit()
+def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
+                 root, quat, p_root, x2g, strain, pos, rot):
     """x2 and strains at the Gauss points, positions and orientations of all nodes.
 
     Parameters
     ----------
     q2 : (Ne,)
-    omega_e : (Ne,) [rad/s], elastic : (Ne,) int
-        Frequencies of the elastic modes and their rows in phi1.
-    phi1 : (Na, 6 n_nodes)
-        Velocity modes at the nodes (nodal frames).
-    recovery : (E, 2, 6, 12)
-        Gauss-point resultants (element frame) from the element's two nodal
-        6-vectors in nodal frames (see :func:`_gauss_forces`).
-    ends : (E, 2) int
+    phi2 : (Ne, 12 E)
+        Force modes at the Gauss points (element frames).
     compliance : (E, 6, 6)
     lengths : (E,) [m]
     nodes, parents, element, reverse, rel_a, rel_b, offset :
@@ -360,17 +296,14 @@ def shape_kernel(q2, omega_e, elastic, phi1, recovery, ends, compliance, lengths
     pos : (n_nodes, 3) out [m]
     rot : (n_nodes, 3, 3) out
     """
-    c2 = np.empty(phi1.shape[0])
-    _displacement_weights(q2, omega_e, elastic, phi1.shape[0], c2)
-    y = np.dot(c2, phi1)
-    _gauss_forces(y, recovery, ends, x2g)
+    _gauss_forces(q2, phi2, x2g)
     _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, root,
                        quat, p_root, strain, pos, rot)
 
 
 @_jit()
-def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi1, n, omega_e, elastic,
-                 recovery, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn,
+def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
+                 phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn,
                  gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi,
                  control_map, norm_gain, ref, x2g, strain, rot, dx, i_q2, i_qa, i_quat):
     """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``,
@@ -385,11 +318,10 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
         ``air_moves`` (a gust), the strips' velocities (else q1a's).
     q2 : (Ne,), qa : (n_lag, Na), quat : (4,)
     u_controls, u_engines : (n_controls,) [rad], (n_engines,) [N]
-    phi1 : (Na, 6 n_nodes)
-        Velocity modes; the first ``n`` have an equation.  The force modes are
-        ``phi2 = recovery phi1[elastic] / omega_e`` (see :func:`_gauss_forces`).
-    omega_e : (Ne,) [rad/s], elastic : (Ne,) int, recovery : (E, 2, 6, 12)
-        As in :func:`shape_kernel`.
+    phi1 : (Na, 6 n_nodes); phi2 : (Ne, 12 E)
+        Modes; the first ``n`` of phi1 have an equation.
+    omega_e : (Ne,) [rad/s], elastic : (Ne,) int
+        Frequencies of the elastic modes and their rows in phi1.
     phi1_ref : (N, 6)
         Modes at the reference node.
     element_turn : (E, 2, 3, 3)
@@ -411,22 +343,21 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
         x1s = np.empty(size)
         _project_nodes(q1a, qstar, phi1, x1n, x1s)
     else:
-        _vector_matrix(q1a, phi1, x1n)
+        x1n[:] = np.dot(q1a, phi1)
         x1s = x1n
-    _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, n, omega_e, elastic, recovery,
+    _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
            phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
            turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
            strain, rot, dx, i_q2, i_qa, i_quat)
 
 
 @_jit()
-def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, n, omega_e, elastic, recovery, phi1_ref, thrust,
+def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust,
                nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn, quadratic,
                control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, compliance, lengths,
                nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat):
     """dx/dt (size of x,) of eq. 34 without gust, shape included: :func:`shape_kernel`
-    and :func:`rates_kernel` with one pass over phi1 for x1 and the displacement
-    field together.
+    and :func:`rates_kernel` in one call, from the state vector.
 
     Parameters
     ----------
@@ -451,21 +382,17 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, n, omega_e, elastic
     qa = x[i_qa:i_qa + n_lag * na].reshape((n_lag, na))
     quat = x[i_quat:i_quat + 4]
     p_root = x[i_quat + 4:i_quat + 7]
-    c2 = np.empty(na)
-    _displacement_weights(q2, omega_e, elastic, na, c2)
-    x1n = np.empty(phi1.shape[1])
-    y = np.empty(phi1.shape[1])
-    _project_nodes(q1a, c2, phi1, x1n, y)
+    x1n = np.dot(q1a, phi1)
     n_el = ends.shape[0]
     x2g = np.empty((n_el, 2, 6))
     strain = np.empty((n_el, 2, 6))
     pos = np.empty((nodal_mass.shape[0], 3))
     rot = np.empty((nodal_mass.shape[0], 3, 3))
-    _gauss_forces(y, recovery, ends, x2g)
+    _gauss_forces(q2, phi2, x2g)
     _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
                        quat, p_root, strain, pos, rot)
     dx = np.empty(x.shape[0])
-    _rates(x1n, x1n, q1a, q1a, q2, qa, quat, u[:n_controls], u[n_controls:], phi1, n, omega_e, elastic, recovery,
+    _rates(x1n, x1n, q1a, q1a, q2, qa, quat, u[:n_controls], u[n_controls:], phi1, phi2, n, omega_e, elastic,
            phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
            turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
            strain, rot, dx, i_q2, i_qa, i_quat)
@@ -473,7 +400,7 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, n, omega_e, elastic
 
 
 @_jit()
-def _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, n, omega_e, elastic, recovery,
+def _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
            phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
            turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
            strain, rot, dx, i_q2, i_qa, i_quat):
@@ -600,11 +527,8 @@ def _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, n, o
             for b in range(6):
                 load[o + b] += turn[st, 0, b] * f[0] + turn[st, 1, b] * f[1] + turn[st, 2, b] * f[2]
     ne = q2.shape[0]
-    h = np.empty(6 * n_nodes)
-    _gauss_forces_transposed(g3, recovery, ends, h)
-    dq1 = np.empty(n)
-    dq2 = np.empty(ne)
-    _project_modes(phi1, n, elastic, omega_e, load, h, dq1, dq2)
+    dq1 = np.dot(phi1[:n], load)
+    dq2 = np.dot(phi2, g3) if ne else np.zeros(0)
     for i in range(n):
         s = dq1[i]
         for j in range(u_engines.shape[0]):
