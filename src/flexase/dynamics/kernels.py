@@ -147,14 +147,14 @@ def _jit(**options):
 # Kernels: plain loops (numba nopython mode); see the module notes.
 # ----------------------------------------------------------------------------
 @_jit()
-def _project_nodes(q1a, c2, phi1, x1n, y):
-    """x1n = q1a @ phi1 and y = c2 @ phi1 in one pass over phi1 (one BLAS product)."""
+def _structure_and_air(q1a, qstar, phi1, x1n, x1s):
+    """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1 (one BLAS product)."""
     coefficients = np.empty((2, q1a.shape[0]))
     coefficients[0] = q1a
-    coefficients[1] = c2
+    coefficients[1] = qstar
     both = np.dot(coefficients, phi1)
     x1n[:] = both[0]
-    y[:] = both[1]
+    x1s[:] = both[1]
 
 
 @_jit()
@@ -341,7 +341,7 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
     x1n = np.empty(size)
     if air_moves:
         x1s = np.empty(size)
-        _project_nodes(q1a, qstar, phi1, x1n, x1s)
+        _structure_and_air(q1a, qstar, phi1, x1n, x1s)
     else:
         x1n[:] = np.dot(q1a, phi1)
         x1s = x1n
