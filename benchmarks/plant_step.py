@@ -6,7 +6,7 @@ communication steps (``do_step`` and the outputs, CPU time) of the in-process
 plant (:class:`flexase.fmi.plant.AircraftPlant`) and, side by side in
 alternating blocks, of the plant FMU (built once into a temporary folder)
 through fmpy.  Prints per basis size the CPU ms per step, the real-time factor
-(0.01 s over the step's CPU time), right-hand sides and LU solves per step, the
+(0.01 s over the step's CPU time), right-hand sides and linear solves per step, the
 trim's CPU seconds and the FMU's step and its ratio to the in-process one.
 
     python benchmarks/plant_step.py [--modes 30 150 300] [--json] [--no-fmu]
@@ -184,7 +184,7 @@ def main(argv=None) -> int:
         return 0
     print(f"flying wing at trim + {FLAP_OFFSET_DEG:g} deg flap, {STEP_S:g} s steps, CPU time, "
           f"BLAS threads {threads}, kernels {backend}")
-    print(f"{'modes':>6} {'step ms':>8} {'x real time':>11} {'rhs/step':>9} {'LU solves/step':>15} "
+    print(f"{'modes':>6} {'step ms':>8} {'x real time':>11} {'rhs/step':>9} {'solves/step':>15} "
           f"{'trim s':>7} {'FMU step ms':>12} {'FMU/plant':>10}")
     for c in cases:
         fmu = (f"{c['fmu_step_ms']:12.2f} {c['fmu_ratio']:10.2f}" if c["fmu_step_ms"] is not None

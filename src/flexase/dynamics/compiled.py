@@ -65,7 +65,7 @@ class CompiledRates:
         positions, rotations, x2g, strain = self.shape(q2, quat, pos)
         q1g = system.gust_matrix(DeformedShape(positions, rotations), quat)[0]
         qstar = system._aero_amplitudes(q1, q1g @ np.asarray(w, dtype=float))
-        kernels.rates_kernel(q1a, qstar, True, q2, qa, quat, u[:nc], u[nc:], d.phi1, d.phi2, lay.n_modes,
+        kernels.rates_kernel(q1a, qstar, q2, qa, quat, u[:nc], u[nc:], d.phi1, d.phi2, lay.n_modes,
                              d.omega_e, d.elastic, d.phi1_ref, d.thrust, d.nodal_mass,
                              d.mass_translation, d.g0, d.weights, d.ends, d.element_turn, d.gauss_shape,
                              d.strip_nodes, d.turn, d.quadratic, d.control, d.lag, d.lag_weights, d.lag_rates,

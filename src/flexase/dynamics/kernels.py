@@ -302,20 +302,20 @@ def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse
 
 
 @_jit()
-def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
+def rates_kernel(q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
                  phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn,
                  gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi,
                  control_map, norm_gain, ref, x2g, strain, rot, dx, i_q2, i_qa, i_quat):
     """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``,
-    for a shape already computed by :func:`shape_kernel` (the gust case).
+    for a shape already computed by :func:`shape_kernel` and the air moving
+    relative to the structure (a gust; without one :func:`rhs_kernel` does both).
 
     Parameters
     ----------
     q1a : (Na,)
         Velocity amplitudes of the structure (with the freestream mode's, if any).
     qstar : (Na,)
-        Those relative to the air: the lag states' input, and, if
-        ``air_moves`` (a gust), the strips' velocities (else q1a's).
+        Those relative to the air: the lag states' input and the strips' velocities.
     q2 : (Ne,), qa : (n_lag, Na), quat : (4,)
     u_controls, u_engines : (n_controls,) [rad], (n_engines,) [N]
     phi1 : (Na, 6 n_nodes); phi2 : (Ne, 12 E)
@@ -337,14 +337,9 @@ def rates_kernel(q1a, qstar, air_moves, q2, qa, quat, u_controls, u_engines, phi
     dx : out
         ``i_q2``, ``i_qa``, ``i_quat``: start of those blocks.
     """
-    size = phi1.shape[1]
-    x1n = np.empty(size)
-    if air_moves:
-        x1s = np.empty(size)
-        _structure_and_air(q1a, qstar, phi1, x1n, x1s)
-    else:
-        x1n[:] = np.dot(q1a, phi1)
-        x1s = x1n
+    x1n = np.empty(phi1.shape[1])
+    x1s = np.empty(phi1.shape[1])
+    _structure_and_air(q1a, qstar, phi1, x1n, x1s)
     _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
            phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
            turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
