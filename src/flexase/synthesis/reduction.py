@@ -88,13 +88,21 @@ def band_limited(sys, band_rad_s: float):
     return spectral_part(sys, lambda re, im: np.hypot(re, im) < band_rad_s)
 
 
+MARGINAL_POLE = 1e-12
+"""Poles with ``|Re| <= MARGINAL_POLE * ||A||_1`` sit on the imaginary axis to round-off
+(the rigid-body poles at zero: their computed real part falls on either side)."""
+
+
 def stable_hankel_singular_values(sys) -> np.ndarray:
-    """Hankel singular values of the stable part of ``sys`` (a
-    ``control.StateSpace``), descending; the unstable poles (count them with
-    ``np.sum(sys.poles().real >= 0)``) have none."""
+    """Hankel singular values of the asymptotically stable part of ``sys`` (a
+    ``control.StateSpace``), descending; the unstable poles and those on the
+    imaginary axis to round-off (:data:`MARGINAL_POLE`: a rigid-body pole at
+    -1e-15 would make the Gramian's Lyapunov equation singular) have none."""
     import control
 
-    stable = spectral_part(sys, lambda re, im: re < 0.0)
+    a = np.asarray(sys.A)
+    tol = MARGINAL_POLE * (np.linalg.norm(a, 1) if a.size else 0.0)
+    stable = spectral_part(sys, lambda re, im: re < -tol)
     if stable.nstates == 0:
         return np.zeros(0)
     stable = control.ss(stable.A, stable.B, stable.C, np.zeros_like(np.asarray(stable.D)))
