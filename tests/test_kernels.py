@@ -175,7 +175,8 @@ def test_compiled_code_is_cached_by_content(tmp_path):
     cache = tmp_path / "cache"
     copy = tmp_path / "copy"
     copy.mkdir()
-    (copy / "kernels.py").write_text(open(kernels.__file__).read())
+    for source in kernels.SOURCES:  # the files of the package's compiled code
+        (copy / source.name).write_text(source.read_text())
     script = """
         import sys
         sys.path.insert(0, {folder!r})  # '': the installed package

@@ -125,9 +125,11 @@ class _Failure(Exception):
 class _Solver:
     """State shared by the steps of one run: counters, Jacobian, LU."""
 
-    def __init__(self, rhs, jac, inputs, rtol, atol, kappa, max_iter, theta_refresh, condense=None):
+    def __init__(self, rhs, jac, inputs, rtol, atol, kappa, max_iter, theta_refresh, condense=None,
+                 fast_step=None):
         self.rhs, self.jac, self.inputs = rhs, jac, inputs
         self.condense = condense
+        self.fast_step = fast_step
         self.rtol, self.atol = rtol, atol
         self.kappa, self.max_iter, self.theta_refresh = kappa, max_iter, theta_refresh
         self.J = None
@@ -241,6 +243,18 @@ class _Solver:
         side at the new state is evaluated when a next step needs it)."""
         if self.J_stale:
             self.refresh_jacobian(t, x)
+        if self.fast_step is not None and scheme == "trbdf2" and not want_error:
+            self.ensure_lu(_D * h)
+            done = self.fast_step(t, x, fx, h, self.lu, self.eta, self.kappa, self.max_iter, self.rtol, self.atol)
+            if done is not None:
+                x1, th, self.eta, (n_f, n_newton, n_solve) = done
+                self.n_f += n_f
+                self.n_newton += n_newton
+                self.n_solve += n_solve
+                if th > self.theta_refresh:
+                    self.J_stale = True
+                return x1, None, None
+            # declined or failed: the steps below compute the same (and raise its failure)
         if scheme == "trapezoidal":
             dh = 0.5 * h
             self.ensure_lu(dh)
@@ -324,7 +338,66 @@ def _lu_solver(m: np.ndarray):
     return solve
 
 
-def _condensed_solver(m: np.ndarray, condense: slice):
+@dataclass
+class CondensedSolver:
+    """Solver of ``m z = r`` eliminating the states ``start:stop``, whose block of ``m``
+    is diagonal (built by :func:`_condensed_solver`).  Its arrays are public so that a
+    compiled step (``integrate``'s ``fast_step``) can do the same solve.
+
+    Attributes
+    ----------
+    n, start, stop : int
+        Size of ``m``; the eliminated states are ``start:stop`` (nd of them).
+    inv_d : ndarray (nd,)
+        Inverse of the diagonal block.
+    rows : ndarray of int (nr,)
+        Kept states (numbered among the n - nd kept ones) the eliminated ones act on.
+    m_kd : ndarray (nr, nd)
+        Those rows of the kept-by-eliminated block.
+    schur_inverse : ndarray (n - nd, n - nd)
+        Explicit inverse of the Schur complement of the kept states.
+    sparse : bool
+        Every eliminated state is driven by at most one kept state: then
+        ``values * z_kept[gather]`` replaces ``m_dk @ z_kept[cols]``.
+    gather, values : ndarray (nd,)
+    cols : ndarray of int (nc,), m_dk : ndarray (nd, nc)
+    """
+
+    n: int
+    start: int
+    stop: int
+    inv_d: np.ndarray
+    rows: np.ndarray
+    m_kd: np.ndarray
+    schur_inverse: np.ndarray
+    sparse: bool
+    gather: np.ndarray
+    values: np.ndarray
+    cols: np.ndarray
+    m_dk: np.ndarray
+
+    def __post_init__(self):
+        rows = self.rows
+        # a block of consecutive rows indexes as a slice (faster than a gather in numpy)
+        contiguous = len(rows) and rows[-1] - rows[0] + 1 == len(rows)
+        self._rows_index = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """z (n,) with ``m z = r`` (n,)."""
+        start, stop, n = self.start, self.stop, self.n
+        y = r[start:stop] * self.inv_d
+        rk = np.concatenate((r[:start], r[stop:]))  # the kept states: [0, start) then [stop, n)
+        rk[self._rows_index] -= self.m_kd @ y
+        zk = self.schur_inverse @ rk
+        out = np.empty(n)
+        out[:start] = zk[:start]
+        out[stop:] = zk[start:]
+        coupled = self.values * zk[self.gather] if self.sparse else self.m_dk @ zk[self.cols]
+        out[start:stop] = y - coupled * self.inv_d
+        return out
+
+
+def _condensed_solver(m: np.ndarray, condense: slice) -> CondensedSolver | None:
     """Solver of m z = r eliminating the states ``condense`` (a slice), whose block
     of m is diagonal; None if it is not (or is empty)."""
     n = m.shape[0]
@@ -348,27 +421,15 @@ def _condensed_solver(m: np.ndarray, condense: slice):
     # matrix once, faster than the two triangular solves of an LU (the
     # Newton iterations need the solution only to rounding)
     schur_inverse = sla.inv(schur, check_finite=False)
-    inv_d = 1.0 / d
-    if len(rows) and rows[-1] - rows[0] + 1 == len(rows):
-        rows = slice(int(rows[0]), int(rows[-1]) + 1)
     # rows of m_dk with at most one non-zero (lag states driven by one modal
     # velocity each): a gather instead of a matrix product, with the same sums
     sparse = bool(np.all(np.count_nonzero(m_dk, axis=1) <= 1))
-    gather = cols[np.argmax(m_dk != 0.0, axis=1)] if len(cols) else np.zeros(len(cond), int)
-    values = m_dk[np.arange(len(cond)), np.argmax(m_dk != 0.0, axis=1)] if len(cols) else np.zeros(len(cond))
-
-    def solve(r):
-        y = r[start:stop] * inv_d
-        rk = np.concatenate((r[:start], r[stop:]))  # the kept states: [0, start) then [stop, n)
-        rk[rows] -= m_kd @ y
-        zk = schur_inverse @ rk
-        out = np.empty(n)
-        out[:start] = zk[:start]
-        out[stop:] = zk[start:]
-        out[start:stop] = y - (values * zk[gather] if sparse else m_dk @ zk[cols]) * inv_d
-        return out
-
-    return solve
+    first = np.argmax(m_dk != 0.0, axis=1)
+    gather = cols[first] if len(cols) else np.zeros(len(cond), np.int64)
+    values = m_dk[np.arange(len(cond)), first] if len(cols) else np.zeros(len(cond))
+    return CondensedSolver(n=n, start=start, stop=stop, inv_d=1.0 / d, rows=rows.astype(np.int64), m_kd=m_kd,
+                           schur_inverse=schur_inverse, sparse=sparse, gather=gather.astype(np.int64),
+                           values=np.ascontiguousarray(values), cols=cols.astype(np.int64), m_dk=m_dk)
 
 
 def integrate(
@@ -394,6 +455,7 @@ def integrate(
     save_every: int = 1,
     jacobian_cache: dict | None = None,
     condense: slice | None = None,
+    fast_step: Callable | None = None,
 ) -> IntegrationResult:
     """Integrate ``dx/dt = f(t, x)`` with TR-BDF2 (or the trapezoidal rule).
 
@@ -450,6 +512,14 @@ def integrate(
         them (a Schur complement of the other states), which reads about
         half the memory of a full LU per solution.  Falls back to the full LU
         when that block of J is not diagonal.
+    fast_step : callable, optional
+        A compiled fixed TR-BDF2 step of this ``rhs`` (no error estimate):
+        ``fast_step(t, x, fx, h, solve, eta, newton_kappa, max_newton_iter, rtol, atol)``
+        with ``solve`` the factorised iteration matrix ``I - d h J`` and ``eta`` the
+        Newton rate estimate, returning ``(x_new, theta_max, eta_new, (n_rhs, n_newton,
+        n_solves))`` after the same stages and Newton iterations as this module's
+        step, or None to decline (or on any failure: the step is then taken here,
+        which reports the failure).  See :mod:`flexase.dynamics.step_kernel`.
 
     Returns
     -------
@@ -473,13 +543,14 @@ def integrate(
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, h_max, max_halvings,
                     max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf,
-                    x, h, span)
+                    x, h, span, fast_step)
 
 
 def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, h_max, max_halvings,
-         max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf, x, h, span):
+         max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf, x, h, span,
+         fast_step=None):
     """The stepping loop of :func:`integrate` (its arguments checked)."""
-    S = _Solver(rhs, jac, inputs, rtol, atol, newton_kappa, max_newton_iter, theta_refresh, condense)
+    S = _Solver(rhs, jac, inputs, rtol, atol, newton_kappa, max_newton_iter, theta_refresh, condense, fast_step)
     if jacobian_cache and jacobian_cache.get("J") is not None and jacobian_cache["J"].shape == (x.size, x.size):
         S.J, S.J_time, S.J_stale = jacobian_cache["J"], None, False
         S.lu, S.lu_dh = jacobian_cache.get("lu"), jacobian_cache.get("lu_dh")

@@ -34,7 +34,8 @@ Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
 numba).  Cache: compiled code is written to ``$FLEXASE_NUMBA_CACHE`` or the
 user cache folder (``$XDG_CACHE_HOME/flexase/numba`` or
 ``~/.cache/flexase/numba``), in a sub-folder keyed by the content of this
-file, so that a copy of the package unpacked anywhere (an FMU's resources,
+file and of :mod:`flexase.dynamics.step_kernel` (the compiled TR-BDF2 step,
+which calls :func:`rhs_kernel`), so that a copy of the package unpacked anywhere (an FMU's resources,
 freshly extracted by each host) finds the code compiled by an earlier one;
 when that folder is not writable numba's own places are used (next to the
 module, then its user-wide cache).  ``NUMBA_CACHE_DIR``, if set, wins.
@@ -54,13 +55,18 @@ NUMBA_ENV = "FLEXASE_NUMBA"
 CACHE_ENV = "FLEXASE_NUMBA_CACHE"
 """Environment variable: folder of the compiled-code cache."""
 
+SOURCES = (Path(__file__).resolve(), Path(__file__).resolve().with_name("step_kernel.py"))
+"""The files whose compiled functions share the cache (the step kernel calls this one's)."""
+
+
 def cache_dir() -> Path:
-    """Folder of the compiled-code cache of this file's kernels."""
+    """Folder of the compiled-code cache of the kernels of :data:`SOURCES`, keyed by their
+    content (numba does not notice a change of a called function in another file)."""
     base = os.environ.get(CACHE_ENV, "").strip()
     if not base:
         root = os.environ.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
         base = os.path.join(root, "flexase", "numba")
-    digest = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in SOURCES if p.exists())).hexdigest()[:16]
     return Path(base) / digest
 
 
@@ -89,7 +95,7 @@ def _install_locator(numba) -> None:
         classes = impl._locator_classes
     except (ImportError, AttributeError):
         return
-    here = os.path.abspath(__file__)
+    here = {str(p) for p in SOURCES}
 
     class FlexaseCacheLocator(base):
         def __init__(self, py_func, py_file):
@@ -108,7 +114,7 @@ def _install_locator(numba) -> None:
 
         @classmethod
         def from_function(cls, py_func, py_file):
-            if os.path.abspath(py_file) != here or os.environ.get("NUMBA_CACHE_DIR"):
+            if str(Path(py_file).resolve()) not in here or os.environ.get("NUMBA_CACHE_DIR"):
                 return None
             locator = cls(py_func, py_file)
             try:

@@ -56,6 +56,7 @@ from flexase.aero.gust import GustShape, darpa_intensity
 from flexase.dynamics.actuators import Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import integrate, iteration_solver
+from flexase.dynamics.step_kernel import fast_step
 from flexase.errors import PlantError, TrimFailed
 from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
 from flexase.dynamics.system import AeroelasticSystem
@@ -432,6 +433,9 @@ class AircraftPlant:
 
             def jac(time, x, uw):
                 return system.jacobian(x, uw[:nu], uw[nu:])[0]
+        # the compiled TR-BDF2 step (numba) for the steps without servo states and gust
+        fast = None if act.n_states else fast_step(
+            system, u, gust=(lambda time: packed(time)[nu:]) if n_gust else None)
 
         if getattr(self, "_bound", None) is None or self._bound.size != n + act.n_states:
             bound = np.full(n + act.n_states, np.inf)
@@ -444,7 +448,8 @@ class AircraftPlant:
         watch = Watch(system, self.envelope, gust=(lambda time: packed(time)[nu:]), check_start=False)
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,
-                                     jacobian_cache=self._jacobian_cache, condense=lay.qa, on_step=watch))
+                                     jacobian_cache=self._jacobian_cache, condense=lay.qa, on_step=watch,
+                                     fast_step=fast))
         stats = self.statistics
         for key, value in (("steps", res.n_steps), ("rhs_evaluations", res.n_rhs_evals),
                            ("jacobians", res.n_jacobian_evals), ("factorisations", res.n_factorisations),

@@ -1,0 +1,220 @@
+"""Compiled TR-BDF2 step of the aeroelastic system (optional numba accelerator).
+
+A fixed step of :func:`flexase.dynamics.integrate.integrate` (its ``fast_step``)
+for the common case of a plant: right-hand side by
+:func:`flexase.dynamics.kernels.rhs_kernel` (no gust acting during the step,
+no servo states), iteration matrix solved by the condensed solver
+(:class:`flexase.dynamics.integrate.CondensedSolver`).  It takes the same
+stages, the same simplified Newton iterations with the same convergence and
+divergence tests and the same solves, in the same floating-point operations,
+as ``integrate``'s Python step; only the BLAS library doing the matrix-vector
+products differs (scipy's here, numpy's there), so the two agree to rounding
+and take the same iterations (tests/test_step_kernel.py).  What it saves is
+the Python work around each right-hand side and solve, most of a step of a
+small modal basis.
+
+Any failure (non-finite value, Newton iteration diverging or too slow) makes it
+decline: ``integrate`` then takes the step itself and reports the failure
+with its message.  Without numba (or with ``FLEXASE_NUMBA=0``)
+:func:`fast_step` returns None and ``integrate`` does every step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flexase.dynamics import kernels
+from flexase.dynamics.integrate import GAMMA, _D, _W0, _W1, CondensedSolver
+
+_jit = kernels._jit
+
+OK = 0
+"""Status of a completed step; anything else: declined."""
+_NON_FINITE, _DIVERGING, _TOO_SLOW, _NOT_CONVERGED = 1, 2, 3, 4
+
+
+@_jit()
+def _all_finite(v):
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
+@_jit()
+def _solve(r, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols):
+    """The condensed solve of :class:`CondensedSolver` (its ``__call__``), same operations."""
+    n = r.shape[0]
+    nd = stop - start
+    y = r[start:stop] * inv_d
+    rk = np.empty(n - nd)
+    rk[:start] = r[:start]
+    rk[start:] = r[stop:]
+    if rows.shape[0]:
+        coupled = np.dot(m_kd, y)
+        for i in range(rows.shape[0]):
+            rk[rows[i]] -= coupled[i]
+    zk = np.dot(schur_inverse, rk)
+    out = np.empty(n)
+    out[:start] = zk[:start]
+    out[stop:] = zk[start:]
+    if sparse:
+        for i in range(nd):
+            out[start + i] = y[i] - values[i] * zk[gather[i]] * inv_d[i]
+    else:
+        back = np.dot(m_dk, zk[cols])
+        for i in range(nd):
+            out[start + i] = y[i] - back[i] * inv_d[i]
+    return out
+
+
+@_jit()
+def _wrms(v, ref, rtol, atol):
+    """Weighted RMS norm of v with scale atol + rtol |ref| (integrate's ``_Solver.wrms``)."""
+    if v.shape[0] == 0:
+        return 0.0
+    scaled = v / (atol + rtol * np.abs(ref))
+    return math.sqrt(np.dot(scaled, scaled) / v.shape[0])
+
+
+@_jit()
+def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
+    """Solve z - dh f(z) = c (integrate's ``_Solver.newton``); (status, z, theta_max, eta)."""
+    start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols = solver
+    eta = max(eta_in, 1e-16) ** 0.8
+    dnorm_old = 0.0
+    have_old = False
+    theta_max = 0.0
+    abs_ref = np.abs(ref)
+    for it in range(1, max_iter + 1):
+        counts[1] += 1
+        counts[0] += 1
+        f = kernels.rhs_kernel(z, u, *rhs_args)
+        if not _all_finite(f):
+            return _NON_FINITE, z, theta_max, eta
+        g = z - dh * f - c
+        counts[2] += 1
+        dz = _solve(g, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols)
+        if not _all_finite(dz):
+            return _NON_FINITE, z, theta_max, eta
+        dz = -dz
+        dnorm = _wrms(dz, np.maximum(abs_ref, np.abs(z)), rtol, atol)
+        if not math.isfinite(dnorm):
+            return _NON_FINITE, z, theta_max, eta
+        if have_old:
+            theta = dnorm / dnorm_old if dnorm_old > 0 else 0.0
+            theta_max = max(theta_max, theta)
+            if theta >= 0.99:
+                return _DIVERGING, z, theta_max, eta
+            eta = theta / (1.0 - theta)
+            if theta ** float(max_iter - it) / (1 - theta) * dnorm > kappa:
+                return _TOO_SLOW, z, theta_max, eta
+        z = z + dz
+        if eta * dnorm <= kappa or dnorm == 0.0:
+            return OK, z, theta_max, eta
+        dnorm_old = dnorm
+        have_old = True
+    return _NOT_CONVERGED, z, theta_max, eta
+
+
+@_jit()
+def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver):
+    """One TR-BDF2 step of dx/dt = rhs_kernel(x, u, *rhs_args) from (x, fx).
+
+    Parameters
+    ----------
+    x, fx : (n,)
+        State and its rate at the start of the step.
+    h : float [s]
+    eta : float
+        Newton rate estimate carried from step to step.
+    kappa, max_iter, rtol, atol :
+        Newton tolerance, iteration limit and norm scale (as ``integrate``'s).
+    u : (n_inputs,)
+        Inputs held over the step (control deflections [rad], thrusts [N]).
+    rhs_args : tuple
+        The arguments of :func:`flexase.dynamics.kernels.rhs_kernel` after (x, u).
+    solver : tuple
+        The arrays of the :class:`CondensedSolver` of ``I - d h J``.
+
+    Returns
+    -------
+    (status, x_new (n,), theta_max, eta_new, counts (3,) of rhs evaluations,
+    Newton iterations and solves); ``status`` is :data:`OK` or the reason it declined.
+    """
+    start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols = solver
+    counts = np.zeros(3, np.int64)
+    dh = _D * h
+    c1 = x + dh * fx
+    counts[2] += 1
+    s = _solve(GAMMA * h * fx, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols)
+    if not _all_finite(s):
+        return _NON_FINITE, x, 0.0, eta, counts
+    status, zg, th1, eta = _newton(c1, dh, x + s, x, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver,
+                                   counts)
+    if status != OK:
+        return status, x, 0.0, eta, counts
+    fg = (zg - c1) / dh
+    c2 = _W1 * zg - _W0 * x
+    counts[2] += 1
+    s = _solve(c2 + dh * fg - zg, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk,
+               cols)
+    if not _all_finite(s):
+        return _NON_FINITE, x, 0.0, eta, counts
+    status, x1, th2, eta = _newton(c2, dh, zg + s, zg, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver,
+                                   counts)
+    if status != OK:
+        return status, x, 0.0, eta, counts
+    if not _all_finite(x1):
+        return _NON_FINITE, x, 0.0, eta, counts
+    return OK, x1, max(th1, th2), eta, counts
+
+
+def fast_step(system, u, gust=None):
+    """The ``fast_step`` of :func:`flexase.dynamics.integrate.integrate` for ``system``
+    with the inputs ``u`` held, or None (no numba, ``FLEXASE_NUMBA=0``).
+
+    Parameters
+    ----------
+    system : AeroelasticSystem
+        Integrated alone (a state of its ``layout.size``, no servo or controller states).
+    u : ndarray (system.n_inputs,)
+        Control deflections [rad] then engine thrusts [N].
+    gust : callable, optional
+        ``w(t)`` (n_gust,) [m/s] of the run: the compiled step declines a step in
+        which a gust acts at a stage time (t + gamma h or t + h); those take the
+        Python path, whose right-hand side includes the gust.
+
+    Returns
+    -------
+    callable or None
+    """
+    rates = getattr(system, "_compiled", None)
+    if rates is None:
+        return None
+    u = np.ascontiguousarray(u, dtype=float)
+    rhs_args = rates._rhs_constants
+    size = system.layout.size
+    acts = gust is not None and rates.data.gust
+    arrays = {}
+
+    def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol):
+        if not isinstance(solve, CondensedSolver) or x.shape[0] != size:
+            return None
+        if acts and (np.any(gust(t + GAMMA * h)) or np.any(gust(t + h))):
+            return None
+        solver = arrays.get(id(solve))
+        if solver is None or solver[0] is not solve:
+            arrays.clear()
+            solver = (solve, (solve.start, solve.stop, solve.inv_d, solve.rows, solve.m_kd, solve.schur_inverse,
+                              solve.sparse, solve.values, solve.gather, solve.m_dk, solve.cols))
+            arrays[id(solve)] = solver
+        status, x1, theta, eta_new, counts = trbdf2_step(x, fx, float(h), float(eta), float(kappa), int(max_iter),
+                                                         float(rtol), float(atol), u, rhs_args, solver[1])
+        if status != OK:
+            return None
+        return x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2]))
+
+    return step

@@ -1,0 +1,116 @@
+"""The compiled TR-BDF2 step (flexase.dynamics.step_kernel) against the Python
+step of flexase.dynamics.integrate it replaces: the condensed solve against
+the solver object and a dense solve; plant runs through a flap step and a DARPA
+gust (whose steps the compiled step declines) with the same states, outputs and
+right-hand-side, Newton and solve counts; a step too long for Newton, where the
+compiled step declines and the integrator halves, with the same result."""
+
+import numpy as np
+import pytest
+
+import flexase.fmi.plant as plant_module
+from flexase.dynamics import step_kernel
+from flexase.dynamics.integrate import _condensed_solver, integrate
+from flexase.dynamics.system import AeroelasticSystem
+
+pytest.importorskip("numba")
+
+
+def _matrix(n, start, stop, rng, one_per_row):
+    """n x n with a diagonal block start:stop and sparse couplings to the others."""
+    m = np.eye(n) + 0.3 * rng.normal(size=(n, n))
+    m[start:stop, start:stop] = np.diag(1.0 + rng.random(stop - start))
+    keep = np.r_[0:start, stop:n]
+    coupling = rng.normal(size=(stop - start, len(keep)))
+    if one_per_row:  # each lag state driven by one kept state
+        coupling *= np.eye(stop - start, len(keep), k=1) != 0.0
+    else:
+        coupling[:, ::3] = 0.0
+    m[start:stop][:, keep] = coupling
+    m[keep[::2], start:stop] = 0.0  # the lag states act on every other kept state only
+    return m
+
+
+@pytest.mark.parametrize("one_per_row", [True, False])
+def test_compiled_condensed_solve_matches(one_per_row):
+    rng = np.random.default_rng(3)
+    n, start, stop = 40, 12, 30
+    m = _matrix(n, start, stop, rng, one_per_row)
+    solver = _condensed_solver(m, slice(start, stop))
+    assert solver is not None and solver.sparse == one_per_row
+    assert len(solver.rows) and solver.rows[-1] - solver.rows[0] + 1 > len(solver.rows)  # a gather, not a slice
+    r = rng.normal(size=n)
+    z = step_kernel._solve(r, solver.start, solver.stop, solver.inv_d, solver.rows, solver.m_kd,
+                           solver.schur_inverse, solver.sparse, solver.values, solver.gather, solver.m_dk, solver.cols)
+    assert np.abs(z - solver(r)).max() <= 1e-14 * np.abs(z).max()
+    assert np.abs(m @ z - r).max() <= 1e-12 * np.abs(r).max()
+
+
+def _plant_run(models_dir, n_modes, compiled_step, monkeypatch):
+    """40 steps of 0.01 s from the trim: +1 deg flap, a DARPA gust of 0.2 s from t = 0.1 s."""
+    used = {"made": 0, "taken": 0}
+    real = step_kernel.fast_step
+
+    def counting(*args, **kwargs):
+        step = real(*args, **kwargs) if compiled_step else None
+        if step is None:
+            return None
+        used["made"] += 1
+
+        def counted(*a):
+            out = step(*a)
+            used["taken"] += out is not None
+            return out
+        return counted
+
+    monkeypatch.setattr(plant_module, "fast_step", counting)
+    plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=n_modes, darpa_u_g_m_s=1.0,
+                                       darpa_t_g_s=0.2, darpa_start_s=0.1)
+    plant.initialize(start_at_trim=True)
+    plant.set_input("flap_symmetric_deg", plant.inputs["flap_symmetric_deg"] + 1.0)
+    states, outputs = [], []
+    for k in range(40):
+        assert plant.do_step(0.01 * k, 0.01), plant.message
+        states.append(plant.x.copy())
+        outputs.append([plant.outputs()[name] for name in plant.output_names])
+    return np.array(states), np.array(outputs), dict(plant.statistics), used
+
+
+@pytest.mark.parametrize("n_modes", [16, 60])
+def test_plant_steps_match_the_python_steps(models_dir, n_modes, monkeypatch):
+    fast = _plant_run(models_dir, n_modes, True, monkeypatch)
+    slow = _plant_run(models_dir, n_modes, False, monkeypatch)
+    assert slow[3]["made"] == 0 and fast[3]["made"] == 40
+    assert 15 <= fast[3]["taken"] <= 25  # the steps before the gust and after it; those in it are declined
+    assert np.abs(fast[0] - fast[0][0]).max() > 1e-3  # the aircraft responds
+    assert np.abs(fast[0] - slow[0]).max() <= 1e-12 * np.abs(slow[0]).max()
+    assert np.abs(fast[1] - slow[1]).max() <= 1e-12 * np.abs(slow[1]).max()
+    assert fast[2] == slow[2]  # steps, right-hand sides, Jacobians, factorisations, solves
+
+
+def test_failing_step_is_declined_and_halved(flying_wing):
+    """A 2 s step from a 5 deg flap offset: Newton fails on the whole step (the compiled
+    step declines), the integrator halves it; the same run as without the compiled step."""
+    from flexase.solvers.trim import trim
+
+    modes = flying_wing.intrinsic(16, symmetric_only=True)
+    system = AeroelasticSystem(flying_wing, modes, compiled=True)
+    result = trim(system)
+    u = result.inputs.copy()
+    u[0] += np.radians(5.0)
+    calls = {"taken": 0, "declined": 0}
+    step = step_kernel.fast_step(system, u)
+
+    def counted(*a):
+        out = step(*a)
+        calls["taken" if out is not None else "declined"] += 1
+        return out
+
+    runs = [integrate(lambda t, x: system.rhs(x, u), lambda t, x: system.jacobian(x, u)[0], (0.0, 2.0),
+                      result.state, 2.0, condense=system.layout.qa, fast_step=fast) for fast in (counted, None)]
+    assert calls["declined"] >= 1 and calls["taken"] >= 2
+    assert runs[0].n_rejected >= 1 and runs[0].status == runs[1].status
+    assert np.abs(runs[0].x - runs[1].x).max() <= 1e-12 * np.abs(runs[1].x).max()
+    for key in ("n_steps", "n_rhs_evals", "n_newton_iters", "n_solves", "n_jacobian_evals", "n_factorisations",
+                "n_rejected"):
+        assert getattr(runs[0], key) == getattr(runs[1], key), key
