@@ -368,7 +368,7 @@ class FlexibleAircraft(CheckedSlave):
         if not self._ensure_plant():
             return float("nan")
         try:
-            return float(self._plant.outputs()[name])
+            return float(self._plant.output(name))
         except Exception as exc:  # noqa: BLE001
             self.log(f"output '{name}' could not be evaluated: {type(exc).__name__}: {exc}",
                      Fmi2Status.error)

@@ -106,6 +106,7 @@ class _Checker:
             nodes = system.layout_strips.nodes
             arms = (mesh.positions[nodes] - mesh.positions[ref]) @ mesh.node_frames[ref]
             self.arms, self.arms2 = arms, np.sum(arms * arms, axis=1)  # strips from the reference node, its frame
+            self.max_arm = float(np.sqrt(self.arms2.max())) if len(arms) else 0.0
             self.y = mesh.positions[nodes, 1]
             # the in-plane velocity components (v2, v3) of every strip per mode (Na, 2 S)
             self.in_plane = np.ascontiguousarray(system.phi1_aero[:, :, 1:3]).reshape(len(system.phi1_aero), -1)
@@ -113,11 +114,16 @@ class _Checker:
     def __call__(self, system, x, w, envelope) -> str | None:
         if self.aero:
             v = (_air_amplitudes(system, x, w) @ self.in_plane).reshape(-1, 2)
-            alpha = np.degrees(np.arctan2(-v[:, 1], v[:, 0]))
-            i = int(np.argmax(np.abs(alpha)))
-            if not abs(alpha[i]) <= envelope.max_alpha_deg:
-                return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {self.y[i]:.2f} m, beyond "
-                        f"{envelope.max_alpha_deg:g} deg (linear lift, no stall)")
+            # |alpha| = |atan2(-v3, v2)| <= max  <=>  |v3| <= tan(max) v2 (max < 90 deg): the
+            # angles themselves only for the message
+            inside = (envelope.max_alpha_deg < 90.0
+                      and bool(np.all(np.abs(v[:, 1]) <= math.tan(math.radians(envelope.max_alpha_deg)) * v[:, 0])))
+            if not inside:
+                alpha = np.degrees(np.arctan2(-v[:, 1], v[:, 0]))
+                i = int(np.argmax(np.abs(alpha)))
+                if not abs(alpha[i]) <= envelope.max_alpha_deg:
+                    return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {self.y[i]:.2f} m, beyond "
+                            f"{envelope.max_alpha_deg:g} deg (linear lift, no stall)")
         if not self.free:
             return None
         pitch, roll, _ = attitude_deg(system, x)
@@ -127,9 +133,13 @@ class _Checker:
             return f"roll {roll:.1f} deg, beyond {envelope.max_roll_deg:g} deg"
         if self.aero:
             omega = self.rotation @ x[system.layout.q1]
+            rate2 = float(omega @ omega)
+            limit = envelope.max_rotation_speed * system.airspeed
+            if math.sqrt(rate2) * self.max_arm <= limit:  # |omega x r| <= |omega| |r|: inside
+                return None
             along = self.arms @ omega
-            induced = math.sqrt(max(float(np.max(float(omega @ omega) * self.arms2 - along * along)), 0.0))
-            if not induced <= envelope.max_rotation_speed * system.airspeed:  # |omega x r|
+            induced = math.sqrt(max(float(np.max(rate2 * self.arms2 - along * along)), 0.0))
+            if not induced <= limit:  # |omega x r|
                 return (f"angular rate {math.degrees(np.linalg.norm(omega)):.3g} deg/s of the reference node: it "
                         f"moves a strip at {induced:.3g} m/s, beyond {envelope.max_rotation_speed:g} x the airspeed "
                         f"{system.airspeed:g} m/s")

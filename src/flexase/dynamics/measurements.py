@@ -444,12 +444,22 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     nose up, roll positive starboard wing down, yaw positive nose to starboard.
     For a trimmed flying wing the pitch equals the trim's ``pitch_deg``.
     """
-    t = kin.matrix_from_quat(np.asarray(x[system.layout.quat], float))
-    t0 = system.structure.mesh.node_frames[system.reference_node]
-    r = (_TO_FLIGHT_AXES @ (t @ t0.T) @ _TO_FLIGHT_AXES).tolist()
-    pitch = math.asin(min(1.0, max(-1.0, -r[2][0])))
-    roll = math.atan2(r[2][1], r[2][2])
-    yaw = math.atan2(r[1][0], r[0][0])
+    # scalar arithmetic: five entries of R, flight axes diag(1, -1, -1) on both sides
+    p0, p1, p2, p3 = np.asarray(x[system.layout.quat], float).tolist()
+    norm = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
+    q0, v0, v1, v2 = p0 / norm, p1 / norm, p2 / norm, p3 / norm
+    d = q0 * q0 - (v0 * v0 + v1 * v1 + v2 * v2)
+    t_0 = (d + 2.0 * v0 * v0, 2.0 * v0 * v1 - 2.0 * q0 * v2, 2.0 * v0 * v2 + 2.0 * q0 * v1)
+    t_1 = (2.0 * v1 * v0 + 2.0 * q0 * v2, d + 2.0 * v1 * v1, 2.0 * v1 * v2 - 2.0 * q0 * v0)
+    t_2 = (2.0 * v2 * v0 - 2.0 * q0 * v1, 2.0 * v2 * v1 + 2.0 * q0 * v0, d + 2.0 * v2 * v2)
+    f0, f1, f2 = system.structure.mesh.node_frames[system.reference_node].tolist()  # rows of T0
+
+    def entry(row, frame):  # (T T0^T)_ij = T_i . T0_j
+        return row[0] * frame[0] + row[1] * frame[1] + row[2] * frame[2]
+
+    pitch = math.asin(min(1.0, max(-1.0, entry(t_2, f0))))  # -R_20, R_20 = -(T T0^T)_20
+    roll = math.atan2(entry(t_2, f1), entry(t_2, f2))
+    yaw = math.atan2(-entry(t_1, f0), entry(t_0, f0))
     return math.degrees(pitch), math.degrees(roll), math.degrees(yaw)
 
 

@@ -498,6 +498,15 @@ class AircraftPlant:
             self._outputs_cache = out
         return {**self._outputs_cache, "diverged": bool(self.diverged)}
 
+    def output(self, name: str) -> float:
+        """One value of :meth:`outputs` (``diverged`` a bool), without building the dict
+        (an FMU host reads the outputs one by one)."""
+        if name == "diverged":
+            return bool(self.diverged)
+        if self._outputs_cache is None:
+            self.outputs()
+        return self._outputs_cache[name]
+
     # ----------------------------------------------------------------------- state
     def get_state(self) -> PlantState:
         """A copy of the plant's state (state vector, time, inputs, flags)."""
