@@ -40,8 +40,7 @@ def test_compiled_condensed_solve_matches(one_per_row):
     assert solver is not None and solver.sparse == one_per_row
     assert len(solver.rows) and solver.rows[-1] - solver.rows[0] + 1 > len(solver.rows)  # a gather, not a slice
     r = rng.normal(size=n)
-    z = step_kernel._solve(r, solver.start, solver.stop, solver.inv_d, solver.rows, solver.m_kd,
-                           solver.schur_inverse, solver.sparse, solver.values, solver.gather, solver.m_dk, solver.cols)
+    z = step_kernel._solve(r, *solver.arrays)
     assert np.abs(z - solver(r)).max() <= 1e-14 * np.abs(z).max()
     assert np.abs(m @ z - r).max() <= 1e-12 * np.abs(r).max()
 

@@ -381,6 +381,9 @@ class CondensedSolver:
         # a block of consecutive rows indexes as a slice (faster than a gather in numpy)
         contiguous = len(rows) and rows[-1] - rows[0] + 1 == len(rows)
         self._rows_index = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
+        self.arrays = (self.start, self.stop, self.inv_d, self.rows, self.m_kd, self.schur_inverse, self.sparse,
+                       self.values, self.gather, self.m_dk, self.cols)
+        """The fields from ``start`` to ``cols`` as one tuple (a compiled solve's arguments)."""
 
     def __call__(self, r: np.ndarray) -> np.ndarray:
         """z (n,) with ``m z = r`` (n,)."""

@@ -198,21 +198,14 @@ def fast_step(system, u, gust=None):
     rhs_args = rates._rhs_constants
     size = system.layout.size
     acts = gust is not None and rates.data.gust
-    arrays = {}
 
     def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol):
         if not isinstance(solve, CondensedSolver) or x.shape[0] != size:
             return None
         if acts and (np.any(gust(t + GAMMA * h)) or np.any(gust(t + h))):
             return None
-        solver = arrays.get(id(solve))
-        if solver is None or solver[0] is not solve:
-            arrays.clear()
-            solver = (solve, (solve.start, solve.stop, solve.inv_d, solve.rows, solve.m_kd, solve.schur_inverse,
-                              solve.sparse, solve.values, solve.gather, solve.m_dk, solve.cols))
-            arrays[id(solve)] = solver
         status, x1, theta, eta_new, counts = trbdf2_step(x, fx, float(h), float(eta), float(kappa), int(max_iter),
-                                                         float(rtol), float(atol), u, rhs_args, solver[1])
+                                                         float(rtol), float(atol), u, rhs_args, solve.arrays)
         if status != OK:
             return None
         return x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2]))
