@@ -51,7 +51,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.model import Measurement
 from flexase.structure.fem import GAUSS_POINTS
@@ -78,8 +77,6 @@ QUANTITY_UNITS = {
 """Unit of every measurable quantity (FMI-style unit strings)."""
 
 _EX = np.array([1.0, 0.0, 0.0])
-# Global (x forward, y port, z up) -> flight-mechanics axes (x forward, y starboard, z down).
-_TO_FLIGHT_AXES = np.diag([1.0, -1.0, -1.0])
 
 
 class MeasurementError(ValueError):
@@ -444,7 +441,8 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     nose up, roll positive starboard wing down, yaw positive nose to starboard.
     For a trimmed flying wing the pitch equals the trim's ``pitch_deg``.
     """
-    # scalar arithmetic: five entries of R, flight axes diag(1, -1, -1) on both sides
+    # scalar arithmetic: the five entries of R needed; global (x forward, y port, z up) to
+    # flight-mechanics axes (x forward, y starboard, z down) is diag(1, -1, -1) on both sides
     p0, p1, p2, p3 = np.asarray(x[system.layout.quat], float).tolist()
     norm = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
     q0, v0, v1, v2 = p0 / norm, p1 / norm, p2 / norm, p3 / norm

@@ -82,7 +82,6 @@ def _wrms(v, ref, rtol, atol):
 @_jit()
 def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
     """Solve z - dh f(z) = c (integrate's ``_Solver.newton``); (status, z, theta_max, eta)."""
-    start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols = solver
     eta = max(eta_in, 1e-16) ** 0.8
     dnorm_old = 0.0
     have_old = False
@@ -96,7 +95,7 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, sol
             return _NON_FINITE, z, theta_max, eta
         g = z - dh * f - c
         counts[2] += 1
-        dz = _solve(g, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols)
+        dz = _solve(g, *solver)
         if not _all_finite(dz):
             return _NON_FINITE, z, theta_max, eta
         dz = -dz
@@ -120,6 +119,17 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, sol
 
 
 @_jit()
+def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
+    """One stage: the predictor base + solve(predictor), then Newton on z - dh f(z) = c
+    with the norm's reference ``base``; (status, z, theta_max, eta)."""
+    counts[2] += 1
+    s = _solve(predictor, *solver)
+    if not _all_finite(s):
+        return _NON_FINITE, base, 0.0, eta
+    return _newton(c, dh, base + s, base, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts)
+
+
+@_jit()
 def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver):
     """One TR-BDF2 step of dx/dt = rhs_kernel(x, u, *rhs_args) from (x, fx).
 
@@ -137,34 +147,24 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver)
     rhs_args : tuple
         The arguments of :func:`flexase.dynamics.kernels.rhs_kernel` after (x, u).
     solver : tuple
-        The arrays of the :class:`CondensedSolver` of ``I - d h J``.
+        The arrays of the :class:`CondensedSolver` of ``I - d h J`` (its ``arrays``).
 
     Returns
     -------
     (status, x_new (n,), theta_max, eta_new, counts (3,) of rhs evaluations,
     Newton iterations and solves); ``status`` is :data:`OK` or the reason it declined.
     """
-    start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols = solver
     counts = np.zeros(3, np.int64)
     dh = _D * h
-    c1 = x + dh * fx
-    counts[2] += 1
-    s = _solve(GAMMA * h * fx, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols)
-    if not _all_finite(s):
-        return _NON_FINITE, x, 0.0, eta, counts
-    status, zg, th1, eta = _newton(c1, dh, x + s, x, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver,
-                                   counts)
+    c1 = x + dh * fx  # trapezoidal stage to t + gamma h
+    status, zg, th1, eta = _stage(GAMMA * h * fx, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args,
+                                  solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts
     fg = (zg - c1) / dh
-    c2 = _W1 * zg - _W0 * x
-    counts[2] += 1
-    s = _solve(c2 + dh * fg - zg, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk,
-               cols)
-    if not _all_finite(s):
-        return _NON_FINITE, x, 0.0, eta, counts
-    status, x1, th2, eta = _newton(c2, dh, zg + s, zg, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver,
-                                   counts)
+    c2 = _W1 * zg - _W0 * x  # BDF2 stage to t + h
+    status, x1, th2, eta = _stage(c2 + dh * fg - zg, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args,
+                                  solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts
     if not _all_finite(x1):
