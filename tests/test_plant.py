@@ -120,6 +120,22 @@ def test_measure_matches_output_matrix(trimmed_wing):
     assert measure(system, x0, x0)["v2_mid"] == pytest.approx(y0["v2_midspan"])
 
 
+def test_psi_at_the_reference_node_from_the_quaternion_equals_the_shape(trimmed_wing):
+    """A set measuring rotations at the reference node only reads them off the quaternion;
+    with a tip rotation too it integrates the deformed shape: the same values."""
+    system, result = trimmed_wing
+    x0 = result.state
+    x = _perturbed(system, x0, 1e-2 * np.random.default_rng(5).standard_normal(system.layout.qa.stop + 3))
+    root = [Measurement(f"Psi{k}_midspan", "midspan", f"Psi{k}") for k in (1, 2, 3)]
+    at_root = MeasurementSet(system, root)
+    assert at_root._psi_at_root  # midspan is the reference node
+    alone = at_root.evaluate(x, x0)
+    with_tip = MeasurementSet(system, root + [Measurement("Psi1_tip", "tip", "Psi1")]).evaluate(x, x0)
+    assert max(abs(alone[n]) for n in alone) > 1e-4  # the reference node has turned
+    for name in alone:
+        assert alone[name] == pytest.approx(with_tip[name], rel=1e-13, abs=1e-15), name
+
+
 def test_psi_needs_rotation_states(trimmed_wing):
     system, result = trimmed_wing
     lin = linearise(system, result.state, result.inputs, rotations=False)

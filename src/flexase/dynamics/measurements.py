@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.model import Measurement
 from flexase.structure.fem import GAUSS_POINTS
@@ -240,6 +241,8 @@ class MeasurementSet:
         self._x2_rows = np.array([outputs[i].row for i in self._x2]).reshape(len(self._x2), modes.n_elastic)
         self._psi_nodes = np.unique(np.concatenate([outputs[i].nodes for i in self._psi] or [np.zeros(0, int)]))
         self._psi_average = np.zeros((len(self._psi), 3 * len(self._psi_nodes)))
+        # rotations of the reference node only: its frame is the quaternion's, no shape needed
+        self._psi_at_root = bool(len(self._psi_nodes)) and bool(np.all(self._psi_nodes == system.reference_node))
         for row, i in enumerate(self._psi):
             o = outputs[i]
             for node in o.nodes:
@@ -278,9 +281,13 @@ class MeasurementSet:
         if len(self._x2) and lay.n_elastic:
             values[self._x2] = self._x2_rows @ x[lay.q2]
         if len(self._psi):
-            rot = system.shape(x).rotations
             ref = self._reference_quaternions(x_ref)
-            psi = [_node_rotation_vector(ref[n], rot[n].tolist()) for n in self._psi_nodes]
+            if self._psi_at_root:  # the shape's root frame is this same matrix of the quaternion
+                root = kin.matrix_from_quat(x[lay.quat]).tolist()
+                psi = [_node_rotation_vector(ref[n], root) for n in self._psi_nodes]
+            else:
+                rot = system.shape(x).rotations
+                psi = [_node_rotation_vector(ref[n], rot[n].tolist()) for n in self._psi_nodes]
             values[self._psi] = self._psi_average @ np.ravel(psi)
         return dict(zip(self.names, values.tolist()))
 
