@@ -361,6 +361,9 @@ class CondensedSolver:
         ``values * z_kept[gather]`` replaces ``m_dk @ z_kept[cols]``.
     gather, values : ndarray (nd,)
     cols : ndarray of int (nc,), m_dk : ndarray (nd, nc)
+    arrays : tuple
+        ``(start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk,
+        cols)``: a compiled solve's arguments (set on creation).
     """
 
     n: int
@@ -383,7 +386,6 @@ class CondensedSolver:
         self._rows_index = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
         self.arrays = (self.start, self.stop, self.inv_d, self.rows, self.m_kd, self.schur_inverse, self.sparse,
                        self.values, self.gather, self.m_dk, self.cols)
-        """The fields from ``start`` to ``cols`` as one tuple (a compiled solve's arguments)."""
 
     def __call__(self, r: np.ndarray) -> np.ndarray:
         """z (n,) with ``m z = r`` (n,)."""
