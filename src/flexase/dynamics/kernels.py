@@ -34,8 +34,9 @@ Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
 numba).  Cache: compiled code is written to ``$FLEXASE_NUMBA_CACHE`` or the
 user cache folder (``$XDG_CACHE_HOME/flexase/numba`` or
 ``~/.cache/flexase/numba``), in a sub-folder keyed by the content of this
-file and of :mod:`flexase.dynamics.step_kernel` (the compiled TR-BDF2 step,
-which calls :func:`rhs_kernel`), so that a copy of the package unpacked anywhere (an FMU's resources,
+file, of :mod:`flexase.dynamics.step_kernel` (the compiled TR-BDF2 step,
+which calls :func:`rhs_kernel`) and of :mod:`flexase.dynamics.integrate` (whose
+coefficients it compiles in), so that a copy of the package unpacked anywhere (an FMU's resources,
 freshly extracted by each host) finds the code compiled by an earlier one;
 when that folder is not writable numba's own places are used (next to the
 module, then its user-wide cache).  ``NUMBA_CACHE_DIR``, if set, wins.
@@ -55,8 +56,9 @@ NUMBA_ENV = "FLEXASE_NUMBA"
 CACHE_ENV = "FLEXASE_NUMBA_CACHE"
 """Environment variable: folder of the compiled-code cache."""
 
-SOURCES = (Path(__file__).resolve(), Path(__file__).resolve().with_name("step_kernel.py"))
-"""The files whose compiled functions share the cache (the step kernel calls this one's)."""
+SOURCES = tuple(Path(__file__).resolve().with_name(name) for name in ("kernels.py", "step_kernel.py", "integrate.py"))
+"""The files the cached compiled code depends on: this one, the step kernel (which calls this
+one's kernels) and the integrator (whose TR-BDF2 coefficients the step kernel compiles in)."""
 
 
 def cache_dir() -> Path:
