@@ -271,7 +271,12 @@ def test_a_killed_worker_case_is_retried_then_recorded_as_error(models_dir, cont
     retried on another worker and completes; nothing hangs or is lost."""
     from distributed import Client
 
-    spec = spec_from_dict(_spec(models_dir, controller16, u_g=(0.5, 1.0, 1.5), t_end=3.0), tmp_path / "spec")
+    # cases of 2000 steps (about 3 s of work each): a retry is still running when the watcher,
+    # back from waiting for the killed worker to go, sees it.  With 60-step cases (0.8 s) the
+    # SIGKILL sometimes landed after the case had finished; its result then died with the
+    # worker, dask recomputed it as a lost result, not a failure, and the case completed.
+    spec = spec_from_dict(_spec(models_dir, controller16, u_g=(0.5, 1.0, 1.5), t_end=20.0, step_s=0.01),
+                          tmp_path / "spec")
     out = tmp_path / "out"
     outcome = {}
 
