@@ -365,13 +365,10 @@ class FlexibleAircraft(CheckedSlave):
         return self._calc[name]
 
     def _output(self, name: str) -> float:
-        plant = self._plant
-        if self._dirty or plant is None:
-            if not self._ensure_plant():
-                return float("nan")
-            plant = self._plant
+        if not self._ensure_plant():
+            return float("nan")
         try:
-            return float(plant.output(name))
+            return float(self._plant.output(name))
         except Exception as exc:  # noqa: BLE001
             self.log(f"output '{name}' could not be evaluated: {type(exc).__name__}: {exc}",
                      Fmi2Status.error)

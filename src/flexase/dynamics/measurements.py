@@ -448,15 +448,9 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     nose up, roll positive starboard wing down, yaw positive nose to starboard.
     For a trimmed flying wing the pitch equals the trim's ``pitch_deg``.
     """
-    # scalar arithmetic: the five entries of R needed; global (x forward, y port, z up) to
+    # scalar arithmetic on the five entries of R needed; global (x forward, y port, z up) to
     # flight-mechanics axes (x forward, y starboard, z down) is diag(1, -1, -1) on both sides
-    p0, p1, p2, p3 = np.asarray(x[system.layout.quat], float).tolist()
-    norm = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
-    q0, v0, v1, v2 = p0 / norm, p1 / norm, p2 / norm, p3 / norm
-    d = q0 * q0 - (v0 * v0 + v1 * v1 + v2 * v2)
-    t_0 = (d + 2.0 * v0 * v0, 2.0 * v0 * v1 - 2.0 * q0 * v2, 2.0 * v0 * v2 + 2.0 * q0 * v1)
-    t_1 = (2.0 * v1 * v0 + 2.0 * q0 * v2, d + 2.0 * v1 * v1, 2.0 * v1 * v2 - 2.0 * q0 * v0)
-    t_2 = (2.0 * v2 * v0 - 2.0 * q0 * v1, 2.0 * v2 * v1 + 2.0 * q0 * v0, d + 2.0 * v2 * v2)
+    t_0, t_1, t_2 = kin.matrix_from_quat(np.asarray(x[system.layout.quat], float)).tolist()  # rows of T
     f0, f1, f2 = system.structure.mesh.node_frames[system.reference_node].tolist()  # rows of T0
 
     def entry(row, frame):  # (T T0^T)_ij = T_i . T0_j

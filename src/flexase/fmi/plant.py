@@ -411,9 +411,11 @@ class AircraftPlant:
         n_gust = len(self.system.gust_shapes)
         system = self.system
 
+        def gust(time):  # intensities (n_gust,) [m/s]
+            return np.array([self.gust_intensity(time)]) if n_gust else np.zeros(0)
+
         def packed(time):
-            w = [self.gust_intensity(time)] if n_gust else []
-            return np.concatenate([u, w])
+            return np.concatenate([u, gust(time)])
 
         nu = system.n_inputs
         lay = system.layout
@@ -434,8 +436,7 @@ class AircraftPlant:
             def jac(time, x, uw):
                 return system.jacobian(x, uw[:nu], uw[nu:])[0]
         # the compiled TR-BDF2 step (numba) for the steps without servo states and gust
-        fast = None if act.n_states else fast_step(
-            system, u, gust=(lambda time: packed(time)[nu:]) if n_gust else None)
+        fast = None if act.n_states else fast_step(system, u, gust=gust if n_gust else None)
 
         if getattr(self, "_bound", None) is None or self._bound.size != n + act.n_states:
             bound = np.full(n + act.n_states, np.inf)
@@ -445,7 +446,7 @@ class AircraftPlant:
             self._bound = bound
         bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
-        watch = Watch(system, self.envelope, gust=(lambda time: packed(time)[nu:]), check_start=False)
+        watch = Watch(system, self.envelope, gust=gust, check_start=False)
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,
                                      jacobian_cache=self._jacobian_cache, condense=lay.qa, on_step=watch,
