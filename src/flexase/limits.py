@@ -39,6 +39,7 @@ import math
 import os
 from dataclasses import dataclass
 
+from flexase import settings
 from flexase.errors import ResourceError
 
 __all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "Limit", "basis_bytes", "check_memory",
@@ -93,8 +94,8 @@ class Limit:
         ResourceError
             If the variable is set to something else than a positive number.
         """
-        text = os.environ.get(self.variable)
-        if text is None or not text.strip():
+        text = settings.raw(self.variable)
+        if text is None:
             return self.default if self.default is not None else machine_memory_bytes() / 2
         try:
             number = float(text)

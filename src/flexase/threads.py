@@ -11,17 +11,15 @@ the BLAS libraries as they are).
 
 from __future__ import annotations
 
-import os
+from flexase import settings
 
 BLAS_THREADS = 1
 """Default BLAS threads (measured fastest, see the module notes)."""
-THREADS_ENV = "FLEXASE_BLAS_THREADS"
 
 
 def blas_threads() -> int:
     """The thread count asked for: ``FLEXASE_BLAS_THREADS`` if set to an integer >= 0, else :data:`BLAS_THREADS`."""
-    value = os.environ.get(THREADS_ENV, "").strip()
-    return int(value) if value.isdigit() else BLAS_THREADS
+    return settings.blas_threads(BLAS_THREADS)
 
 
 def limit_blas_threads(threads: int | None = None) -> int:

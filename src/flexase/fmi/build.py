@@ -50,6 +50,7 @@ from os import PathLike
 from pathlib import Path
 from typing import Iterable, Mapping
 
+from flexase import settings
 from flexase.errors import InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
@@ -86,7 +87,6 @@ CONTROLLER_PACKAGES = ("numpy",)
 """Packages the controller slave imports (recorded in its FMU)."""
 PLANT_PACKAGES = ("numpy", "scipy")
 """Packages the plant slave and its bundled flexase import (recorded in its FMU)."""
-_FMU_SRC_ENV = "FLEXASE_FMU_SRC"
 _GUID_NAMESPACE = uuid.UUID("6f1c3b2e-5d0a-4c1e-9a57-0f1e2d3c4b5a")  # flexase FMU namespace
 
 
@@ -175,7 +175,7 @@ def fmu_src_dir() -> Path:
     """Folder holding the pythonfmu slave scripts: ``$FLEXASE_FMU_SRC`` if set, else the
     package ``flexase.fmi.slaves`` (the repository's ``fmu_src/``, which an installed
     flexase carries; an editable install maps it to the repository folder)."""
-    env = os.environ.get(_FMU_SRC_ENV)
+    env = settings.fmu_src_dir()
     if env:
         path = Path(env)
     else:
@@ -186,7 +186,7 @@ def fmu_src_dir() -> Path:
         path = Path(locations[0]) if locations else Path(__file__).resolve().parents[3] / "fmu_src"
     if not path.is_dir():
         raise FileNotFoundError(
-            f"FMU slave scripts not found at {path}; set ${_FMU_SRC_ENV} to the fmu_src folder"
+            f"FMU slave scripts not found at {path}; set $FLEXASE_FMU_SRC to the fmu_src folder"
         )
     return path
 
@@ -349,7 +349,7 @@ def flexase_package_dir() -> Path:
     return Path(__file__).resolve().parents[1]
 
 
-PLANT_RUNTIME = ("__init__.py", "errors.py", "limits.py", "threads.py", "model", "structure", "modal", "aero",
+PLANT_RUNTIME = ("__init__.py", "errors.py", "settings.py", "limits.py", "threads.py", "model", "structure", "modal", "aero",
                  "dynamics", "solvers", "fmi/__init__.py", "fmi/plant.py")
 """What the plant FMU bundles of the ``flexase`` package (paths relative to it): the model
 loader, the physics, the solvers and the plant runtime -- no analyses, control design,
