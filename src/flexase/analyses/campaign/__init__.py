@@ -2,6 +2,10 @@
 fault-tolerant, with loads envelopes and the paper's Fig. 19 map (``flexase campaign``).
 
 * :mod:`~flexase.analyses.campaign.spec` -- the TOML spec file and its grid;
+* :mod:`~flexase.analyses.campaign.case_data` -- a case's parameters, settings, result and
+  the measures both routes share;
+* :mod:`~flexase.analyses.campaign.worker` -- what a worker process keeps between cases
+  (stored files, trimmed plants);
 * :mod:`~flexase.analyses.campaign.case` -- one case as a worker runs it (in-process route);
 * :mod:`~flexase.analyses.campaign.fmu_route` -- one case through the built FMUs (fmpy);
 * :mod:`~flexase.analyses.campaign.preparation` -- the controller design and FMU build a
@@ -10,7 +14,8 @@ fault-tolerant, with loads envelopes and the paper's Fig. 19 map (``flexase camp
 * :mod:`~flexase.analyses.campaign.engine` -- the Dask run: submission, resume, failures.
 """
 
-from flexase.analyses.campaign.case import CaseParameters, CaseResult, CaseSettings, run_case
+from flexase.analyses.campaign.case import run_case
+from flexase.analyses.campaign.case_data import CaseParameters, CaseResult, CaseSettings
 from flexase.analyses.campaign.engine import CampaignReport, run_campaign, start_client
 from flexase.analyses.campaign.spec import CampaignSpec, case_id, load_spec, spec_from_dict
 

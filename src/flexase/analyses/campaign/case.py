@@ -22,7 +22,9 @@ others without an initial step.
 
 Each worker process builds each distinct (model, payload, airspeed, basis, gust shape,
 controller, options) plant once, trims it and keeps it (:data:`PLANT_CACHE_SIZE` most
-recent), so a campaign pays one set-up per plant and worker, not per case.
+recent, in :data:`flexase.analyses.campaign.worker.WORKER`), so a campaign pays one set-up
+per plant and worker, not per case.  The parameters, settings, result and measures both
+routes share are in :mod:`flexase.analyses.campaign.case_data`.
 
 Peaks (signed: the value of largest magnitude over the run, up to the attitude limit)
 -------------------------------------------------------------------------------------
@@ -41,297 +43,41 @@ Peaks (signed: the value of largest magnitude over the run, up to the attitude l
 
 from __future__ import annotations
 
-import atexit
 import dataclasses
-import hashlib
 import math
 import os
-import shutil
 import socket
-import tempfile
 import time
-from collections import OrderedDict
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
+from flexase.aero.gust import GustShape
+from flexase.analyses.campaign.case_data import (CASE_STATUSES, GUST_KINDS, OUTCOMES, SETTLE_WINDOW, CaseParameters,
+                                                 CaseResult, CaseSettings, actuator_limits, attitude_change_deg,
+                                                 bending_moment_name, case_model, classify, limits_option, peak,
+                                                 settle_ratio)
+from flexase.analyses.campaign.worker import PLANT_CACHE_SIZE, WORKER, FileRef, digest
+from flexase.dynamics import kinematics as kin
+from flexase.dynamics.measurements import MeasurementSet, alpha_deg
+from flexase.errors import InputError
+from flexase.fmi.controller_file import load_controller
+from flexase.modal.basis import choose_n_modes
+from flexase.solvers.trim import trimmed_aircraft
+from flexase.structure import build_structure
+from flexase.synthesis.closed_loop import ClosedLoop
+
+# The case types and measures live in case_data.py (both routes use them); they stay importable from here.
 __all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "FileRef", "GUST_KINDS", "OUTCOMES",
-           "PLANT_CACHE_SIZE", "SETTLE_WINDOW", "attitude_change_deg", "run_case", "settle_ratio"]
-
-GUST_KINDS = ("darpa", "one_minus_cosine")
-CASE_STATUSES = ("completed", "diverged", "error")
-OUTCOMES = ("returned", "diverged", "undecided")
-SETTLE_WINDOW = 0.2
-"""Fraction of the run, at its end, in which a case must have settled to count as returned."""
-PLANT_CACHE_SIZE = 4
-"""Trimmed plants a worker process keeps."""
+           "PLANT_CACHE_SIZE", "SETTLE_WINDOW", "attitude_change_deg", "limits_option", "plant_key", "run_case",
+           "settle_ratio"]
 
 
-@dataclass(frozen=True)
-class CaseParameters:
-    """The parameters of one case.
-
-    Attributes
-    ----------
-    payload_kg : float
-    airspeed_m_s : float
-    gust_kind : {"darpa", "one_minus_cosine"}
-    gust_shape : {"cosine", "one_minus_cos", "uniform"}
-        Spanwise shape (:data:`flexase.fmi.plant.GUST_SHAPES`), centred on the reference node.
-    u_g_m_s : float
-        Strength [m/s] (> 0 blows down, eq. 45).
-    t_g_s : float or None
-        DARPA gust duration [s] (``darpa`` only).
-    gradient_length_m : float or None
-        Gradient length H [m] of a 1-cos gust (``one_minus_cosine`` only; it lasts 2 H / V).
-    """
-
-    payload_kg: float
-    airspeed_m_s: float
-    gust_kind: str
-    gust_shape: str
-    u_g_m_s: float
-    t_g_s: float | None = None
-    gradient_length_m: float | None = None
-
-    @property
-    def duration_s(self) -> float:
-        """How long the gust lasts [s]."""
-        if self.gust_kind == "darpa":
-            return float(self.t_g_s)
-        return 2.0 * float(self.gradient_length_m) / self.airspeed_m_s
-
-    @property
-    def gust_length_m(self) -> float:
-        """Distance flown through the gust [m] (V t_g, or 2 H)."""
-        return self.airspeed_m_s * self.duration_s
-
-    def intensity(self, t):
-        """Gust intensity [m/s] at time(s) ``t`` [s] (:mod:`flexase.aero.gust`)."""
-        from flexase.aero.gust import darpa_intensity, one_minus_cosine_intensity
-
-        if self.gust_kind == "darpa":
-            return darpa_intensity(t, self.t_g_s, self.u_g_m_s)
-        return one_minus_cosine_intensity(t, self.gradient_length_m, self.airspeed_m_s, self.u_g_m_s)
-
-
-@dataclass(frozen=True)
-class CaseSettings:
-    """What every case of a campaign shares.
-
-    Attributes
-    ----------
-    model_file : bytes
-        The model file's content; ``model_name`` its file name.
-    controller_file : bytes
-        The controller file's content (:mod:`flexase.fmi.controller_file`).
-    n_modes : int or None
-        Modal basis (None: the plant FMU's default).
-    step_s, t_end_s : float
-        Time step and run length [s].
-    route : {"in-process", "fmu"}
-    attitude_limit_deg, settle_fraction : float
-        Classification (see :func:`run_case`).
-    bending_moment : str or None
-        Measurement of the root bending moment (None: the first ``M2`` measurement).
-    plant_fmu, controller_fmu : FileRef or None
-        The FMUs of the ``fmu`` route, stored in the worker process (:func:`materialise`;
-        the campaign engine installs them on every worker with a worker plugin, so the
-        tasks stay small).
-    options : dict
-        Plant and closed-loop options: ``actuator_limits`` (:func:`limits_option`; absent:
-        none), on both routes.
-    """
-
-    model_file: bytes
-    model_name: str
-    controller_file: bytes
-    n_modes: int | None
-    step_s: float
-    t_end_s: float
-    route: str = "in-process"
-    attitude_limit_deg: float = 45.0
-    settle_fraction: float = 0.2
-    bending_moment: str | None = None
-    plant_fmu: "FileRef | None" = None
-    controller_fmu: "FileRef | None" = None
-    options: dict = field(default_factory=dict)
-
-
-@dataclass
-class CaseResult:
-    """One row of ``results.csv`` (the parameters are added by the campaign).
-
-    Attributes
-    ----------
-    status : {"completed", "diverged", "error"}
-    outcome : {"returned", "diverged", "undecided"} or ""
-        Empty for an error.
-    message : str
-        The integrator's status, or the error.
-    t_end_s : float
-        Time reached [s].
-    peak_* : float
-        See the module docstring (NaN for an error).
-    settle_ratio : float
-        Largest ratio, over the controller's measurements, of the deviation in the last
-        :data:`SETTLE_WINDOW` of the run to the peak deviation (NaN unless completed).
-    wall_s, cpu_s : float
-        Wall-clock and CPU time of the case in its worker, plant set-up included [s].
-    setup_s : float
-        Of which building and trimming the plant (0 when the worker had it) [s].
-    worker : str
-        ``host:pid`` of the worker process.
-    """
-
-    status: str
-    outcome: str
-    message: str
-    t_end_s: float = math.nan
-    peak_M2_change_N_m: float = math.nan
-    peak_tip_deflection_change_m: float = math.nan
-    peak_attitude_change_deg: float = math.nan
-    peak_flap_deg: float = math.nan
-    peak_alpha_deg: float = math.nan
-    settle_ratio: float = math.nan
-    wall_s: float = math.nan
-    cpu_s: float = math.nan
-    setup_s: float = 0.0
-    worker: str = ""
-
-
-def attitude_change_deg(quat: np.ndarray, quat_trim: np.ndarray) -> np.ndarray:
-    """Rotation angle [deg] between unit quaternions ``quat`` (..., 4) and ``quat_trim`` (4,)."""
-    dot = np.abs(np.asarray(quat, float) @ np.asarray(quat_trim, float))
-    return np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
-
-
-def settle_ratio(t: np.ndarray, deviations: np.ndarray, window: float) -> float:
-    """max over channels of (max |deviation| over the last ``window`` fraction of [t0, t_end])
-    / (max |deviation| over the whole run); ``deviations`` (m, n_channels), channels that
-    never move are ignored."""
-    dev = np.abs(np.asarray(deviations, float))
-    peak = dev.max(axis=0)
-    moving = peak > 1e-12 * max(peak.max(), 1e-300)
-    if not np.any(moving):
-        return 0.0
-    late = t >= t[-1] - window * (t[-1] - t[0])
-    return float((dev[late][:, moving].max(axis=0) / peak[moving]).max())
-
-
-def peak(values) -> float:
-    """The entry of largest magnitude, with its sign (NaN for no values)."""
-    values = np.asarray(values, float).ravel()
-    values = values[np.isfinite(values)]
-    return float(values[np.argmax(np.abs(values))]) if values.size else math.nan
-
-
-def classify(completed: bool, success: bool, attitude_deg: float, ratio: float,
-             settings: CaseSettings) -> tuple[str, str]:
-    """(status, outcome) of a run: diverged if the integration failed or the attitude passed
-    the limit, returned if completed and settled, undecided otherwise."""
-    if not success or attitude_deg > settings.attitude_limit_deg:
-        return "diverged", "diverged"
-    if completed and ratio <= settings.settle_fraction:
-        return "completed", "returned"
-    return ("completed" if completed else "diverged"), "undecided"
-
-
-# --------------------------------------------------------------------------------------
-# files and plants kept by a worker process
-# --------------------------------------------------------------------------------------
-_scratch: Path | None = None
-_plants: OrderedDict = OrderedDict()
-_pinned = False
-
-
-def pin_blas_threads() -> None:
-    """Limit this worker process's BLAS to :func:`flexase.threads.blas_threads` (one) threads,
-    once: a worker of any cluster, not only of the ones the campaign starts."""
-    global _pinned
-    if not _pinned:
-        from flexase.threads import limit_blas_threads
-
-        limit_blas_threads()
-        _pinned = True
-
-
-def digest(data: bytes) -> str:
-    """SHA-256 of ``data`` (hex)."""
-    return hashlib.sha256(data).hexdigest()
-
-
-@dataclass(frozen=True)
-class FileRef:
-    """A file stored in a worker process by :func:`materialise`: its content's digest and name."""
-
-    digest: str
-    name: str
-
-    @classmethod
-    def of(cls, data: bytes, name: str) -> "FileRef":
-        return cls(digest(data), name)
-
-
-def _stored_path(sha: str, name: str) -> Path:
-    global _scratch
-    if _scratch is None:
-        _scratch = Path(tempfile.mkdtemp(prefix="flexase-campaign-"))
-        atexit.register(shutil.rmtree, _scratch, True)
-    return _scratch / sha[:20] / name
-
-
-def stored(ref: FileRef) -> Path:
-    """The path of a file :func:`materialise` stored in this process.
-
-    Raises
-    ------
-    FileNotFoundError
-        If this process has not stored it.
-    """
-    path = _stored_path(ref.digest, ref.name)
-    if not path.is_file():
-        raise FileNotFoundError(f"{ref.name} ({ref.digest[:12]}) is not stored in this worker process")
-    return path
-
-
-def materialise(data: bytes, name: str) -> Path:
-    """``data`` as a file named ``name`` in this process's scratch folder (one per content)."""
-    path = _stored_path(digest(data), name)
-    if not path.is_file():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".part")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    return path
-
-
-def cached(key, build):
-    """The plant of ``key``, built by ``build()`` the first time in this process."""
-    if key in _plants:
-        _plants.move_to_end(key)
-        return _plants[key], False
-    value = build()
-    _plants[key] = value
-    while len(_plants) > PLANT_CACHE_SIZE:
-        _plants.popitem(last=False)
-    return value, True
-
-
+# -- the in-process route -----------------------------------------------------------------
 def plant_key(case: CaseParameters, settings: CaseSettings) -> tuple:
     """What a worker's plant depends on."""
     return (settings.route, digest(settings.model_file), digest(settings.controller_file), settings.n_modes,
             case.payload_kg, case.airspeed_m_s, case.gust_shape, repr(sorted(settings.options.items())))
-
-
-def case_model(case: CaseParameters, settings: CaseSettings):
-    """The model file with the case's payload and airspeed."""
-    from flexase.model import flight_override, load_model, with_payload
-
-    model = load_model(materialise(settings.model_file, settings.model_name))
-    model = flight_override(model, airspeed=case.airspeed_m_s)
-    return with_payload(model, case.payload_kg) if model.payload is not None else model
 
 
 def trim_commands(controller, system, u_trim: np.ndarray) -> np.ndarray:
@@ -343,9 +89,6 @@ def trim_commands(controller, system, u_trim: np.ndarray) -> np.ndarray:
                      for n in controller.output_names])
 
 
-# --------------------------------------------------------------------------------------
-# the in-process route
-# --------------------------------------------------------------------------------------
 @dataclass
 class _Plant:
     """A worker's trimmed closed loop and what the peaks need."""
@@ -356,42 +99,12 @@ class _Plant:
     flap_columns: list
 
 
-def limits_option(limits) -> dict | None:
-    """The ``actuator_limits`` option of :class:`flexase.dynamics.actuators.ActuatorLimits`
-    (JSON-able: it goes into the case ids), or None when ``limits`` is None or limits nothing."""
-    if limits is None or not limits.active:
-        return None
-    return {"deflection_deg": dict(limits.deflection_deg), "rate_deg_s": dict(limits.rate_deg_s),
-            "thrust_N": {k: [float(v) for v in pair] for k, pair in limits.thrust_N.items()},
-            "bandwidth_rad_s": float(limits.bandwidth_rad_s)}
-
-
-def actuator_limits(settings: CaseSettings):
-    """The :class:`flexase.dynamics.actuators.ActuatorLimits` of ``settings.options`` (None: none)."""
-    from flexase.dynamics.actuators import ActuatorLimits
-
-    given = settings.options.get("actuator_limits")
-    if given is None:
-        return None
-    return ActuatorLimits(dict(given["deflection_deg"]), dict(given["rate_deg_s"]),
-                          {k: tuple(v) for k, v in given["thrust_N"].items()}, given["bandwidth_rad_s"])
-
-
 def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
-    from flexase.aero.gust import GustShape
-    from flexase.dynamics.measurements import MeasurementSet
-    from flexase.errors import InputError
-    from flexase.fmi.controller_file import load_controller
-    from flexase.modal.basis import choose_n_modes
-    from flexase.solvers.trim import trimmed_aircraft
-    from flexase.structure import build_structure
-    from flexase.synthesis.closed_loop import ClosedLoop
-
     model = case_model(case, settings)
     structure = build_structure(model)
     n = choose_n_modes(structure, settings.n_modes, "plant", min_elastic=1)
     system, trim = trimmed_aircraft(structure, n, [getattr(GustShape, case.gust_shape)()])
-    controller = load_controller(materialise(settings.controller_file, "controller.npz"))
+    controller = load_controller(WORKER.materialise(settings.controller_file, "controller.npz"))
     controller = dataclasses.replace(controller, u0=trim_commands(controller, system, trim.inputs))
     loop = ClosedLoop(system, trim.state, trim.inputs, controller, limits=actuator_limits(settings))
     moment = bending_moment_name(model, settings.bending_moment)
@@ -403,18 +116,8 @@ def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
     return _Plant(loop, MeasurementSet(system, chosen) if chosen else None, tip, flaps)
 
 
-def bending_moment_name(model, asked: str | None) -> str | None:
-    """The root bending moment measurement: ``asked``, else the model's first ``M2`` one
-    (None if it has none: the peak is NaN)."""
-    if asked is not None:
-        return asked
-    return next((m.name for m in model.measurements if m.quantity == "M2"), None)
-
-
 def tip_height(system, x: np.ndarray, tip: int) -> float:
     """Height of node ``tip`` over the reference node in the reference node's axes [m]."""
-    from flexase.dynamics import kinematics as kin
-
     ref = system.reference_node
     shape = system.shape(x)
     turn = kin.matrix_from_quat(x[system.layout.quat]) @ system.structure.mesh.node_frames[ref].T
@@ -422,8 +125,6 @@ def tip_height(system, x: np.ndarray, tip: int) -> float:
 
 
 def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant) -> CaseResult:
-    from flexase.dynamics.measurements import alpha_deg
-
     loop = plant.loop
     system = loop.system
     lay = system.layout
@@ -453,9 +154,7 @@ def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant)
         peak_alpha_deg=peak([alpha_deg(system, x) for x in states]), settle_ratio=ratio)
 
 
-# --------------------------------------------------------------------------------------
-# the case
-# --------------------------------------------------------------------------------------
+# -- the case: either route ---------------------------------------------------------------
 def run_case(case: CaseParameters, settings: CaseSettings) -> CaseResult:
     """Simulate and classify one case; never raises (a failure is an ``"error"`` result).
 
@@ -466,20 +165,22 @@ def run_case(case: CaseParameters, settings: CaseSettings) -> CaseResult:
     deviation over the last :data:`SETTLE_WINDOW` of the run stays within
     ``settings.settle_fraction`` of its peak, else ``undecided``.
     """
-    pin_blas_threads()
+    WORKER.pin_blas_threads()
     wall, cpu = time.perf_counter(), time.process_time()
     setup = 0.0
     try:
         if settings.route == "fmu":
+            # imported here: fmu_route loads distributed (its worker plugin), which only a campaign run needs
             from flexase.analyses.campaign.fmu_route import prepare_fmus, run_fmu_case
 
             start = time.perf_counter()
-            fmus, built = cached(("fmu", settings.plant_fmu, settings.controller_fmu), lambda: prepare_fmus(settings))
+            fmus, built = WORKER.cached(("fmu", settings.plant_fmu, settings.controller_fmu),
+                                        lambda: prepare_fmus(settings))
             setup = time.perf_counter() - start if built else 0.0
             result = run_fmu_case(case, settings, fmus)
         else:
             start = time.perf_counter()
-            plant, built = cached(plant_key(case, settings), lambda: _build_loop(case, settings))
+            plant, built = WORKER.cached(plant_key(case, settings), lambda: _build_loop(case, settings))
             setup = time.perf_counter() - start if built else 0.0
             result = _run_in_process(case, settings, plant)
     except Exception as exc:  # noqa: BLE001 - recorded as the case's error, the campaign goes on

@@ -31,9 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from flexase.analyses.campaign.case import CaseResult, CaseSettings, FileRef, digest, plant_key, run_case
+from flexase.analyses.campaign.case import plant_key, run_case
+from flexase.analyses.campaign.case_data import CaseResult, CaseSettings
 from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
+from flexase.analyses.campaign.worker import FileRef, digest
 from flexase.analyses.report import Report, detail
 from flexase.errors import InputError
 

@@ -22,9 +22,11 @@ import math
 import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from flexase.analyses.campaign.case import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
-                                            bending_moment_name, case_model, classify, materialise, peak,
-                                            settle_ratio, stored)
+from flexase.analyses.campaign.case_data import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
+                                                 bending_moment_name, case_model, classify, peak, settle_ratio)
+from flexase.analyses.campaign.worker import WORKER
+from flexase.fmi.controller_file import load_controller
+from flexase.fmi.cosim import cosimulate
 
 __all__ = ["FmuFiles", "GUST_SHAPE_CODES", "attitude_change_from_euler_deg", "prepare_fmus", "run_fmu_case"]
 
@@ -34,21 +36,21 @@ GUST_SHAPE_CODES = {"cosine": 1, "one_minus_cos": 2, "uniform": 3}
 
 class FmuFiles(WorkerPlugin):
     """A worker plugin storing the FMUs of a campaign in every worker process, those that
-    join or restart later included (:func:`flexase.analyses.campaign.case.materialise`)."""
+    join or restart later included (:meth:`flexase.analyses.campaign.worker.WorkerCache.materialise`)."""
 
     def __init__(self, files: list):
         self.files = files  # [(name, bytes)]
 
     def setup(self, worker=None):
         for name, data in self.files:
-            materialise(data, name)
+            WORKER.materialise(data, name)
 
 
 def prepare_fmus(settings: CaseSettings) -> tuple:
     """The FMUs of ``settings`` as files of this worker process: (plant path, controller path)."""
     if settings.plant_fmu is None or settings.controller_fmu is None:
         raise ValueError("route = 'fmu' needs the plant and controller FMUs")
-    return stored(settings.plant_fmu), stored(settings.controller_fmu)
+    return WORKER.stored(settings.plant_fmu), WORKER.stored(settings.controller_fmu)
 
 
 def _rotation(pitch, roll, yaw) -> np.ndarray:
@@ -71,7 +73,7 @@ def attitude_change_from_euler_deg(pitch_deg, roll_deg, yaw_deg) -> np.ndarray:
 
 def limit_parameters(limits: dict | None) -> dict:
     """The plant FMU's parameters of an ``actuator_limits`` option
-    (:func:`flexase.analyses.campaign.case.limits_option`; None: none)."""
+    (:func:`flexase.analyses.campaign.case_data.limits_option`; None: none)."""
     if limits is None:
         return {}
     out = {f"{name[:-len('_deg')]}_limit_deg": v for name, v in limits["deflection_deg"].items()}
@@ -84,9 +86,6 @@ def limit_parameters(limits: dict | None) -> dict:
 
 def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> CaseResult:
     """Co-simulate one case (see the module docstring)."""
-    from flexase.fmi.cosim import cosimulate
-    from flexase.fmi.controller_file import load_controller
-
     plant_fmu, controller_fmu = fmus
     model = case_model(case, settings)
     moment = bending_moment_name(model, settings.bending_moment)
@@ -107,7 +106,7 @@ def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> C
     if beyond.size:
         rows = int(beyond[0]) + 1
         message = f"attitude limit passed at t = {result.time[rows - 1]:.6g} s"
-    controller = load_controller(materialise(settings.controller_file, "controller.npz"))
+    controller = load_controller(WORKER.materialise(settings.controller_file, "controller.npz"))
     measured = np.column_stack([result[n][:rows] for n in controller.input_names])
     flaps = [n for n in controller.output_names if n.endswith("_deg")]
     completed = result.completed and not beyond.size

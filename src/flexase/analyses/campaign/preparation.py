@@ -11,7 +11,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from flexase.analyses.campaign.case import materialise, pin_blas_threads
+from flexase.analyses.campaign.worker import WORKER
 
 __all__ = ["build_fmus", "design_controller"]
 
@@ -22,11 +22,11 @@ def design_controller(model_file: bytes, model_name: str, spec_file: bytes, spec
     the design file ``spec_file`` (:func:`flexase.analyses.design.design_controller_file`)."""
     from flexase.analyses.design import design_controller_file
 
-    pin_blas_threads()
+    WORKER.pin_blas_threads()
     with tempfile.TemporaryDirectory(prefix="flexase-design-") as folder:
         path = Path(folder) / "controller.npz"
-        design_controller_file(materialise(model_file, model_name), path, materialise(spec_file, spec_name),
-                               payload_kg=payload_kg, n_modes=n_modes)
+        design_controller_file(WORKER.materialise(model_file, model_name), path,
+                               WORKER.materialise(spec_file, spec_name), payload_kg=payload_kg, n_modes=n_modes)
         return path.read_bytes()
 
 
@@ -35,8 +35,8 @@ def build_fmus(model_file: bytes, model_name: str, controller_file: bytes) -> tu
     (:mod:`flexase.fmi.build`)."""
     from flexase.fmi.build import build_controller_fmu, build_plant_fmu
 
-    pin_blas_threads()
+    WORKER.pin_blas_threads()
     with tempfile.TemporaryDirectory(prefix="flexase-fmus-") as folder:
-        plant = build_plant_fmu(materialise(model_file, model_name), folder)
-        controller = build_controller_fmu(materialise(controller_file, "controller.npz"), folder)
+        plant = build_plant_fmu(WORKER.materialise(model_file, model_name), folder)
+        controller = build_controller_fmu(WORKER.materialise(controller_file, "controller.npz"), folder)
         return plant.read_bytes(), controller.read_bytes()

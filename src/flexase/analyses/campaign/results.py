@@ -4,7 +4,7 @@ finishes, read back on a rerun to skip the recorded cases.
 Columns (:data:`COLUMNS`): ``case_id``, the case parameters (``payload_kg``,
 ``airspeed_m_s``, ``gust_kind``, ``gust_shape``, ``u_g_m_s``, ``t_g_s``,
 ``gradient_length_m``; the timing that does not apply is empty), ``gust_duration_s``,
-``gust_length_m``, then the fields of :class:`flexase.analyses.campaign.case.CaseResult`.
+``gust_length_m``, then the fields of :class:`flexase.analyses.campaign.case_data.CaseResult`.
 Numbers are written with 17 significant digits (exact round trip); NaN as an empty field.
 A row cut short (a process killed while writing it) is ignored when read back; a case
 recorded twice (rerun with ``retry_errors``) counts by its last row.
@@ -17,7 +17,7 @@ import math
 from dataclasses import asdict, fields
 from pathlib import Path
 
-from flexase.analyses.campaign.case import CaseParameters, CaseResult
+from flexase.analyses.campaign.case_data import CaseParameters, CaseResult
 from flexase.errors import InputError
 
 __all__ = ["COLUMNS", "NUMERIC", "ResultsFile"]
