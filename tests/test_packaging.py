@@ -1,8 +1,11 @@
-"""Packaging: the package list of pyproject.toml, the plant FMU's runtime-only bundle, and a
-normal (not editable) install that builds both FMUs from the repository."""
+"""Packaging: the package list of pyproject.toml, the plant FMU's runtime-only bundle, a
+normal (not editable) install that builds both FMUs from the repository, and the shape of
+the code: imports point down the layers and form no circle, no ``global`` statement, no
+module over 600 lines."""
 
 from __future__ import annotations
 
+import ast
 import os
 import subprocess
 import sys
@@ -104,27 +107,119 @@ def test_fmu_src_dir_names_what_is_missing(monkeypatch, tmp_path, missing):
         fmu_src_dir()
 
 
-LAYERS = {"errors": 0, "limits": 0, "threads": 0, "model": 1, "structure": 2, "modal": 3, "aero": 3, "dynamics": 4,
-          "solvers": 5, "synthesis": 6, "io": 6, "fmi": 7, "analyses": 8, "cli": 9, "__main__": 9}
+LAYERS = {"errors": 0, "settings": 0, "limits": 0, "threads": 0, "model": 1, "structure": 2, "modal": 3, "aero": 3,
+          "dynamics": 4, "solvers": 5, "synthesis": 6, "io": 6, "fmi": 7, "analyses": 8, "cli": 9, "__main__": 9}
 """The pipeline, bottom up: a module may import flexase modules of its own layer or below."""
+
+MAX_LINES = 600
+"""Most lines of one module."""
+
+SPLIT_ELSEWHERE = {"dynamics/integrate.py", "dynamics/system.py"}
+"""Modules over :data:`MAX_LINES` being split on the DYN branch (remove this set once it is merged)."""
+
+
+def module_name(path: Path) -> str:
+    """``flexase.a.b`` of ``src/flexase/a/b.py`` (``flexase.a`` of ``a/__init__.py``)."""
+    parts = path.relative_to(SRC).with_suffix("").parts
+    return ".".join(("flexase", *(parts[:-1] if parts[-1] == "__init__" else parts)))
+
+
+MODULES = {module_name(p): p for p in sorted(SRC.rglob("*.py")) if "__pycache__" not in p.parts}
+
+
+def flexase_imports(path: Path) -> list[str]:
+    """The flexase modules ``path`` imports, at module level or inside functions
+    (``from flexase.x import y`` counts as ``flexase.x.y`` when that is a module, else
+    ``flexase.x``)."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [a.name for a in node.names if a.name == "flexase" or a.name.startswith("flexase.")]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                and (node.module == "flexase" or node.module.startswith("flexase.")):
+            out += [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in MODULES else node.module
+                    for a in node.names]
+    return out
 
 
 def test_dependencies_point_one_way():
-    import ast
-
     problems = []
-    for path in SRC.rglob("*.py"):
-        parts = path.relative_to(SRC).with_suffix("").parts
-        if parts == ("__init__",):
+    for name, path in MODULES.items():
+        parts = name.split(".")[1:]
+        if not parts:
             continue  # the API table names modules as strings and imports them on first use
+        assert parts[0] in LAYERS, f"{name}: add its room to LAYERS"
         here = LAYERS[parts[0]]
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module and node.level == 0
-                     else [a.name for a in node.names] if isinstance(node, ast.Import) else [])
-            for name in names:
-                if not name.startswith("flexase."):
-                    continue
-                there = LAYERS[name.split(".")[1]]
-                if there > here:
-                    problems.append(f"{'/'.join(parts)} imports {name}")
+        for there in flexase_imports(path):
+            top = there.split(".")[1] if there != "flexase" else None
+            if top is not None and LAYERS.get(top, -1) > here:
+                problems.append(f"{name} imports {there}")
     assert not problems, problems
+
+
+def import_circles(graph: dict[str, list[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module, or of one that imports
+    itself (Tarjan), each sorted."""
+    index, low, stack, on_stack, circles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1 or v in graph.get(v, ()):
+                circles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return circles
+
+
+def test_the_circle_finder_finds_circles():
+    assert import_circles({"a": ["b"], "b": ["c"], "c": ["a"], "d": ["a"]}) == [["a", "b", "c"]]
+    assert import_circles({"a": ["a"], "b": []}) == [["a"]]
+    assert import_circles({"a": ["b"], "b": []}) == []
+
+
+def test_no_import_circle():
+    """No circle of imports between flexase modules, at module level or inside functions
+    (a lazy import does not excuse a circle).  A package's ``__init__`` re-exporting its
+    modules is not one: importing ``pkg.mod`` runs ``pkg/__init__`` first, but that is
+    not an edge here."""
+    graph = {name: [m for m in flexase_imports(path) if m in MODULES] for name, path in MODULES.items()}
+    assert sum(map(len, graph.values())) > 100  # the scan sees the imports
+    assert import_circles(graph) == []
+
+
+def _sources():
+    return [p for root in (SRC, REPO / "fmu_src") for p in sorted(root.rglob("*.py")) if "__pycache__" not in p.parts]
+
+
+def test_no_global_statement():
+    found = [f"{p.relative_to(REPO)}:{node.lineno}" for p in _sources()
+             for node in ast.walk(ast.parse(p.read_text())) if isinstance(node, ast.Global)]
+    assert found == []
+
+
+def test_no_module_over_600_lines():
+    long = {}
+    for path in _sources():
+        lines = len(path.read_text().splitlines())
+        where = path.relative_to(SRC).as_posix() if path.is_relative_to(SRC) else path.relative_to(REPO).as_posix()
+        if lines > MAX_LINES and where not in SPLIT_ELSEWHERE:
+            long[where] = lines
+    assert long == {}
