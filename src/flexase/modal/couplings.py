@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexase.structure.fem import GAUSS_POINTS, skew
 from flexase.structure.modes import IntrinsicModes
 
 
@@ -49,17 +50,12 @@ def l2_apply(x2: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.concatenate([np.cross(f, b), np.cross(f, a) + np.cross(m, b)], axis=-1)
 
 
-def _cross_matrix(a):
-    from flexase.structure.fem import skew
-    return skew(a)
-
-
 def l1_matrix(x1: np.ndarray) -> np.ndarray:
     """L1(x1) as matrices (..., 6, 6)."""
     out = np.zeros(x1.shape[:-1] + (6, 6))
-    wx = _cross_matrix(x1[..., 3:])
+    wx = skew(x1[..., 3:])
     out[..., :3, :3] = wx
-    out[..., 3:, :3] = _cross_matrix(x1[..., :3])
+    out[..., 3:, :3] = skew(x1[..., :3])
     out[..., 3:, 3:] = wx
     return out
 
@@ -67,10 +63,10 @@ def l1_matrix(x1: np.ndarray) -> np.ndarray:
 def l2_matrix(x2: np.ndarray) -> np.ndarray:
     """L2(x2) as matrices (..., 6, 6)."""
     out = np.zeros(x2.shape[:-1] + (6, 6))
-    fx = _cross_matrix(x2[..., :3])
+    fx = skew(x2[..., :3])
     out[..., :3, 3:] = fx
     out[..., 3:, :3] = fx
-    out[..., 3:, 3:] = _cross_matrix(x2[..., 3:])
+    out[..., 3:, 3:] = skew(x2[..., 3:])
     return out
 
 
@@ -78,9 +74,9 @@ def l2_by_strain(strain: np.ndarray) -> np.ndarray:
     """Matrix of a -> L2(a) strain (..., 6, 6): [[-kappa~, 0], [-gamma~, -kappa~]]
     for strain = [gamma; kappa] (the derivative of L2(x2) C x2 in its first x2)."""
     out = np.zeros(strain.shape[:-1] + (6, 6))
-    kx = _cross_matrix(strain[..., 3:])
+    kx = skew(strain[..., 3:])
     out[..., :3, :3] = -kx
-    out[..., 3:, :3] = -_cross_matrix(strain[..., :3])
+    out[..., 3:, :3] = -skew(strain[..., :3])
     out[..., 3:, 3:] = -kx
     return out
 
@@ -243,8 +239,6 @@ def gauss_interpolation(modes: IntrinsicModes) -> np.ndarray:
     frames) from x1 at its two nodes (nodal frames), ``x1_gauss[e] =
     A[e] @ [x1(node0); x1(node1)]`` (the linear interpolation of the global
     nodal motion that defines ``phi1_gauss``)."""
-    from flexase.structure.fem import GAUSS_POINTS
-
     mesh = modes.modes.fe.mesh
     ends = mesh.element_nodes
     a = np.zeros((mesh.n_elements, 2, 6, 2, 6))
@@ -350,7 +344,7 @@ class NodalCouplings:
 def _l1_by_vector(p: np.ndarray) -> np.ndarray:
     """Matrix of a -> L1(a) p, (..., 6, 6): [[0, -pv~], [-pv~, -pw~]]."""
     out = np.zeros(p.shape[:-1] + (6, 6))
-    pv, pw = _cross_matrix(p[..., :3]), _cross_matrix(p[..., 3:])
+    pv, pw = skew(p[..., :3]), skew(p[..., 3:])
     out[..., :3, 3:] = -pv
     out[..., 3:, :3] = -pv
     out[..., 3:, 3:] = -pw
@@ -360,7 +354,7 @@ def _l1_by_vector(p: np.ndarray) -> np.ndarray:
 def _l1t_by_vector(y: np.ndarray) -> np.ndarray:
     """Matrix of a -> L1(a)^T y, (..., 6, 6): [[yb~, ya~], [0, yb~]]."""
     out = np.zeros(y.shape[:-1] + (6, 6))
-    ya, yb = _cross_matrix(y[..., :3]), _cross_matrix(y[..., 3:])
+    ya, yb = skew(y[..., :3]), skew(y[..., 3:])
     out[..., :3, :3] = yb
     out[..., :3, 3:] = ya
     out[..., 3:, 3:] = yb

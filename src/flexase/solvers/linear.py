@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase.dynamics import kinematics as kin
+from flexase.dynamics.measurements import output_matrix
 from flexase.dynamics.system import AeroelasticSystem
 
 
@@ -54,7 +55,7 @@ class LinearModel:
     def to_statespace(self, c=None, d=None, output_names=None):
         """A ``control.StateSpace`` with inputs [u, w] and outputs ``c`` (default:
         every state)."""
-        import control
+        import control  # python-control (slow to import) only for a state-space model; the plant FMU never asks
 
         n = len(self.a)
         b = np.hstack([self.b_u, self.b_w])
@@ -125,8 +126,6 @@ def aircraft_statespace(system: AeroelasticSystem, x0: np.ndarray, u0=None):
     measurements (e.g. ``v2_mid, v3_mid, M2_mid, Psi1_mid``), deviations from
     the equilibrium in SI units.
     """
-    from flexase.dynamics.measurements import output_matrix
-
     linear = linearise(system, x0, u0, rotations=True)
     c, names = output_matrix(system, linear)
     return linear.to_statespace(c=c, output_names=names)

@@ -33,11 +33,13 @@ from typing import Callable
 
 from flexase.analyses.campaign.case import plant_key, run_case
 from flexase.analyses.campaign.case_data import CaseResult, CaseSettings
+from flexase.analyses.campaign.preparation import build_fmus, design_controller
 from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.campaign.worker import FileRef, digest
 from flexase.analyses.report import Report, detail
 from flexase.errors import InputError
+from flexase.io import plots as figures
 
 __all__ = ["CAMPAIGN_FILES", "CampaignReport", "campaign_identity", "run_campaign", "start_client"]
 
@@ -138,8 +140,6 @@ def _design(spec: CampaignSpec) -> dict:
 def _designed_controller(spec: CampaignSpec, client, out: Path, model_file: bytes) -> bytes:
     """The designed controller: ``out/controller.npz`` if it was designed from the same
     model and options, else designed now by a worker and written there."""
-    from flexase.analyses.campaign.preparation import design_controller
-
     path, source = out / "controller.npz", out / "controller.json"
     wanted = {"model": digest(model_file), "n_modes": spec.n_modes, **_design(spec)}
     if path.is_file() and source.is_file():
@@ -157,7 +157,7 @@ def _designed_controller(spec: CampaignSpec, client, out: Path, model_file: byte
 def _fmus(spec: CampaignSpec, client, out: Path, model_file: bytes, controller_file: bytes) -> tuple:
     """The FMUs of the fmu route: the spec's, ``out/fmu/`` if built from the same files, or
     built now by a worker and written there."""
-    from flexase.analyses.campaign.preparation import build_fmus
+    # fmi.build (about 60 ms of imports, on every command if at module level) only when FMUs are used
     from flexase.fmi.build import CONTROLLER_FMU_NAME, PLANT_FMU_NAME
 
     if spec.plant_fmu is not None:
@@ -253,8 +253,6 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
     if spec.controller_path is None and (out / "controller.npz").is_file():
         files.append("controller.npz")
     if plots and rows:
-        from flexase.io import plots as figures
-
         name = spec.path.stem
         figures.plot_loads_envelope(rows, title=f"{name}: peak loads", path=out / "loads_envelope.png")
         figures.plot_gust_map(rows, title=f"{name}: outcome", path=out / "gust_map.png")
@@ -272,6 +270,7 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
     run = uuid.uuid4().hex[:8]
     refs, plugin = (None, None), None
     if spec.route == "fmu":
+        # fmu_route loads distributed (at module level it would load with every command), fmi.build as above
         from flexase.analyses.campaign.fmu_route import FmuFiles
         from flexase.fmi.build import CONTROLLER_FMU_NAME, PLANT_FMU_NAME
 

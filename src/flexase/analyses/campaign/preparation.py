@@ -12,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 from flexase.analyses.campaign.worker import WORKER
+from flexase.analyses.design import design_controller_file
 
 __all__ = ["build_fmus", "design_controller"]
 
@@ -20,8 +21,6 @@ def design_controller(model_file: bytes, model_name: str, spec_file: bytes, spec
                       n_modes: int | None = None, payload_kg: float | None = None) -> bytes:
     """The controller file (bytes) of the H-infinity design of the model at its trim with
     the design file ``spec_file`` (:func:`flexase.analyses.design.design_controller_file`)."""
-    from flexase.analyses.design import design_controller_file
-
     WORKER.pin_blas_threads()
     with tempfile.TemporaryDirectory(prefix="flexase-design-") as folder:
         path = Path(folder) / "controller.npz"
@@ -33,6 +32,7 @@ def design_controller(model_file: bytes, model_name: str, spec_file: bytes, spec
 def build_fmus(model_file: bytes, model_name: str, controller_file: bytes) -> tuple[bytes, bytes]:
     """(plant FMU, controller FMU) contents built from a model file and a controller file
     (:mod:`flexase.fmi.build`)."""
+    # fmi.build (about 60 ms of imports) only on the fmu route: the engine imports this module always
     from flexase.fmi.build import build_controller_fmu, build_plant_fmu
 
     WORKER.pin_blas_threads()
