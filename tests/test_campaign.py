@@ -363,3 +363,25 @@ def test_readme_documents_every_spec_key():
     assert set(tables) == set(SPEC_TABLES)
     for name, (required, optional) in SPEC_TABLES.items():
         assert (tables[name]["required"], tables[name]["optional"]) == (set(required), set(optional)), name
+
+
+def test_a_worker_cache_keeps_one_file_per_content_and_the_latest_plants():
+    from flexase.analyses.campaign.worker import FileRef, WorkerCache
+
+    cache = WorkerCache(plant_cache_size=2)
+    first = cache.materialise(b"model", "wing.toml")
+    assert first.read_bytes() == b"model" and cache.materialise(b"model", "wing.toml") == first
+    assert cache.materialise(b"other", "wing.toml") != first
+    assert cache.stored(FileRef.of(b"model", "wing.toml")) == first
+    with pytest.raises(FileNotFoundError, match="not stored"):
+        cache.stored(FileRef.of(b"never stored", "x.fmu"))
+    built = []
+
+    def build(key):
+        return lambda: built.append(key) or key
+
+    assert [cache.cached(k, build(k)) for k in ("a", "b", "a", "c")] == [("a", True), ("b", True), ("a", False),
+                                                                        ("c", True)]
+    assert list(cache.plants) == ["a", "c"]  # b, the least recently used, went
+    assert cache.cached("b", build("b")) == ("b", True) and built == ["a", "b", "c", "b"]
+    shutil.rmtree(cache.scratch)
