@@ -42,8 +42,8 @@ def main(argv: list[str] | None = None) -> int:
                              "run in Python hosts such as fmpy, or in C hosts with libpython preloaded)")
     args = parser.parse_args(argv)
 
+    from flexase.errors import FlexaseError
     from flexase.fmi.build import build_all
-    from flexase.fmi.controller_file import ControllerFileError
     from flexase.threads import limit_blas_threads
 
     limit_blas_threads()
@@ -54,21 +54,17 @@ def main(argv: list[str] | None = None) -> int:
         controller = args.controller
         if controller is None:
             from flexase.analyses.design import design_controller_file
-            from flexase.model import ModelError
 
             Path(args.out).mkdir(parents=True, exist_ok=True)
             controller = Path(args.out) / "controller.npz"
-            try:
-                result = design_controller_file(args.model, controller, args.spec)
-            except ModelError as exc:
-                raise ValueError(str(exc)) from None
+            result = design_controller_file(args.model, controller, args.spec)
             print(f"designed H-infinity controller ({result.spec.path}): gamma {result.gamma:.4g} (optimum "
                   f"{result.gamma_opt:.4g}), {result.order}-state design model; with the full-order model: "
                   f"closed-loop max Re {result.poles_full.real.max():.4f} 1/s, weighted norm "
                   f"{result.hinf_norm_full:.4g}")
         report = build_all(args.model, controller, args.out, plant_fmu=args.plant_fmu,
                            python_host_only=args.python_host_only)
-    except (FileNotFoundError, ControllerFileError, ValueError) as exc:
+    except (FileNotFoundError, FlexaseError) as exc:  # a missing or bad input file, a failed design
         print(f"build_fmu: error: {exc}", file=sys.stderr)
         return 1
     for notice in report.notices:

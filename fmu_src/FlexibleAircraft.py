@@ -182,7 +182,7 @@ class FlexibleAircraft(CheckedSlave):
         reserved = set(self._params) | set(TRIM_OUTPUTS) | set(self._input_names) | {"diverged"}
         clash = sorted((set(self._output_names) & reserved) | (set(self._limit_info) & set(self._input_names)))
         if clash or len(set(self._output_names)) != len(self._output_names):
-            raise ValueError(f"FlexibleAircraft: {model.path}: measurement names {clash or self._output_names} "
+            raise PlantError(f"FlexibleAircraft: {model.path}: measurement names {clash or self._output_names} "
                              "clash with the FMU's own variables")
         self._units = {n: QUANTITY_UNITS[m.quantity] for n, m in
                        zip(self._meas_names, model.measurements)}

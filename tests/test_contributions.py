@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from flexase.cli import main
+from flexase.errors import InputError
 from flexase.analyses.contributions import energy_contributions, nonlinear_contributions
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.tensor_form import TensorSystem
@@ -101,17 +102,17 @@ def test_bad_arguments_are_named(goland):
     u, w = np.zeros((2, tensor.n_inputs)), np.zeros((2, 0))
     states = np.tile(x0, (2, 1))
     for bad, text in (("q3_1", "expected q1_<j>"), ("q1_99", "1 <= j <= 12")):
-        with pytest.raises(ValueError, match=text):
+        with pytest.raises(ValueError, match=text):  # dynamics.system.state_index (helper DYN)
             nonlinear_contributions(tensor, [0.0, 1.0], states, u, w, x0, u[0], [bad])
-    with pytest.raises(ValueError, match="strictly increasing"):
+    with pytest.raises(InputError, match="strictly increasing"):
         nonlinear_contributions(tensor, [1.0, 0.0], states, u, w, x0, u[0], ["q1_1"])
-    with pytest.raises(ValueError, match="states has shape"):
+    with pytest.raises(InputError, match="states has shape"):
         nonlinear_contributions(tensor, [0.0, 1.0, 2.0], states, u, w, x0, u[0], ["q1_1"])
-    with pytest.raises(ValueError, match="gusts has shape"):
+    with pytest.raises(InputError, match="gusts has shape"):
         nonlinear_contributions(tensor, [0.0, 1.0], states, u, np.zeros((1, 0)), x0, u[0], ["q1_1"])
-    with pytest.raises(ValueError, match="top = 0"):
+    with pytest.raises(InputError, match="top = 0"):
         nonlinear_contributions(tensor, [0.0, 1.0], states, u, w, x0, u[0], ["q1_1"], top=0)
-    with pytest.raises(ValueError, match="states has shape"):
+    with pytest.raises(InputError, match="states has shape"):
         energy_contributions(tensor, [0.0], states, x0)
 
 

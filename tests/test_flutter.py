@@ -5,6 +5,7 @@ import json
 import pytest
 
 from flexase.cli import main
+from flexase.errors import InputError
 from flexase.dynamics.simulate import simulate, structural_energy
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.analyses.flutter import flutter_sweep
@@ -58,7 +59,7 @@ def test_time_domain_agrees_with_linear_flutter(goland, goland_flutter, factor, 
 
 
 def test_flutter_errors(goland, elastica):
-    with pytest.raises(ValueError, match="aero_surface"):
+    with pytest.raises(InputError, match="aero_surface"):
         flutter_sweep(elastica, 6, 10.0, 20.0)
-    with pytest.raises(ValueError, match="v_min"):
+    with pytest.raises(InputError, match="v_min"):
         flutter_sweep(goland, 6, 20.0, 10.0)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from flexase.cli import main
+from flexase.errors import InputError
 from flexase.analyses.gust_response import gust_responses
 from flexase.analyses.design import darpa_gust_loop
 
@@ -44,9 +45,9 @@ def test_state_names_are_checked(loop):
     assert closed.system.state_index("q1_1") == 0
     assert closed.system.state_index("q2_7") == lay.q2.start  # the first elastic mode
     for bad, text in (("q2_1", "rigid-body mode"), ("q1_99", "1 <= j <= 16"), ("x", "expected q1_")):
-        with pytest.raises(ValueError, match=text):
+        with pytest.raises(ValueError, match=text):  # dynamics.system.state_index (helper DYN)
             closed.system.state_index(bad)
-    with pytest.raises(ValueError, match="non-zero"):
+    with pytest.raises(InputError, match="non-zero"):
         gust_responses(closed, [0.0], 1.0, 1.0, 0.1)
 
 

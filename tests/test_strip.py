@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from flexase.aero import strip as st
+from flexase.errors import InputError
 
 RHO = 1.225
 V = 30.0
@@ -213,9 +214,9 @@ def test_control_surface_effectiveness():
 
 
 def test_stripset_validation():
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         st.StripSet(b=[1.0, -1.0], a=0, cl_alpha=6, cd0=0, cm0=0, cl_delta=0,
                     cm_delta=0, width=1, rho=1.2)
-    with pytest.raises(ValueError):
+    with pytest.raises(InputError):
         st.StripSet(b=[1.0, 1.0], a=[0, 0, 0], cl_alpha=6, cd0=0, cm0=0,
                     cl_delta=0, cm_delta=0, width=1, rho=1.2)

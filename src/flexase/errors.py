@@ -20,7 +20,13 @@
   * :class:`DesignFailed` -- the H-infinity design failed.
 
 Every class also derives from ``ValueError`` (what these errors were before the hierarchy
-existed), so ``except ValueError`` keeps catching them.
+existed), so a caller's ``except ValueError`` keeps catching them.  The converse does not
+hold: a plain ``ValueError`` (or ``TypeError``, ``KeyError``, ...) that reaches a caller is
+not one of these and means a bug in flexase; flexase itself never catches ``ValueError`` to
+mean bad input (it catches these classes), and the command-line interface reports any
+other exception as an internal error with its traceback (exit status 3).  A check that can
+only fail through a bug in flexase (an internal invariant) raises ``RuntimeError`` or
+``AssertionError``, never one of these classes.
 """
 
 from __future__ import annotations

@@ -42,6 +42,8 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.errors import InputError
+
 DARPA_LY = 72.0
 """Spanwise characteristic length of the paper's DARPA gust [m] (eq. 45)."""
 
@@ -68,7 +70,7 @@ def darpa_intensity(t, t_g: float, u_g: float):
         continuous with continuous slope.
     """
     if t_g <= 0:
-        raise ValueError("gust duration t_g must be positive")
+        raise InputError("gust duration t_g must be positive")
     t = np.asarray(t, float)
     inside = (t > 0) & (t < t_g)
     return np.where(inside, -0.5 * (1.0 - np.cos(2 * np.pi * t / t_g)) * u_g, 0.0)
@@ -99,7 +101,7 @@ def one_minus_cosine_intensity(t, gradient_length_m: float, airspeed_m_s: float,
     ndarray, same shape as ``t`` [m/s]
     """
     if gradient_length_m <= 0 or airspeed_m_s <= 0:
-        raise ValueError("gradient length and airspeed must be positive")
+        raise InputError("gradient length and airspeed must be positive")
     t = np.asarray(t, float)
     inside = (t > 0) & (t < 2.0 * gradient_length_m / airspeed_m_s)
     return np.where(inside, -0.5 * (1.0 - np.cos(np.pi * airspeed_m_s * t / gradient_length_m)) * u_g, 0.0)

@@ -78,6 +78,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from flexase.errors import InputError
 from scipy.special import hankel2
 
 JONES_A: tuple[float, float] = (0.165, 0.335)
@@ -190,9 +192,9 @@ class StripSet:
     def __post_init__(self):
         b = np.atleast_1d(np.asarray(self.b, float))
         if b.ndim != 1:
-            raise ValueError(f"StripSet.b must be 1-D, got shape {b.shape}")
+            raise InputError(f"StripSet.b must be 1-D, got shape {b.shape}")
         if np.any(b <= 0):
-            raise ValueError("StripSet.b (semi-chord) must be positive")
+            raise InputError("StripSet.b (semi-chord) must be positive")
         n = b.size
         self.b = b
         for name in ("a", "cl_alpha", "cd0", "cm0", "cl_delta", "cm_delta",
@@ -201,7 +203,7 @@ class StripSet:
             try:
                 val = np.broadcast_to(val, (n,)).copy()
             except ValueError:
-                raise ValueError(
+                raise InputError(
                     f"StripSet.{name} has shape {val.shape}, expected ({n},)"
                 ) from None
             setattr(self, name, val)
@@ -209,9 +211,9 @@ class StripSet:
         self.lag_A = tuple(float(x) for x in self.lag_A)
         self.lag_b = tuple(float(x) for x in self.lag_b)
         if len(self.lag_A) != len(self.lag_b):
-            raise ValueError("lag_A and lag_b must have the same length")
+            raise InputError("lag_A and lag_b must have the same length")
         if any(x <= 0 for x in self.lag_b):
-            raise ValueError("lag_b (RFA poles) must be positive")
+            raise InputError("lag_b (RFA poles) must be positive")
 
     @property
     def n(self) -> int:

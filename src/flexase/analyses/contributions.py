@@ -161,16 +161,16 @@ def _checked_samples(system, t, states, inputs=None, gusts=None):
     states = np.atleast_2d(np.asarray(states, float))
     m = len(t)
     if m == 0 or states.shape[0] != m or states.shape[1] < lay.size:
-        raise ValueError(f"states has shape {states.shape}, expected ({m}, >= {lay.size}) for {m} times")
+        raise InputError(f"states has shape {states.shape}, expected ({m}, >= {lay.size}) for {m} times")
     if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
-        raise ValueError("sample times must be finite and strictly increasing")
+        raise InputError("sample times must be finite and strictly increasing")
     out = [t, states[:, :lay.size]]
     for name, values, width in (("inputs", inputs, system.n_inputs), ("gusts", gusts, len(system.gust_shapes))):
         if values is None:
             continue
         values = np.asarray(values, float)
         if values.shape != (m, width):
-            raise ValueError(f"{name} has shape {values.shape}, expected ({m}, {width})")
+            raise InputError(f"{name} has shape {values.shape}, expected ({m}, {width})")
         out.append(values)
     return out
 
@@ -325,17 +325,17 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     NonlinearContributions
     """
     if not isinstance(system, TensorSystem):
-        raise TypeError("nonlinear_contributions needs a TensorSystem (the pair terms come from its tensors)")
+        raise InputError("nonlinear_contributions needs a TensorSystem (the pair terms come from its tensors)")
     lay = system.layout
     elastic = [int(e) for e in system.modes.elastic]
     q1_rows, q2_rows, order = _parse_rows(system, rows)
     n1 = len(q1_rows)
     if top is not None and top < 1:
-        raise ValueError(f"top = {top}: must be at least 1")
+        raise InputError(f"top = {top}: must be at least 1")
     t, states, inputs, gusts = _checked_samples(system, t, states, inputs, gusts)
     if remainder_system is not None and (remainder_system.layout != lay
                                          or len(remainder_system.gust_shapes) != len(system.gust_shapes)):
-        raise ValueError("remainder_system has another state layout or gust count than system")
+        raise InputError("remainder_system has another state layout or gust count than system")
     model = _PairModel(system, system if remainder_system is None else remainder_system,
                        np.asarray(x_trim, float), np.asarray(u_trim, float), q1_rows, q2_rows)
     weights = _time_weights(t)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexase.errors import TrimFailed
+from flexase.errors import SolverError, TrimFailed
 from flexase.synthesis.hinf import HinfDesign, closed_loop_matrix, design_model
 
 __all__ = ["FLIGHT_BAND_RAD_S", "FORWARD_VELOCITY_STATE", "closed_loop_summary", "design_gust_peaks", "phugoid_pole",
@@ -28,7 +28,7 @@ def phugoid_pole(acl: np.ndarray, state_names) -> complex:
 
     Raises
     ------
-    ValueError
+    flexase.errors.SolverError
         If no oscillatory mode moves the modal amplitudes.
     """
     lam, vec = np.linalg.eig(acl)
@@ -38,7 +38,7 @@ def phugoid_pole(acl: np.ndarray, state_names) -> complex:
     share_modal = amp.sum(axis=0) / (np.abs(vec) ** 2).sum(axis=0)
     osc = np.flatnonzero((lam.imag > 1e-6 * np.maximum(1.0, np.abs(lam))) & (share_modal > 1e-3))
     if len(osc) == 0:
-        raise ValueError("the closed loop has no oscillatory mode of the modal amplitudes")
+        raise SolverError("the closed loop has no oscillatory mode of the modal amplitudes")
     forward = modal.index(names.index(FORWARD_VELOCITY_STATE))
     share = amp[forward, osc] / amp[:, osc].sum(axis=0)
     return complex(lam[osc[int(np.argmax(share))]])

@@ -73,9 +73,9 @@ def gust_responses(loop, u_values, t_g: float, t_end: float, step: float, states
 
     u_values = [float(u) for u in u_values]
     if not u_values or any(u == 0.0 or not np.isfinite(u) for u in u_values):
-        raise ValueError(f"gust strengths {u_values}: need finite, non-zero values")
+        raise InputError(f"gust strengths {u_values}: need finite, non-zero values")
     if not (t_g > 0 and t_end > 0 and step > 0):
-        raise ValueError(f"t_g = {t_g}, t_end = {t_end}, step = {step}: all must be positive")
+        raise InputError(f"t_g = {t_g}, t_end = {t_end}, step = {step}: all must be positive")
     system, k = loop.system, loop.controller
     index = [system.state_index(name) for name in states]
     linear = loop.linearised(list(states))

@@ -10,6 +10,7 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.errors import TrimFailed
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import IntegrationResult
@@ -118,7 +119,7 @@ def open_loop_response(system: AeroelasticSystem, trim_result: TrimResult, pulse
     IntegrationResult, FlightHistory
     """
     if not trim_result.converged:
-        raise ValueError(f"open-loop response: the trim did not converge ({trim_result.message})")
+        raise TrimFailed(f"open-loop response: the trim did not converge ({trim_result.message})")
     index = system.control_names.index(flap_group)
     u0 = trim_result.inputs
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexase.errors import SolverError, TrimFailed
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.solvers.linear import LinearModel, linearise
 from flexase.solvers.trim import TrimResult
@@ -68,7 +69,7 @@ def find_phugoid(system: AeroelasticSystem, linear: LinearModel, eigenvalues=Non
     osc = np.flatnonzero((eigenvalues.imag > 1e-6 * np.maximum(1.0, np.abs(eigenvalues)))
                          & (q_share > 1e-3))
     if len(osc) == 0:
-        raise ValueError("the linear model has no oscillatory mode")
+        raise SolverError("the linear model has no oscillatory mode")
     amp = amp_all[:nq, osc]
     share = amp[FORWARD_MODE] / amp.sum(axis=0)
     best = osc[int(np.argmax(share))]
@@ -80,11 +81,13 @@ def stability(system: AeroelasticSystem, trim_result: TrimResult) -> StabilityRe
 
     Raises
     ------
-    ValueError
+    flexase.errors.TrimFailed
         If the trim did not converge.
+    flexase.errors.SolverError
+        If the linear model has no oscillatory mode (no phugoid).
     """
     if not trim_result.converged:
-        raise ValueError(f"stability: the trim did not converge ({trim_result.message})")
+        raise TrimFailed(f"stability: the trim did not converge ({trim_result.message})")
     linear = linearise(system, trim_result.state, trim_result.inputs)
     lam, vec = np.linalg.eig(linear.a)
     phugoid = find_phugoid(system, linear, lam, vec)

@@ -51,7 +51,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from flexase import settings
-from flexase.errors import InputError
+from flexase.errors import FlexaseError, InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
 from flexase.fmi.pyhost import prepare_fmu
@@ -148,7 +148,7 @@ def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike,
     """
     entries = dict(read_fmu_entries(raw_fmu) if entries is None else entries)
     if "modelDescription.xml" not in entries:
-        raise ValueError(f"{raw_fmu}: no modelDescription.xml")
+        raise InputError(f"{raw_fmu}: no modelDescription.xml")
     xml = entries["modelDescription.xml"].decode("utf-8")
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     stamp = (
@@ -158,7 +158,7 @@ def normalise_fmu(raw_fmu: str | PathLike, dest: str | PathLike,
     xml, n_date = re.subn(r'\s+generationDateAndTime="[^"]*"', stamp, xml, count=1)
     xml, n_guid = re.subn(r'(<fmiModelDescription\b[^>]*?\sguid=")[^"]*(")', r"\1@GUID@\2", xml, count=1)
     if n_guid != 1:
-        raise ValueError(f"{raw_fmu}: modelDescription.xml has no guid attribute")
+        raise InputError(f"{raw_fmu}: modelDescription.xml has no guid attribute")
     digest = hashlib.sha256()
     for name in sorted(entries):
         content = xml.encode("utf-8") if name == "modelDescription.xml" else entries[name]
@@ -285,7 +285,7 @@ def build_pythonfmu(
         if not p.exists():
             raise FileNotFoundError(f"project file not found: {p}")
         if p == script.parent:
-            raise ValueError(f"do not bundle the script's own folder {p}: pass its files separately")
+            raise InputError(f"do not bundle the script's own folder {p}: pass its files separately")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     module = script.stem
@@ -429,7 +429,7 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
                 options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
                 packages=PLANT_PACKAGES, python_host_only=python_host_only,
             )
-        except (ValueError, OSError) as exc:  # the slave refused the model when pythonfmu instantiated it
+        except (FlexaseError, OSError) as exc:  # the slave refused the model when pythonfmu instantiated it
             raise InputError(_user_path(str(exc), PLANT_MODEL_FILE_NAME, model_path)) from None
     if fmu.name != PLANT_FMU_NAME:
         raise RuntimeError(f"pythonfmu produced {fmu.name}, expected {PLANT_FMU_NAME}")

@@ -8,6 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from flexase.errors import InputError
+
 __all__ = ["Link", "connect_by_name", "variable_unit"]
 
 
@@ -54,7 +56,7 @@ def connect_by_name(plant_md, controller_md) -> list[Link]:
 
     Raises
     ------
-    ValueError
+    flexase.errors.InputError
         Listing every controller input without a plant output of that name, every
         controller output without a plant input of that name, and every pair whose types
         are not both Real or whose (declared) units differ.
@@ -86,5 +88,5 @@ def connect_by_name(plant_md, controller_md) -> list[Link]:
                 f"(plant {want_p}s: {available})"
             )
     if problems:
-        raise ValueError("plant and controller do not connect by name:\n  " + "\n  ".join(problems))
+        raise InputError("plant and controller do not connect by name:\n  " + "\n  ".join(problems))
     return links

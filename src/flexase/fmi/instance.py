@@ -123,7 +123,7 @@ class Instance:
         elif v.type in ("Integer", "Enumeration"):
             self.call("fmi2SetInteger", self.fmu.setInteger, [v.valueReference], [int(value)])
         else:
-            raise TypeError(f"{self.role} variable {name!r} has unsupported type {v.type}")
+            raise InputError(f"{self.role} variable {name!r} has unsupported type {v.type}")
 
     def get_boolean(self, name: str) -> bool:
         v = self.vars[name]

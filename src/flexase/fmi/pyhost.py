@@ -37,6 +37,8 @@ from pathlib import Path
 from typing import Mapping, Sequence
 from xml.sax.saxutils import escape
 
+from flexase.errors import InputError
+
 __all__ = [
     "LinkError",
     "PYTHON_RECORD_FILE",
@@ -52,8 +54,10 @@ PYTHON_RECORD_FILE = "python_env.json"
 _LINUX_BINARY = re.compile(r"binaries/linux64/[^/]+\.so")
 
 
-class LinkError(ValueError):
-    """The FMU binaries cannot be linked to libpython (no shared libpython, no patchelf)."""
+class LinkError(InputError):
+    """The FMU binaries cannot be linked to libpython (no shared libpython, no patchelf):
+    what this machine lacks, with what to install or the option that does without
+    (CLI exit status 2, like other bad input)."""
 
 
 def find_libpython() -> Path:
@@ -202,7 +206,7 @@ def _append_description(xml: str, sentence: str) -> str:
     """Append ``sentence`` to the ``description`` of the ``fmiModelDescription`` element."""
     head = re.search(r"<fmiModelDescription\b[^>]*>", xml)
     if head is None:
-        raise ValueError("modelDescription.xml has no fmiModelDescription element")
+        raise InputError("modelDescription.xml has no fmiModelDescription element")
     tag = head.group(0)
     text = escape(sentence, {'"': "&quot;"})
     m = re.search(r'\sdescription="([^"]*)"', tag)

@@ -12,6 +12,7 @@ from os import PathLike
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
 
+from flexase.errors import InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.connect import connect_by_name
 
@@ -79,7 +80,7 @@ def build_ssp(
 
     Raises
     ------
-    ValueError
+    flexase.errors.InputError
         If a controller input has no plant output of that name, a controller output no
         plant input of that name, or connected signals disagree in type or unit
         (see :func:`flexase.fmi.connect.connect_by_name`).
@@ -179,6 +180,6 @@ def build_ssp(
         f"resources/{controller_fmu.name}": controller_fmu.read_bytes(),
     }
     if plant_fmu.name == controller_fmu.name:
-        raise ValueError(f"plant and controller FMUs have the same file name {plant_fmu.name}")
+        raise InputError(f"plant and controller FMUs have the same file name {plant_fmu.name}")
     return write_deterministic_zip(out_path, entries, first=["SystemStructure.ssd"])
 

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexase import limits
-from flexase.errors import BasisError
+from flexase.errors import BasisError, InputError
 
 __all__ = ["BasisError", "FLIGHT_MODES", "FLUTTER_MODES", "PLANT_ELASTIC_MODES_FREE", "PLANT_MODES_CLAMPED",
            "PURPOSES", "STATIC_MODES", "available_modes", "choose_n_modes", "default_n_modes", "modal_basis",
@@ -60,7 +60,7 @@ def default_n_modes(model, purpose: str) -> int:
         return FLIGHT_MODES
     if purpose == "plant":
         return N_RIGID + PLANT_ELASTIC_MODES_FREE if model.boundary == "free" else PLANT_MODES_CLAMPED
-    raise ValueError(f"purpose {purpose!r}: one of {PURPOSES}")
+    raise InputError(f"purpose {purpose!r}: one of {PURPOSES}")
 
 
 def symmetric_basis(structure) -> bool:

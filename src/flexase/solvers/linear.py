@@ -16,6 +16,7 @@ import numpy as np
 
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -79,7 +80,7 @@ def linearise(system: AeroelasticSystem, x0: np.ndarray, u0=None, w0=None,
 
     Raises
     ------
-    ValueError
+    flexase.errors.InputError
         If ``x0`` is not an equilibrium (|f(x0)| large relative to its terms).
     """
     lay = system.layout
@@ -90,7 +91,7 @@ def linearise(system: AeroelasticSystem, x0: np.ndarray, u0=None, w0=None,
     scale = max(1.0, np.abs(jx[dyn][:, dyn] @ x0[dyn]).max())
     residual = np.abs(f0[dyn]).max()
     if residual > 1e-6 * scale:
-        raise ValueError(f"linearise: x0 is not an equilibrium (max |dq/dt| = {residual:.3g})")
+        raise InputError(f"linearise: x0 is not an equilibrium (max |dq/dt| = {residual:.3g})")
     names = ([f"q1_{j + 1}" for j in range(lay.n_modes)]
              + [f"q2_{system.modes.elastic[j] + 1}" for j in range(lay.n_elastic)]
              + [f"qa_{lag + 1}_{k + 1}" for lag in range(lay.n_lag) for k in range(lay.n_aero)])

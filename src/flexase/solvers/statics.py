@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexase.errors import InputError
 from flexase.modal.couplings import evaluate_field, gamma2_nodal, l2_by_strain, l2_matrix
 from flexase.solvers.newton import newton
 from flexase.structure import Structure
@@ -82,9 +83,9 @@ class StaticProblem:
 
     def __init__(self, structure: Structure, modes: IntrinsicModes, loads: list[NodalLoad]):
         if structure.fe.free:
-            raise ValueError("static solution needs a clamped model; a free-flying model is trimmed instead")
+            raise InputError("static solution needs a clamped model; a free-flying model is trimmed instead")
         if modes.n_elastic != modes.n_modes:
-            raise ValueError("static solution: every mode must be elastic")
+            raise InputError("static solution: every mode must be elastic")
         self.structure = structure
         self.modes = modes
         self.loads = loads

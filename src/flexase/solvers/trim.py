@@ -26,7 +26,7 @@ import numpy as np
 
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
-from flexase.errors import TrimFailed
+from flexase.errors import InputError, TrimFailed
 from flexase.solvers.newton import newton
 from flexase.structure.recovery import integrate_strains, traversal
 
@@ -102,11 +102,11 @@ class TrimProblem:
                  flap_group: str | None = None, gravity_scale: float = 1.0):
         structure = system.structure
         if not structure.fe.free:
-            raise ValueError("trim needs a free-flying model (boundary = \"free\")")
+            raise InputError("trim needs a free-flying model (boundary = \"free\")")
         if system.layout_strips is None:
-            raise ValueError("trim needs aerodynamic surfaces and a positive air density")
+            raise InputError("trim needs aerodynamic surfaces and a positive air density")
         if not system.engine_names or not system.control_names:
-            raise ValueError("trim needs at least one engine group and one control group")
+            raise InputError("trim needs at least one engine group and one control group")
         self.system = system
         self.thrust_index = len(system.control_names) + (
             system.engine_names.index(thrust_group) if thrust_group else

@@ -7,10 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase import limits
+from flexase.errors import BasisError
 from flexase.model import Model, ModelError
 from flexase.structure.fem import FEModel, assemble
 from flexase.structure.mesh import Mesh, build_mesh
-from flexase.structure.modes import IntrinsicModes, NormalModes, SingularMass, intrinsic_modes, normal_modes
+from flexase.structure.modes import (IntrinsicModes, NormalModes, SingularMass, SingularStructure, intrinsic_modes,
+                                     normal_modes)
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,7 @@ class Structure:
         n_rigid = int(self.modes.rigid.sum())
         n_elastic = None if n_modes is None else n_modes - n_rigid
         if n_elastic is not None and n_elastic < 0:
-            raise ValueError(f"n_modes = {n_modes} is fewer than the {n_rigid} rigid-body modes")
+            raise BasisError(f"n_modes = {n_modes} is fewer than the {n_rigid} rigid-body modes")
         return intrinsic_modes(self.modes.select(n_elastic, symmetric_only))
 
 
@@ -56,7 +58,7 @@ def build_structure(model: Model, payload_kg: float | None = None) -> Structure:
         if mass > 0.0:
             extra.append((mesh.node(model.payload.node), mass, model.payload.offset, np.zeros((3, 3))))
     elif payload_kg:
-        raise ValueError(f"{model.path}: the model defines no [payload]")
+        raise ModelError(model.path, "", "the model defines no [payload]")
     limits.check_memory(limits.structure_bytes(mesh.n_nodes),
                         f"{model.path}: the normal modes of {mesh.n_nodes} nodes ({6 * mesh.n_nodes} dof)",
                         "use fewer elements")
@@ -66,7 +68,7 @@ def build_structure(model: Model, payload_kg: float | None = None) -> Structure:
             normal = normal_modes(fe)
     except SingularMass as exc:
         raise ModelError(model.path, _dof_table(model, fe, exc.dof), str(exc)) from None
-    except (ValueError, np.linalg.LinAlgError) as exc:
+    except (SingularStructure, np.linalg.LinAlgError) as exc:
         raise _singular(model, str(exc)) from None
     if not (np.all(np.isfinite(normal.omega)) and np.all(np.isfinite(normal.shapes))):
         raise _singular(model, "non-finite frequencies or mode shapes")

@@ -91,7 +91,8 @@ def frame_from(direction: np.ndarray, forward: np.ndarray) -> np.ndarray:
     b2 = f - (f @ b1) * b1
     norm = np.linalg.norm(b2)
     if norm < 1e-9:
-        raise ValueError("forward vector parallel to the beam direction")
+        raise RuntimeError("forward vector parallel to the beam direction (the loader and the rigid-element "
+                           "frames exclude it: a bug)")
     b2 /= norm
     return np.column_stack([b1, b2, np.cross(b1, b2)])
 

@@ -24,6 +24,7 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg as la
 
+from flexase.errors import BasisError, InputError
 from flexase.structure.fem import GAUSS_POINTS, FEModel
 
 MIRROR = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
@@ -83,18 +84,18 @@ class NormalModes:
 
         Raises
         ------
-        ValueError
+        flexase.errors.BasisError
             If fewer such modes exist than asked for, or no symmetry is known.
         """
         elastic = np.flatnonzero(~self.rigid)
         if symmetric_only:
             if not np.any(self.symmetry):
-                raise ValueError("symmetric_only: the model is not symmetric about the xz-plane")
+                raise BasisError("symmetric_only: the model is not symmetric about the xz-plane")
             elastic = elastic[self.symmetry[elastic] == 1]
         if n_elastic is None:
             n_elastic = len(elastic)
         if n_elastic > len(elastic):
-            raise ValueError(f"asked for {n_elastic} elastic modes, only {len(elastic)} available")
+            raise BasisError(f"asked for {n_elastic} elastic modes, only {len(elastic)} available")
         keep = np.concatenate([np.flatnonzero(self.rigid), elastic[:n_elastic]])
         return NormalModes(self.fe, self.omega[keep], self.shapes[:, keep], self.rigid[keep],
                            self.symmetry[keep], self.centre_of_mass)
@@ -160,7 +161,12 @@ def rigid_body_modes(fe: FEModel):
     return np.column_stack([trans, rot]), cm
 
 
-class SingularMass(ValueError):
+class SingularStructure(InputError):
+    """The normal modes of an FE model cannot be computed: a mechanism, a non-finite matrix
+    (:func:`flexase.structure.build_structure` turns it into a ModelError naming the model)."""
+
+
+class SingularMass(SingularStructure):
     """A free dof of the FE model has no mass or inertia (``dof``: its index among the free dofs)."""
 
     def __init__(self, dof: int):
@@ -186,8 +192,11 @@ def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
     ------
     SingularMass
         If the mass matrix is singular (a free dof without inertia).
-    ValueError
-        If a free model does not have exactly six rigid-body modes (a mechanism).
+    SingularStructure
+        If a free model does not have exactly six rigid-body modes (a mechanism), a clamped
+        one has a zero-frequency mode, or the matrices are not finite.
+    flexase.errors.BasisError
+        More ``n_modes`` than the model has.
     """
     t = fe.reduction
     k = (t.T @ fe.stiffness @ t).toarray()
@@ -198,6 +207,8 @@ def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
     if np.any(diag <= 0.0):
         dof = int(np.flatnonzero(diag <= 0.0)[0])
         raise SingularMass(dof)
+    if not (np.all(np.isfinite(k)) and np.all(np.isfinite(m))):
+        raise SingularStructure("non-finite stiffness or mass matrix")
     lam, vec = la.eigh(k, m)
     shapes = t @ vec
     free = fe.free
@@ -208,7 +219,7 @@ def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
     rigid = np.zeros(len(lam), bool)
     if free:
         if n_zero != 6:
-            raise ValueError(f"free structure has {n_zero} zero-frequency modes, expected 6")
+            raise SingularStructure(f"free structure has {n_zero} zero-frequency modes, expected 6")
         rb, cm = rigid_body_modes(fe)
         elastic = shapes[:, 6:]
         elastic = elastic - rb @ (rb.T @ (fe.mass @ elastic))  # exact M-orthogonality
@@ -217,14 +228,14 @@ def normal_modes(fe: FEModel, n_modes: int | None = None) -> NormalModes:
         lam = np.concatenate([np.zeros(6), lam[6:]])
         rigid[:6] = True
     elif n_zero:
-        raise ValueError(f"constrained structure has {n_zero} zero-frequency modes (a mechanism)")
+        raise SingularStructure(f"constrained structure has {n_zero} zero-frequency modes (a mechanism)")
     omega = np.sqrt(np.clip(lam, 0.0, None))
     symmetry = np.zeros(len(lam), int)
     if image is not None:
         shapes, symmetry = _symmetrise(fe, shapes, omega, rigid, image)
     if n_modes is not None:
         if n_modes > len(omega):
-            raise ValueError(f"asked for {n_modes} modes, the model has {len(omega)}")
+            raise BasisError(f"asked for {n_modes} modes, the model has {len(omega)}")
         sl = slice(0, n_modes)
         omega, shapes, rigid, symmetry = omega[sl], shapes[:, sl], rigid[sl], symmetry[sl]
     return NormalModes(fe, omega, shapes, rigid, symmetry, cm)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexase.errors import InputError
 from flexase.structure.fem import skew
 from flexase.structure.mesh import Mesh
 
@@ -135,7 +136,7 @@ class StrainPath:
 
         Raises
         ------
-        ValueError
+        flexase.errors.InputError
             If some node cannot be reached from ``root``.
         """
         adjacency: dict[int, list] = {}
@@ -172,7 +173,7 @@ class StrainPath:
                     offset.append(np.zeros(3))
                 queue.append(other)
         if len(seen) != mesh.n_nodes:
-            raise ValueError(f"the assembly is not connected: {mesh.n_nodes - len(seen)} nodes unreachable")
+            raise InputError(f"the assembly is not connected: {mesh.n_nodes - len(seen)} nodes unreachable")
         n = mesh.n_nodes
         ancestor = np.arange(n)
         ancestor[nodes] = parents
@@ -250,7 +251,7 @@ def integrate_strains(mesh: Mesh, strain_gauss: np.ndarray, root: int,
     """
     path = steps if steps is not None else traversal(mesh, root)
     if path.root != root:
-        raise ValueError(f"steps start at node {path.root}, not at the root {root}")
+        raise InputError(f"steps start at node {path.root}, not at the root {root}")
     mean = strain_gauss.mean(axis=1) if strain_mean is None else strain_mean
     lengths = mesh.element_lengths
     e1 = np.array([1.0, 0.0, 0.0])

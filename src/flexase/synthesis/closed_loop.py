@@ -68,10 +68,9 @@ class ClosedLoop:
 
     Raises
     ------
-    ValueError
-        Controller signals that are not the plant's.
     InputError
-        Bad actuator limits, or a trim outside them.
+        Controller signals that are not the plant's, bad actuator limits, or a trim
+        outside them.
     """
 
     def __init__(self, system: AeroelasticSystem, x_trim: np.ndarray, u_trim: np.ndarray, controller,
@@ -86,14 +85,14 @@ class ClosedLoop:
         names = list(self.measurements.names)
         missing = [n for n in controller.input_names if n not in names]
         if missing:
-            raise ValueError(f"controller inputs {missing} are not measurements of the model ({names})")
+            raise InputError(f"controller inputs {missing} are not measurements of the model ({names})")
         self._rows = [names.index(n) for n in controller.input_names]
         nc = len(system.control_names)
         expected = [f"{n}_deg" for n in system.control_names] + [f"{n}_N" for n in system.engine_names]
         index = {n: i for i, n in enumerate(expected)}
         unknown = [n for n in controller.output_names if n not in index]
         if unknown:
-            raise ValueError(f"controller outputs {unknown} are not plant inputs ({expected})")
+            raise InputError(f"controller outputs {unknown} are not plant inputs ({expected})")
         # u_plant (rad, N) = u0 + map @ command (deg, N)
         self._map = np.zeros((system.n_inputs, len(controller.output_names)))
         for j, name in enumerate(controller.output_names):
@@ -103,7 +102,7 @@ class ClosedLoop:
         self.n_ctrl = controller.A.shape[0]
         u_trim = self.u_trim
         if u_trim.shape != (system.n_inputs,):
-            raise ValueError(f"u_trim has shape {u_trim.shape}, expected ({system.n_inputs},)")
+            raise InputError(f"u_trim has shape {u_trim.shape}, expected ({system.n_inputs},)")
         commanded = np.any(self._map != 0.0, axis=1)
         self._held = np.where(commanded, 0.0, u_trim)  # inputs the controller leaves alone
         self.command_mismatch = self._map @ controller.u0 - np.where(commanded, u_trim, 0.0)
@@ -111,7 +110,7 @@ class ClosedLoop:
             self.controller = dataclasses.replace(controller, y0=self.measure(self.x_trim))
         try:
             self.actuators = Actuators(limits, expected)
-        except ValueError as exc:
+        except InputError as exc:
             raise InputError(f"actuator limits: {exc}") from None
         outside = self.actuators.violations(self.u_trim)
         if outside:
@@ -206,7 +205,7 @@ class ClosedLoop:
         b = np.vstack([linear.b_w, np.zeros((self.n_ctrl + na, linear.b_w.shape[1]))])
         unknown = [n for n in states if n not in linear.state_names]
         if unknown:
-            raise ValueError(f"states {unknown} are not linear states of the plant")
+            raise InputError(f"states {unknown} are not linear states of the plant")
         picks = np.zeros((len(states), len(a)))
         for i, name in enumerate(states):
             picks[i, linear.state_names.index(name)] = 1.0

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexase.errors import InputError
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.solvers.linear import LinearModel
 
@@ -24,7 +25,7 @@ def symmetric_states(system: AeroelasticSystem, linear: LinearModel) -> np.ndarr
 
     Raises
     ------
-    ValueError
+    flexase.errors.InputError
         If a reference-node axis is oblique to global y (neither pitch nor
         roll/yaw), so its rotation has no symmetry.
     """
@@ -42,7 +43,7 @@ def symmetric_states(system: AeroelasticSystem, linear: LinearModel) -> np.ndarr
         if along_y < 1e-6:
             drop.add(f"Psi{i + 1}")  # roll or yaw axis
         elif along_y < 1.0 - 1e-6:
-            raise ValueError(f"reference-node axis b{i + 1} = {frame[:, i].round(3)} is oblique to the "
+            raise InputError(f"reference-node axis b{i + 1} = {frame[:, i].round(3)} is oblique to the "
                              "pitch axis: its rotation is neither symmetric nor antisymmetric")
     return np.array([i for i, name in enumerate(linear.state_names) if name not in drop])
 
@@ -134,7 +135,7 @@ def balanced_reduction(sys, order: int, method: str = "truncate"):
 
     n_unstable = int(np.sum(np.asarray(sys.poles()).real >= 0.0))
     if order <= n_unstable:
-        raise ValueError(f"reduced order {order} must exceed the {n_unstable} unstable poles")
+        raise InputError(f"reduced order {order} must exceed the {n_unstable} unstable poles")
     if order >= sys.nstates:
         return sys
     return control.balred(sys, order, method=method)

@@ -47,7 +47,7 @@ class FmuFiles(WorkerPlugin):
 def prepare_fmus(settings: CaseSettings) -> tuple:
     """The FMUs of ``settings`` as files of this worker process: (plant path, controller path)."""
     if settings.plant_fmu is None or settings.controller_fmu is None:
-        raise ValueError("route = 'fmu' needs the plant and controller FMUs")
+        raise RuntimeError("route = 'fmu' needs the plant and controller FMUs")
     return stored(settings.plant_fmu), stored(settings.controller_fmu)
 
 
