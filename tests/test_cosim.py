@@ -21,6 +21,7 @@ from fmpy.ssp.simulation import simulate_ssp
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
+from flexase.errors import InputError
 from flexase.fmi.cosim import connect_by_name, cosimulate, read_csv, write_csv
 from flexase.fmi.build import build_controller_fmu, build_pythonfmu
 from flexase.fmi.ssp import build_ssp
@@ -299,7 +300,7 @@ def test_nan_from_plant_stops_run_and_names_variable(plant_fmu, controller_fmu):
 
 def test_unmatched_names_are_listed(plant_fmu, unstable_fmus):
     _, null_ctrl = unstable_fmus
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(InputError) as info:
         cosimulate(plant_fmu, null_ctrl, step=0.1, t_end=1.0)
     text = str(info.value)
     assert "controller inputs without a plant output of the same name: ['y']" in text
@@ -308,11 +309,11 @@ def test_unmatched_names_are_listed(plant_fmu, unstable_fmus):
 
 
 def test_bad_arguments(plant_fmu, controller_fmu):
-    with pytest.raises(ValueError, match="not a multiple"):
+    with pytest.raises(InputError, match="not a multiple"):
         cosimulate(plant_fmu, controller_fmu, step=0.3, t_end=1.0)
-    with pytest.raises(ValueError, match="driven by the controller"):
+    with pytest.raises(InputError, match="driven by the controller"):
         cosimulate(plant_fmu, controller_fmu, step=0.1, t_end=1.0, gust={"F1": gust})
-    with pytest.raises(ValueError, match="not a plant input"):
+    with pytest.raises(InputError, match="not a plant input"):
         cosimulate(plant_fmu, controller_fmu, step=0.1, t_end=1.0, gust={"x1": gust})
 
 

@@ -24,6 +24,7 @@ from flexase.dynamics.system import AeroelasticSystem
 from flexase.errors import InputError
 from flexase.modal.basis import choose_n_modes
 from flexase.model import as_model
+from flexase.model import values as val
 from flexase.solvers.trim import TrimResult
 from flexase.structure import build_structure
 from flexase.synthesis.hinf import HinfDesign, design_for_structure, reduce_model
@@ -46,7 +47,8 @@ def design_spec(model, spec=None) -> DesignSpec:
     Raises
     ------
     InputError
-        No design file given and none beside the model file.
+        No design file given and none beside the model file, ``spec`` neither a file name
+        nor a DesignSpec.
     DesignSpecError
         A malformed design file.
     """
@@ -58,7 +60,7 @@ def design_spec(model, spec=None) -> DesignSpec:
             raise InputError(f"{model.path}: no design file for this model (looked for {path}); "
                              "give one (--spec FILE)")
         spec = path
-    return load_design_spec(spec)
+    return load_design_spec(val.argument(spec, "spec", val.file_name))
 
 
 def controller_data(design: HinfDesign, system: AeroelasticSystem, trim: TrimResult):
@@ -261,6 +263,9 @@ def design_hinf(model, spec=None, *, payload_kg: float | None = None, n_modes: i
     """
     from flexase.analyses import design_checks
 
+    val.argument(checks, "checks", val.boolean)
+    val.argument(out, "out", val.file_name, optional=True)
+    val.argument(n_modes, "n_modes", val.integer, minimum=1, optional=True)
     loaded, structure = _free_structure(model, payload_kg)
     spec = design_spec(loaded, spec)
     n = choose_n_modes(structure, n_modes, "plant", min_elastic=1)

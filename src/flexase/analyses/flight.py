@@ -27,7 +27,9 @@ from flexase.errors import InputError, TrimFailed
 from flexase.io import interrupt
 from flexase.io.outputs import output_folder
 from flexase.modal.basis import choose_n_modes, modal_basis
+from flexase.aero.gust import GustShape
 from flexase.model import as_model
+from flexase.model import values as val
 from flexase.solvers.linear import LinearModel
 from flexase.solvers.linear import linearise as _linearise
 from flexase.solvers.trim import TrimResult
@@ -45,14 +47,29 @@ def aircraft(model, *, payload_kg: float | None = None, n_modes: int | None = No
     Raises
     ------
     InputError
-        A clamped model, or ``n_modes`` out of range.
+        A clamped model, ``n_modes`` out of range, ``rigid`` not a boolean, ``gust_shapes``
+        not a sequence of :class:`flexase.aero.gust.GustShape`.
     """
+    val.argument(rigid, "rigid", val.boolean)
+    val.argument(n_modes, "n_modes", val.integer, minimum=1, optional=True)  # the range: choose_n_modes
+    gust_shapes = _gust_shapes(gust_shapes)
     loaded = as_model(model, payload_kg=payload_kg)
     structure = build_structure(loaded)
     if not structure.fe.free:
         raise InputError(f"{loaded.path}: needs a free-flying model (boundary = \"free\")")
     n = choose_n_modes(structure, n_modes, purpose, rigid=rigid)
-    return AeroelasticSystem(structure, modal_basis(structure, n), gust_shapes=list(gust_shapes))
+    return AeroelasticSystem(structure, modal_basis(structure, n), gust_shapes=gust_shapes)
+
+
+def _gust_shapes(gust_shapes) -> list:
+    """``gust_shapes`` as a list of GustShape; InputError naming the argument otherwise."""
+    if isinstance(gust_shapes, (str, bytes, dict)) or not hasattr(gust_shapes, "__iter__"):
+        raise InputError(f"gust_shapes = {gust_shapes!r}: expected a sequence of flexase.aero.gust.GustShape")
+    shapes = list(gust_shapes)
+    wrong = [s for s in shapes if not isinstance(s, GustShape)]
+    if wrong:
+        raise InputError(f"gust_shapes: {wrong[0]!r} is not a flexase.aero.gust.GustShape")
+    return shapes
 
 
 def _payload(system: AeroelasticSystem) -> float:
@@ -218,7 +235,10 @@ def linearise(model, *, payload_kg: float | None = None, n_modes: int | None = N
     ------
     TrimFailed
         If the trim does not converge.
+    InputError
+        Bad arguments (:func:`aircraft`), ``rotations`` not a boolean.
     """
+    val.argument(rotations, "rotations", val.boolean)
     system = aircraft(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid, gust_shapes=gust_shapes)
     result = _trim(system)
     if not result.converged:
@@ -288,14 +308,21 @@ def simulate(model, *, t_end: float = 25.0, step: float = 0.02, flap_pulse_deg: 
     Raises
     ------
     InputError
-        A non-positive ``t_end`` or ``step``, an output folder that cannot be written.
+        A non-positive ``t_end``, ``step`` or ``pulse_duration_s``, a non-finite
+        ``flap_pulse_deg``, an ``envelope`` that is not an Envelope or None, an output
+        folder that cannot be written.
     flexase.errors.ResourceError
         More steps than :data:`flexase.limits.STEPS`, or a history beyond :data:`flexase.limits.MEMORY`.
     TrimFailed
         If the trim does not converge.
     """
-    if not (t_end > 0 and step > 0):
-        raise InputError("t_end and step must be positive")
+    t_end = val.argument(t_end, "t_end", val.number, minimum=0.0, exclusive=True)
+    step = val.argument(step, "step", val.number, minimum=0.0, exclusive=True)
+    flap_pulse_deg = val.argument(flap_pulse_deg, "flap_pulse_deg", val.number)
+    pulse_duration_s = val.argument(pulse_duration_s, "pulse_duration_s", val.number, minimum=0.0, exclusive=True)
+    if envelope is not None and not isinstance(envelope, Envelope):
+        raise InputError(f"envelope = {envelope!r}: expected a flexase.dynamics.envelope.Envelope or None")
+    val.argument(out, "out", val.file_name, optional=True)
     advice = "lengthen --step or shorten --t-end"
     limits.check_run(t_end, step, what="a response", advice=advice)
     folder = None if out is None else output_folder(out, "out")

@@ -20,6 +20,7 @@ from flexase.dynamics.system import AeroelasticSystem
 from flexase.errors import InputError
 from flexase.modal.basis import choose_n_modes, modal_basis
 from flexase.model import as_model
+from flexase.model import values as val
 from flexase.solvers.linear import linearise
 from flexase.structure import Structure, build_structure
 
@@ -162,13 +163,27 @@ def flutter(model, *, v_min: float = 50.0, v_max: float = 250.0, n_modes: int | 
             points: int = 41, air_density: float | None = None) -> FlutterReport:
     """p-method flutter sweep of a model file (:func:`flutter_sweep`) from ``v_min`` to
     ``v_max`` [m/s] at ``points`` airspeeds, on the policy's ``flutter`` basis unless
-    ``n_modes`` is given; ``air_density`` [kg/m^3] overrides the model's."""
+    ``n_modes`` is given; ``air_density`` [kg/m^3] overrides the model's.
+
+    Raises
+    ------
+    InputError
+        Not ``0 < v_min < v_max``, no ``points``, a non-positive ``air_density``,
+        ``n_modes`` out of range, a model without aerodynamic surfaces.
+    flexase.errors.ResourceError
+        More ``points`` than :data:`flexase.limits.POINTS`.
+    """
+    v_min = val.argument(v_min, "v_min", val.number)
+    v_max = val.argument(v_max, "v_max", val.number)
+    if not 0.0 < v_min < v_max:
+        raise InputError(f"need 0 < v_min < v_max, got {v_min}, {v_max}")
+    points = val.argument(points, "points", val.integer, minimum=1)
+    air_density = val.argument(air_density, "air_density", val.number, minimum=0.0, exclusive=True, optional=True)
+    val.argument(n_modes, "n_modes", val.integer, minimum=1, optional=True)
     limits.check_count(limits.POINTS, points, "a flutter sweep", "use fewer --points")
     loaded = as_model(model)
     structure = build_structure(loaded)
     n = choose_n_modes(structure, n_modes, "flutter")
-    if not 0.0 < v_min < v_max:
-        raise InputError(f"need 0 < v_min < v_max, got {v_min}, {v_max}")
     sweep = flutter_sweep(structure, n, v_min, v_max, n_points=points, air_density=air_density)
     return FlutterReport(model=loaded.name, flutter_speed_m_s=sweep.flutter_speed,
                          flutter_frequency_rad_s=sweep.flutter_frequency, n_modes=sweep.n_modes,

@@ -11,6 +11,7 @@ from flexase.analyses.report import Report, detail
 from flexase.errors import InputError
 from flexase.modal.basis import choose_n_modes, modal_basis
 from flexase.model import as_model
+from flexase.model import values as val
 from flexase.solvers.statics import StaticSolution, model_loads, solve_static
 from flexase.structure import Structure, build_structure
 
@@ -57,8 +58,9 @@ def modes(model, *, n_modes: int | None = None, payload_kg: float | None = None)
     Raises
     ------
     InputError
-        ``n_modes`` beyond the modes of the model (or a bad model file).
+        ``n_modes`` not an integer or beyond the modes of the model (or a bad model file).
     """
+    val.argument(n_modes, "n_modes", val.integer, minimum=1, optional=True)
     loaded = as_model(model, payload_kg=payload_kg)
     structure = build_structure(loaded)
     normal = structure.modes
@@ -112,8 +114,10 @@ def static(model, *, n_modes: int | None = None, load_scale: float = 1.0) -> Sta
     Raises
     ------
     InputError
-        A free-flying model, no node set ``tip``, or ``n_modes`` out of range.
+        A free-flying model, no node set ``tip``, ``n_modes`` out of range, ``load_scale``
+        not a finite number.
     """
+    load_scale = val.argument(load_scale, "load_scale", val.number)
     loaded = as_model(model)
     structure = build_structure(loaded)
     if structure.fe.free:

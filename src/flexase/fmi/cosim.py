@@ -58,7 +58,6 @@ and the status file and plots written (:mod:`flexase.io.interrupt`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -73,6 +72,7 @@ from flexase.fmi.instance import Instance, StepFailed
 from flexase.io import interrupt
 from flexase.io.outputs import output_folder
 from flexase.io.rows import RowWriter
+from flexase.model import values as val
 
 __all__ = [
     "CosimResult",
@@ -223,31 +223,31 @@ def _exogenous(plant: Instance, driven: set[str], gust, input_csv):
         allowed = ("input",) if need_input else ("input", "parameter")
         if v is None or v.causality not in allowed:
             options = sorted(n for n, x in plant.vars.items() if x.causality in allowed and n not in driven)
-            raise ValueError(f"{source}: {name!r} is not a plant {' or '.join(allowed)} "
+            raise InputError(f"{source}: {name!r} is not a plant {' or '.join(allowed)} "
                              f"(available: {options})")
         if name in driven:
-            raise ValueError(f"{source}: {name!r} is driven by the controller")
+            raise InputError(f"{source}: {name!r} is driven by the controller")
         if name in constants or name in signals:
-            raise ValueError(f"{source}: {name!r} is given twice")
+            raise InputError(f"{source}: {name!r} is given twice")
 
     for name, value in dict(gust or {}).items():
         if callable(value):
             check(name, "gust", need_input=True)
             if plant.vars[name].type != "Real":
-                raise ValueError(f"gust: time-varying {name!r} must be a Real input")
+                raise InputError(f"gust: time-varying {name!r} must be a Real input")
             signals[name] = value
         else:
             check(name, "gust", need_input=False)
-            constants[name] = value
+            constants[name] = value if isinstance(value, bool) else val.argument(value, f"gust[{name!r}]", val.number)
     if input_csv is not None:
         names, _, values = read_csv(input_csv)
         if not names or names[0] != "time":
-            raise ValueError(f"{input_csv}: the first column must be 'time', got {names[:1]}")
+            raise InputError(f"{input_csv}: the first column must be 'time', got {names[:1]}")
         if len(values) == 0:
-            raise ValueError(f"{input_csv}: no data rows")
+            raise InputError(f"{input_csv}: no data rows")
         t = values[:, 0]
         if np.any(np.diff(t) < 0):
-            raise ValueError(f"{input_csv}: time column must be non-decreasing")
+            raise InputError(f"{input_csv}: time column must be non-decreasing")
         for j, name in enumerate(names[1:], start=1):
             check(name, str(input_csv), need_input=True)
             col = values[:, j].copy()
@@ -310,16 +310,25 @@ def cosimulate(
 
     Raises
     ------
-    ValueError
-        Bad step/t_end, names that do not connect, or bad ``gust``/``input_csv`` entries.
+    flexase.errors.InputError
+        An argument of the wrong type, bad step/t_end, names that do not connect, or bad
+        ``gust``/``input_csv`` entries.
     """
-    if not (step > 0 and math.isfinite(step)):
-        raise ValueError(f"step must be positive and finite, got {step!r}")
-    if not (t_end >= 0 and math.isfinite(t_end)):
-        raise ValueError(f"t_end must be >= 0 and finite, got {t_end!r}")
+    val.argument(plant_fmu, "plant_fmu", val.file_name)
+    val.argument(controller_fmu, "controller_fmu", val.file_name)
+    step = val.argument(step, "step", val.number, minimum=0.0, exclusive=True)
+    t_end = val.argument(t_end, "t_end", val.number, minimum=0.0)
     n_steps = int(round(t_end / step))
     if abs(n_steps * step - t_end) > 1e-9 * max(1.0, abs(t_end)):
-        raise ValueError(f"t_end = {t_end} s is not a multiple of step = {step} s")
+        raise InputError(f"t_end = {t_end} s is not a multiple of step = {step} s")
+    if gust is not None and not isinstance(gust, Mapping):
+        raise InputError(f"gust = {gust!r}: expected a mapping of plant variable names to numbers or functions")
+    val.argument(input_csv, "input_csv", val.file_name, optional=True)
+    val.argument(start_at_trim, "start_at_trim", val.boolean)
+    val.argument(align_commands, "align_commands", val.boolean)
+    if progress is not None and not callable(progress):
+        raise InputError(f"progress = {progress!r}: expected a function progress(t, t_end) or None")
+    val.argument(out_dir, "out_dir", val.file_name, optional=True)
 
     limits.check_run(t_end, step, what="a co-simulation", advice="lengthen --step or shorten --t-end")
     out = None if out_dir is None else output_folder(out_dir, "out_dir")
@@ -357,7 +366,7 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
 
         columns = ["time"] + plant_out + ctrl_out + exo + (["diverged"] if has_flag else [])
         if len(set(columns)) != len(columns):
-            raise ValueError(f"duplicate signal names among {columns}")
+            raise InputError(f"duplicate signal names among {columns}")
         limits.check_memory(limits.history_bytes(n_steps + 1, len(columns)),
                             f"a co-simulation of {n_steps + 1:,} rows of {len(columns)} signals",
                             "lengthen --step or shorten --t-end")
@@ -432,7 +441,7 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
             u0_names = [f"u0.{n}" for n in ctrl_out]
             if start_at_trim and align_commands:
                 if not all(n in ctrl.vars and ctrl.vars[n].causality == "parameter" for n in u0_names):
-                    raise ValueError("align_commands: the controller FMU has no u0.* parameters")
+                    raise InputError("align_commands: the controller FMU has no u0.* parameters")
                 ctrl.set_real(u0_names, plant.get_real(ctrl_out))
             ctrl.set_real(ctrl_in, y_init)
             ctrl.call("fmi2ExitInitializationMode", ctrl.fmu.exitInitializationMode)

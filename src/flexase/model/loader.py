@@ -599,6 +599,9 @@ def as_model(model, *, payload_kg: float | None = None) -> Model:
     ------
     ModelError
         A bad file, no ``[payload]``, or a payload out of range.
+    flexase.errors.InputError
+        ``model`` is neither a Model nor a file name, ``payload_kg`` not a number.
     """
-    loaded = model if isinstance(model, Model) else load_model(model)
+    val.argument(payload_kg, "payload_kg", val.number, optional=True)
+    loaded = model if isinstance(model, Model) else load_model(val.argument(model, "model", val.file_name))
     return loaded if payload_kg is None else with_payload(loaded, payload_kg)

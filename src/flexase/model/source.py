@@ -16,7 +16,7 @@ import tomllib
 
 from flexase import limits
 from flexase.errors import FileError, ModelError
-from flexase.model.values import Invalid
+from flexase.model.values import Invalid, file_name
 
 __all__ = ["TOO_DEEP", "read_document"]
 
@@ -36,10 +36,15 @@ def read_document(path, error: type[FileError] = ModelError) -> dict:
     Raises
     ------
     error
-        The file is missing, unreadable, not a regular file, larger than
-        :data:`flexase.limits.FILE_SIZE`, not UTF-8, not TOML, or nested too deeply.
+        ``path`` is not a file name (str or os.PathLike), or the file is missing,
+        unreadable, not a regular file, larger than :data:`flexase.limits.FILE_SIZE`, not
+        UTF-8, not TOML, or nested too deeply.
     """
     path_str = str(path)
+    try:
+        file_name(path, "path")
+    except Invalid as exc:
+        raise error(repr(path) if len(repr(path)) <= 60 else f"<{type(path).__name__}>", "", exc.reason) from None
     try:
         return tomllib.loads(_read_text(path))
     except OSError as exc:

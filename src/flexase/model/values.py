@@ -4,18 +4,23 @@
 Each reader takes the value and ``where`` (the table path or parameter name used in
 messages) and returns the checked value or raises :class:`Invalid`, which callers turn
 into their own error (:class:`flexase.errors.ModelError` for model files,
-:class:`flexase.errors.PlantError` for plant parameters).
+:class:`flexase.errors.PlantError` for plant parameters).  :func:`argument` applies a reader
+to an argument of an API function and raises :class:`flexase.errors.InputError` naming it.
 """
 
 from __future__ import annotations
 
 import math
 
+import os
+
 import numpy as np
 
-__all__ = ["Invalid", "MAGNITUDE", "at", "boolean", "check_magnitudes", "check_unique", "choice", "frozen", "integer",
-           "kind",
-           "lookup", "name", "number", "range_text", "string", "table", "tables", "unit", "vector"]
+from flexase.errors import InputError
+
+__all__ = ["Invalid", "MAGNITUDE", "argument", "at", "boolean", "check_magnitudes", "check_unique", "choice",
+           "file_name", "frozen", "integer", "kind", "lookup", "name", "number", "range_text", "string", "table",
+           "tables", "unit", "vector"]
 
 
 class Invalid(Exception):
@@ -63,7 +68,28 @@ def at(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
 
 
+def argument(value, name: str, reader, *args, optional: bool = False, error: type[InputError] = InputError,
+             **kwargs):
+    """``reader(value, name, *args, **kwargs)`` (one of the readers here) for the argument
+    ``name`` of an API function; ``None`` passes unchecked when ``optional``.
+
+    Raises
+    ------
+    error (default flexase.errors.InputError)
+        ``"<name> = <value>: <reason>"`` when the reader refuses the value.
+    """
+    if optional and value is None:
+        return None
+    try:
+        return reader(value, name, *args, **kwargs)
+    except Invalid as exc:
+        shown = repr(value) if len(repr(value)) <= 60 else f"<{type(value).__name__}>"
+        raise error(f"{name} = {shown}: {exc.reason}") from None
+
+
 def kind(value) -> str:
+    if value is None:
+        return "None"
     if isinstance(value, bool):
         return "a boolean"
     if isinstance(value, int):
@@ -76,7 +102,11 @@ def kind(value) -> str:
         return "an array"
     if isinstance(value, dict):
         return "a table"
-    return "a date/time"
+    if isinstance(value, (np.integer, np.floating)):
+        return "a number"
+    if hasattr(value, "isoformat"):
+        return "a date/time"
+    return f"a {type(value).__name__}"
 
 
 def table(value, where: str, required=(), optional=()) -> dict:
@@ -137,11 +167,27 @@ def range_text(minimum, maximum, exclusive) -> str:
     return f"must be in {brackets[0]}{minimum:g}, {maximum:g}{brackets[1]}"
 
 
-def integer(value, where: str, minimum=None) -> int:
+def integer(value, where: str, minimum=None, maximum=None) -> int:
+    """An integer (a NumPy integer too, returned as int) within ``[minimum, maximum]``."""
+    if isinstance(value, np.integer):
+        value = int(value)
     if isinstance(value, bool) or not isinstance(value, int):
         raise Invalid(where, f"expected an integer, got {kind(value)}")
     if minimum is not None and value < minimum:
         raise Invalid(where, f"must be >= {minimum} (got {value})")
+    if maximum is not None and value > maximum:
+        raise Invalid(where, f"must be <= {maximum} (got {value})")
+    return value
+
+
+def file_name(value, where: str):
+    """A file name: a ``str`` or ``os.PathLike`` naming a path (not empty, no NUL character);
+    returned unchanged."""
+    if not isinstance(value, (str, os.PathLike)):
+        raise Invalid(where, f"expected a file name (str or os.PathLike), got {kind(value)}")
+    text = os.fspath(value)
+    if not isinstance(text, str) or not text or "\0" in text:
+        raise Invalid(where, f"not a usable file name: {text!r}")
     return value
 
 

@@ -36,6 +36,7 @@ from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.report import Report, detail
 from flexase.errors import InputError
+from flexase.model import values
 
 __all__ = ["CAMPAIGN_FILES", "CampaignReport", "campaign_identity", "run_campaign", "start_client"]
 
@@ -110,6 +111,7 @@ def start_client(workers: int | None = None, scheduler: str | None = None):
         finally:
             client.close()
         return
+    values.argument(workers, "workers", values.integer, optional=True)
     n = workers if workers is not None else len(os.sched_getaffinity(0))
     if n < 1:
         raise InputError(f"workers = {n}: need at least one")
@@ -219,11 +221,20 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
     Raises
     ------
     InputError
-        An unusable campaign folder, an unreachable scheduler.
+        An argument of the wrong type, an unusable campaign folder, an unreachable
+        scheduler, ``workers`` < 1.
     KeyboardInterrupt
         After cancelling the pending cases; every finished row is in ``results.csv``.
     """
-    out = Path(out)
+    if not isinstance(spec, CampaignSpec):
+        raise InputError(f"spec = {spec!r}: expected a CampaignSpec (flexase.analyses.campaign.load_spec)")
+    out = Path(values.argument(out, "out", values.file_name))
+    values.argument(workers, "workers", values.integer, minimum=1, optional=True)
+    values.argument(scheduler, "scheduler", values.name, optional=True)
+    values.argument(retry_errors, "retry_errors", values.boolean)
+    values.argument(plots, "plots", values.boolean)
+    if on_case is not None and not callable(on_case):
+        raise InputError(f"on_case = {on_case!r}: expected a function on_case(row, skipped) or None")
     out.mkdir(parents=True, exist_ok=True)
     model_file = spec.model_path.read_bytes()
     controller_file = spec.controller_path.read_bytes() if spec.controller_path is not None else None

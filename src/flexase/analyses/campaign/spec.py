@@ -150,7 +150,7 @@ def load_spec(path) -> CampaignSpec:
         A missing or unreadable file, bad TOML, an unknown or missing key, a value out of
         range, a model or controller file that does not exist, a bad model file.
     """
-    path = Path(path)
+    path = Path(values.argument(path, "path", values.file_name))
     return spec_from_dict(read_document(path, SpecError), path)
 
 
@@ -179,8 +179,8 @@ def spec_from_dict(data: dict, path, base: Path | None = None) -> CampaignSpec:
     ------
     SpecError
     """
-    path = Path(path)
-    base = path.parent if base is None else Path(base)
+    path = Path(values.argument(path, "path", values.file_name))
+    base = path.parent if base is None else Path(values.argument(base, "base", values.file_name))
     try:
         return _validated(data, path, base)
     except values.Invalid as exc:
