@@ -62,3 +62,49 @@ def test_too_many_modes_is_a_clear_error(capsys, models_dir):
 def test_payload_out_of_range(capsys, models_dir):
     status, _, err = run(capsys, "modes", str(models_dir / "flying_wing.toml"), "--payload-kg", "500")
     assert status == 2 and "payload" in err.lower()
+
+
+@pytest.mark.parametrize("bug", [KeyError("frequencies"), ValueError("operands could not be broadcast"),
+                                 TypeError("unsupported operand"), AttributeError("no attribute 'omega'")])
+def test_a_bug_is_an_internal_error_with_its_traceback(capsys, monkeypatch, models_dir, tmp_path, bug):
+    from flexase.cli import structure
+
+    def broken(args):
+        raise bug
+
+    monkeypatch.setattr(structure, "cmd_modes", broken)
+    status, out, err = run(capsys, "modes", str(models_dir / "goland.toml"), "--json")
+    assert status == 3 and out == ""
+    assert err.startswith("flexase: internal error (a bug in flexase, please report it):\nTraceback")
+    assert "in broken" in err and f"{type(bug).__name__}: " in err.splitlines()[-1]
+    assert "flexase: error:" not in err  # not reported as bad input
+
+
+def test_a_bug_removes_the_output_folder_it_created(capsys, monkeypatch, models_dir, tmp_path):
+    from flexase.cli import flight
+
+    monkeypatch.setattr(flight, "cmd_response", lambda args: {}["missing"])
+    out = tmp_path / "new" / "response"
+    status, _, err = run(capsys, "response", str(models_dir / "flying_wing.toml"), "--out", str(out))
+    assert status == 3 and "KeyError: 'missing'" in err and not (tmp_path / "new").exists()
+
+
+def test_bad_input_exits_2_with_one_line(capsys, models_dir, tmp_path):
+    for argv, text in ((["modes", str(tmp_path / "missing.toml")], "missing.toml: cannot read the file"),
+                       (["trim", str(models_dir / "goland.toml")], "free-flying"),
+                       (["modes", str(models_dir / "flying_wing.toml"), "--payload-kg", "-1"], "payload")):
+        status, out, err = run(capsys, *argv)
+        assert status == 2, err
+        assert err.startswith("flexase: error: ") and text in err and len(err.strip().splitlines()) == 1
+        assert "Traceback" not in err
+
+
+def test_a_failed_trim_exits_1(capsys, models_dir, tmp_path):
+    slow = tmp_path / "slow.toml"
+    text = (models_dir / "flying_wing.toml").read_text()
+    assert "airspeed_m_s = 12.2" in text
+    slow.write_text(text.replace("airspeed_m_s = 12.2", "airspeed_m_s = 3.0"))  # too slow to fly
+    status, out, err = run(capsys, "trim", str(slow), "--rigid", "--json")
+    assert status == 1 and json.loads(out)["converged"] is False
+    status, out, err = run(capsys, "stability", str(slow), "--rigid")
+    assert status == 1 and err.startswith("flexase: error: trim did not converge") and "Traceback" not in err

@@ -2,9 +2,12 @@
 
 Every command prints a human summary, or with ``--json`` one JSON object whose keys are
 part of the interface (the fields of the API's result objects, :mod:`flexase`).  A bad
-model file or option prints one line naming what is wrong and exits with status 2 (no
-traceback); a solver that does not converge exits with status 1 after printing what it
-has; Ctrl-C exits with status 130 (a run keeps and reports what it computed).  Output
+model file, option or other input (:class:`flexase.errors.InputError`, a file that cannot
+be read or written) prints one line naming what is wrong and exits with status 2 (no
+traceback); a solver that does not converge (:class:`flexase.errors.SolverError`) exits
+with status 1 after printing what it has; Ctrl-C exits with status 130 (a run keeps and
+reports what it computed).  Any other exception is a bug in flexase, never bad input: it
+is reported as an internal error with its full traceback and exit status 3.  Output
 paths (``--out``, ``--plot``) are checked before any computation.  The commands only
 parse, call the API and print.
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from pathlib import Path
 
 from flexase.cli import campaign, control, cosim, flight, structure
@@ -85,8 +89,13 @@ def _remove_created(created) -> None:
                 break
 
 
+INTERNAL_ERROR = 3
+"""Exit status of an exception that is not a flexase error: a bug in flexase."""
+
+
 def main(argv=None) -> int:
-    """Run one command; returns the exit status (0 ok, 1 solver failure, 2 bad input, 130 interrupted)."""
+    """Run one command; returns the exit status (0 ok, 1 solver failure, 2 bad input,
+    3 internal error (a bug), 130 interrupted)."""
     args = build_parser().parse_args(argv)
     limit_blas_threads()
     created = []
@@ -96,7 +105,7 @@ def main(argv=None) -> int:
     except SolverError as err:
         print(f"flexase: error: {err}", file=sys.stderr)
         return 1
-    except (InputError, ValueError) as err:  # a ValueError from a check deeper down is bad input too
+    except InputError as err:
         print(f"flexase: error: {err}", file=sys.stderr)
         _remove_created(created)
         return 2
@@ -111,6 +120,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("\nflexase: interrupted", file=sys.stderr)
         return INTERRUPTED
+    except Exception:  # noqa: BLE001 - not a flexase error: a bug, reported as one
+        print("flexase: internal error (a bug in flexase, please report it):", file=sys.stderr)
+        traceback.print_exc(file=sys.stderr)
+        _remove_created(created)
+        return INTERNAL_ERROR
 
 
 if __name__ == "__main__":
