@@ -23,7 +23,9 @@ are the keys of ``flexase <command> --json``; ``.to_dict()`` gives them)::
 ``linearise``             the linear model about the trim (eq. 36)
 ``simulate``              open-loop nonlinear response to a flap pulse
 ``design_hinf``           H-infinity design and reduction checks (:mod:`flexase.analyses.design`)
-``AircraftPlant``         the stepping plant behind the plant FMU (:mod:`flexase.fmi.plant`)
+``AircraftPlant``         the stepping plant behind the plant FMU (:mod:`flexase.runtime.plant`)
+``Gust``                  a gust: shape, u_g_m_s, t_g_s, gust_start_s (:mod:`flexase.params`)
+``PlantParameters``       the plant's parameters, names, units, ranges (:mod:`flexase.params`)
 ``cosimulate``            closed-loop co-simulation of the two FMUs (:mod:`flexase.fmi.cosim`)
 ========================  ===========================================================
 
@@ -55,7 +57,9 @@ _API = {
     "linearise": "flexase.analyses.flight",
     "simulate": "flexase.analyses.flight",
     "design_hinf": "flexase.analyses.design",
-    "AircraftPlant": "flexase.fmi.plant",
+    "AircraftPlant": "flexase.runtime.plant",
+    "Gust": "flexase.params",
+    "PlantParameters": "flexase.params",
     "cosimulate": "flexase.fmi.cosim",
 }
 
