@@ -29,8 +29,8 @@ def main(argv=None) -> int:
     parser.add_argument("--modes", type=int, default=16)
     parser.add_argument("--t-end", type=float, default=4.0)
     parser.add_argument("--steps", type=float, nargs="+", default=[0.04, 0.02, 0.01])
-    parser.add_argument("--ug", type=float, default=0.5)
-    parser.add_argument("--tg", type=float, default=1.0)
+    parser.add_argument("--u-g-m-s", type=float, default=0.5)
+    parser.add_argument("--t-g-s", type=float, default=1.0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
     controller = load_controller(controller_file)
     start = time.perf_counter()
     reference = ClosedLoop(system, trimmed.state, trimmed.inputs, controller).simulate(
-        args.t_end, 0.0025, gust=lambda t: [darpa_intensity(t, args.tg, args.ug)])
+        args.t_end, 0.0025, gust=lambda t: [darpa_intensity(t, args.t_g_s, args.u_g_m_s)])
     t_ref = time.perf_counter() - start
     names = reference.output_names
 
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
         start = time.perf_counter()
         result = cosimulate(report.plant_fmu, report.controller_fmu, step=h, t_end=args.t_end,
                             gust={"n_modes": args.modes, "max_step_s": 0.0025, "gust_shape": 1,
-                                  "darpa_u_g_m_s": args.ug, "darpa_t_g_s": args.tg})
+                                  "u_g_m_s": args.u_g_m_s, "t_g_s": args.t_g_s})
         elapsed = time.perf_counter() - start
         t = result.time
         errors = []

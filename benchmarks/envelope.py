@@ -35,12 +35,13 @@ def main(argv=None) -> int:
     from flexase.aero.gust import darpa_intensity
     from flexase.analyses.design import darpa_gust_loop, design_controller_file
     from flexase.dynamics.envelope import DEFAULT_ENVELOPE
-    from flexase.fmi.plant import AircraftPlant
+    from flexase.params import Gust
+    from flexase.runtime.plant import AircraftPlant
 
     controller = Path(tempfile.mkdtemp(prefix="flexase-bench-")) / "controller.npz"
     design_controller_file(MODEL, controller, n_modes=args.modes)
     loop, _ = darpa_gust_loop(MODEL, controller, n_modes=args.modes)
-    plant = AircraftPlant(MODEL, n_modes=args.modes, darpa_u_g_m_s=2.0)
+    plant = AircraftPlant(MODEL, n_modes=args.modes, gust=Gust(u_g_m_s=2.0))
     plant.initialize(start_at_trim=True)
     start_state = plant.get_state()
 

@@ -3,7 +3,7 @@
 For each basis size (6 rigid-body + symmetric elastic modes) this trims the
 aircraft, adds 1 deg of symmetric flap to the trim and times 0.01 s
 communication steps (``do_step`` and the outputs, CPU time) of the in-process
-plant (:class:`flexase.fmi.plant.AircraftPlant`) and, side by side in
+plant (:class:`flexase.runtime.plant.AircraftPlant`) and, side by side in
 alternating blocks, of the plant FMU (built once into a temporary folder)
 through fmpy.  Prints per basis size the CPU ms per step, the real-time factor
 (0.01 s over the step's CPU time), right-hand sides and linear solves per step, the
@@ -81,7 +81,7 @@ class _FmuPlant:
 
 
 def run(mode_counts, fmu_path: Path | None):
-    from flexase.fmi.plant import AircraftPlant
+    from flexase.runtime.plant import AircraftPlant
     from flexase.solvers.trim import trim
 
     unzipped = None

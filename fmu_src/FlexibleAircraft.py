@@ -1,6 +1,6 @@
 """FlexibleAircraft -- pythonfmu co-simulation slave of the nonlinear flexible aircraft.
 
-A thin FMI wrapper of :class:`flexase.fmi.plant.AircraftPlant` (geometrically-nonlinear modal
+A thin FMI wrapper of :class:`flexase.runtime.plant.AircraftPlant` (geometrically-nonlinear modal
 aeroelastic model, paper eq. 34, integrated with TR-BDF2 at an internal step of at most
 ``max_step_s``).  The FMU bundles the ``flexase`` package and the aircraft model file.
 
@@ -17,13 +17,14 @@ Where the model file is found
 
 Variables (value references in this order)
 ------------------------------------------
-* parameters (fixed, set before ``fmi2ExitInitializationMode``): ``airspeed_m_s``,
+* parameters (fixed, set before ``fmi2ExitInitializationMode``), as listed (name, type,
+  unit, range, description) in :data:`flexase.params.FMU_PARAMETERS`: ``airspeed_m_s``,
   ``air_density_kg_m3``, ``payload_kg`` (Real; defaults from the model file),
   ``n_modes`` (Integer, total modes incl. rigid-body ones), ``start_at_trim`` (Boolean;
   default true for a free-flying model, false for a clamped one), ``gust_shape``
-  (Integer: 0 none, 1 cosine (eq. 45), 2 one-minus-cosine, 3 uniform), ``darpa_u_g_m_s``,
-  ``darpa_t_g_s``, ``darpa_start_s`` (built-in DARPA gust), ``max_step_s`` (internal
-  integration step);
+  (Integer, :data:`flexase.params.GUST_SHAPE_CODES`: 0 none, 1 cosine (eq. 45), 2
+  one-minus-cosine, 3 uniform), ``u_g_m_s``, ``t_g_s``, ``gust_start_s`` (built-in DARPA
+  gust), ``max_step_s`` (internal integration step);
 * calculated parameters ``alpha_deg``, ``thrust_per_engine_N``, ``flap_deg``: the trim
   (with ``start_at_trim``), else the initial state's angle of attack and the inputs set
   before initialisation;
@@ -90,31 +91,24 @@ from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 from flexase.dynamics.actuators import DEFAULT_BANDWIDTH_RAD_S, ActuatorLimits  # noqa: E402
 from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
 from flexase.model import ModelError, load_model  # noqa: E402
-from flexase.fmi.plant import (DEFAULT_MAX_STEP_S, GUST_SHAPES, RIGID_BODY_OUTPUTS,  # noqa: E402
-                               AircraftPlant, PlantError, PlantState, input_names)
+from flexase.params import (DEFAULT_MAX_STEP_S, FMU_PARAMETERS, GUST_SHAPE_CODES, NO_GUST_CODE,  # noqa: E402
+                            Gust, gust_from_code)
+from flexase.runtime.plant import RIGID_BODY_OUTPUTS, AircraftPlant, PlantError, PlantState, input_names  # noqa: E402
 from flexase.modal.basis import default_n_modes  # noqa: E402
 from flexase.threads import limit_blas_threads  # noqa: E402
 
 MODEL_FILE_NAME = "model.toml"
 MODEL_FILE_ENV = "FLEXASE_PLANT_MODEL"
-GUST_CODES = {0: None, 1: GUST_SHAPES[0], 2: GUST_SHAPES[1], 3: GUST_SHAPES[2]}
-"""``gust_shape`` parameter values -> plant gust shapes."""
+GUST_CODES = (NO_GUST_CODE, *GUST_SHAPE_CODES.values())
+"""The ``gust_shape`` parameter's values (:data:`flexase.params.GUST_SHAPE_CODES`, 0 none)."""
 TRIM_OUTPUTS = {"alpha_deg": "deg", "thrust_per_engine_N": "N", "flap_deg": "deg"}
 MAX_INTERNAL_STEPS = 10_000
 """Most internal integration steps one ``doStep`` may take (``ceil(h / max_step_s)``): a
 larger request is rejected at once instead of running for hours."""
 STATE_KEYS = ("params", "inputs", "calc", "plant", "sequence")
 
-_PARAMETER_INFO = {
-    # name: (unit, description)
-    "airspeed_m_s": ("m/s", "flight speed (clamped wing: freestream speed), > 0"),
-    "air_density_kg_m3": ("kg/m3", "air density, >= 0"),
-    "payload_kg": ("kg", "payload mass, 0..max of the model file"),
-    "darpa_u_g_m_s": ("m/s", "DARPA gust strength u_g (eq. 45; > 0 blows down, 0 = none)"),
-    "darpa_t_g_s": ("s", "DARPA gust duration t_g, > 0"),
-    "darpa_start_s": ("s", "DARPA gust onset time"),
-    "max_step_s": ("s", "largest internal integration step, > 0"),
-}
+_REAL_PARAMETERS = tuple(f.name for f in FMU_PARAMETERS if f.fmu_type == "Real")
+"""The Real parameters of :data:`flexase.params.FMU_PARAMETERS` (checked finite)."""
 
 
 def locate_model_file(resources: str | None) -> Path:
@@ -160,18 +154,16 @@ class FlexibleAircraft(CheckedSlave):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0,
                                                     step_size=DEFAULT_MAX_STEP_S)
         free = model.boundary == "free"
-        self._params = {
+        defaults = {
             "airspeed_m_s": float(model.flight.airspeed),
             "air_density_kg_m3": float(model.flight.air_density),
             "payload_kg": float(model.payload.mass) if model.payload is not None else 0.0,
             "n_modes": default_n_modes(model, "plant"),
             "start_at_trim": free,
-            "gust_shape": 1,
-            "darpa_u_g_m_s": 0.0,
-            "darpa_t_g_s": 1.0,
-            "darpa_start_s": 0.0,
+            **Gust().fmu_parameters(),
             "max_step_s": DEFAULT_MAX_STEP_S,
         }
+        self._params = {f.name: defaults[f.name] for f in FMU_PARAMETERS}  # the table's order
         self._input_names = input_names(model)
         self._limit_info = _limit_parameters(model)
         self._params.update({n: (DEFAULT_BANDWIDTH_RAD_S if n == "actuator_bandwidth_rad_s" else 0.0)
@@ -190,7 +182,7 @@ class FlexibleAircraft(CheckedSlave):
         self._units.update(TRIM_OUTPUTS)
         self._units.update({n: "deg" if n.endswith("_deg") else ("N" if n.endswith("_N") else "m/s")
                             for n in self._input_names})
-        self._units.update({n: u for n, (u, _) in _PARAMETER_INFO.items()})
+        self._units.update({f.name: f.unit for f in FMU_PARAMETERS if f.unit})
         self._units.update({n: u for n, (u, _) in self._limit_info.items()})
         self._plant: AircraftPlant | None = None
         self._dirty = True           # parameters changed since the plant was built
@@ -231,37 +223,14 @@ class FlexibleAircraft(CheckedSlave):
 
     # ---- variables ------------------------------------------------------------------
     def _register_parameters(self, model) -> None:
-        for name in ("airspeed_m_s", "air_density_kg_m3", "payload_kg"):
-            self.register_variable(self._real_parameter(name))
-        self.register_variable(Integer(
-            "n_modes", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            initial=Fmi2Initial.exact,
-            description="modes in the basis, rigid-body modes included (free: 6 rigid + "
-                        "symmetric elastic)",
-            getter=lambda: self._params["n_modes"],
-            setter=lambda v: self._set_parameter("n_modes", v)))
-        self.register_variable(Boolean(
-            "start_at_trim", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            initial=Fmi2Initial.exact,
-            description="start from the trim (free-flying models) instead of the undeformed "
-                        "state; the trim also sets the inputs",
-            getter=lambda: self._params["start_at_trim"],
-            setter=lambda v: self._set_parameter("start_at_trim", v)))
-        self.register_variable(Integer(
-            "gust_shape", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            initial=Fmi2Initial.exact,
-            description="spatial gust shape: 0 none, 1 cosine (eq. 45), 2 one-minus-cosine, "
-                        "3 uniform",
-            getter=lambda: self._params["gust_shape"],
-            setter=lambda v: self._set_parameter("gust_shape", v)))
-        for name in ("darpa_u_g_m_s", "darpa_t_g_s", "darpa_start_s", "max_step_s"):
-            self.register_variable(self._real_parameter(name))
-
-    def _real_parameter(self, name: str) -> Real:
-        return Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                    initial=Fmi2Initial.exact, description=_PARAMETER_INFO[name][1],
-                    getter=lambda: self._params[name],
-                    setter=lambda v: self._set_parameter(name, v))
+        """The parameters of :data:`flexase.params.FMU_PARAMETERS`, in its order."""
+        kinds = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+        for f in FMU_PARAMETERS:
+            self.register_variable(kinds[f.fmu_type](
+                f.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                initial=Fmi2Initial.exact, description=f.description,
+                getter=lambda n=f.name: self._params[n],
+                setter=lambda v, n=f.name: self._set_parameter(n, v)))
 
     def _output_description(self, name: str) -> str:
         if name in RIGID_BODY_OUTPUTS:
@@ -316,18 +285,14 @@ class FlexibleAircraft(CheckedSlave):
         self._problem = None
         p = self._params
         try:
-            bad = [f"{n} = {p[n]!r}" for n in (*_PARAMETER_INFO, *self._limit_info) if not math.isfinite(p[n])]
+            bad = [f"{n} = {p[n]!r}" for n in (*_REAL_PARAMETERS, *self._limit_info) if not math.isfinite(p[n])]
             if bad:
                 raise PlantError(f"non-finite parameter(s) {', '.join(bad)}")
-            if p["gust_shape"] not in GUST_CODES:
-                raise PlantError(f"gust_shape = {p['gust_shape']} out of range: must be one of "
-                                 f"{sorted(GUST_CODES)}")
+            gust = gust_from_code(p["gust_shape"], p["u_g_m_s"], p["t_g_s"], p["gust_start_s"], error=PlantError)
             plant = AircraftPlant(
-                self._model, airspeed=p["airspeed_m_s"], air_density=p["air_density_kg_m3"],
+                self._model, airspeed_m_s=p["airspeed_m_s"], air_density_kg_m3=p["air_density_kg_m3"],
                 payload_kg=p["payload_kg"] if self._model.payload is not None else None,
-                n_modes=p["n_modes"], gust_shape=GUST_CODES[p["gust_shape"]],
-                darpa_u_g_m_s=p["darpa_u_g_m_s"], darpa_t_g_s=p["darpa_t_g_s"],
-                darpa_start_s=p["darpa_start_s"], max_step_s=p["max_step_s"], limits=self._limits())
+                n_modes=p["n_modes"], gust=gust, max_step_s=p["max_step_s"], limits=self._limits())
             plant.set_inputs({n: v for n, v in self._inputs.items() if math.isfinite(v)})
             plant.initialize(bool(p["start_at_trim"]))
         except (PlantError, ModelError, ValueError) as exc:
@@ -493,11 +458,13 @@ class FlexibleAircraft(CheckedSlave):
             SubElement(unit_defs, "Unit", {"name": u})
         root.insert(list(root).index(cosim) + 1, unit_defs)
 
-        ranges = {"gust_shape": (min(GUST_CODES), max(GUST_CODES)),
-                  "n_modes": (6 if self._model.boundary == "free" else 1, None),
-                  "airspeed_m_s": (0.0, None), "air_density_kg_m3": (0.0, None),
-                  "payload_kg": (0.0, self._model.payload.max_mass if self._model.payload else 0.0),
-                  **{n: (0.0, None) for n in self._limit_info if not n.endswith(("_min_N", "_max_N"))}}
+        # the inclusive ranges of flexase.params.FMU_PARAMETERS, the model's where it sets them
+        ranges = {f.name: (f.minimum, f.maximum) for f in FMU_PARAMETERS
+                  if not f.exclusive and (f.minimum, f.maximum) != (None, None)}
+        ranges.update({"n_modes": (6 if self._model.boundary == "free" else 1, None),
+                       "payload_kg": (0.0, self._model.payload.max_mass if self._model.payload else 0.0)})
+        ranges.update({
+                       **{n: (0.0, None) for n in self._limit_info if not n.endswith(("_min_N", "_max_N"))}})
         index = {}
         for k, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
             name = sv.get("name")

@@ -11,7 +11,7 @@ import pytest
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.integrate import integrate
 from flexase.errors import InputError, PlantError
-from flexase.fmi.plant import AircraftPlant
+from flexase.runtime.plant import AircraftPlant
 
 RATE_DEG_S = 20.0
 LIMIT_DEG = 10.0

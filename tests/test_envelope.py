@@ -21,7 +21,8 @@ from flexase.analyses.flight import aircraft, simulate
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.envelope import OUTSIDE, Envelope, strip_velocities, violation
 from flexase.dynamics.measurements import alpha_deg, attitude_deg
-from flexase.fmi.plant import AircraftPlant
+from flexase.params import Gust
+from flexase.runtime.plant import AircraftPlant
 from flexase.solvers.trim import trim
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -91,7 +92,7 @@ def test_envelope_parameters_are_checked():
 def test_a_50_ms_darpa_gust_sets_diverged_in_the_plant():
     """Pitch reached 89.99 deg and alpha 27 deg while `diverged` stayed false; now the
     plant stops at the first internal step beyond 15 deg and reports why."""
-    kwargs = dict(n_modes=12, darpa_u_g_m_s=50.0, darpa_t_g_s=1.0)
+    kwargs = dict(n_modes=12, gust=Gust(u_g_m_s=50.0, t_g_s=1.0))
     plant = AircraftPlant(WING, **kwargs)
     plant.initialize(start_at_trim=True)
     t, h = 0.0, 0.01

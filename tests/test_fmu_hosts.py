@@ -29,7 +29,7 @@ from flexase.fmi.cosim import cosimulate
 REPO = Path(__file__).resolve().parents[1]
 FMUCHECK = Path(os.environ.get("FLEXASE_FMUCHECK", REPO.parent / "shared" / "tools" / "fmuCheck.linux64"))
 C_HOST_SOURCE = REPO / "tests" / "c_host" / "fmi_host.c"
-MAIN_JOB_GUST = {"darpa_u_g_m_s": 0.2, "darpa_t_g_s": 1.0}  # the README's main job
+MAIN_JOB_GUST = {"u_g_m_s": 0.2, "t_g_s": 1.0}  # the README's main job
 LINUX64 = sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")
 
 pytestmark = pytest.mark.skipif(not LINUX64, reason="the FMU binaries are linked for linux64 only")
@@ -295,8 +295,8 @@ def test_fmpy_results_are_unchanged_by_the_link(dist, python_host_dist, tmp_path
     for folder, label in ((dist, "linked"), (python_host_dist, "pythonfmu")):
         out = tmp_path / label
         status = flexase_main(["cosim", "--plant", str(folder / "FlexibleAircraft.fmu"),
-                               "--controller", str(folder / "HinfController.fmu"), "--gust-ug", "0.2",
-                               "--gust-tg", "1", "--t-end", "2", "-o", str(out), "--quiet", "--json"])
+                               "--controller", str(folder / "HinfController.fmu"), "--u-g-m-s", "0.2",
+                               "--t-g-s", "1", "--t-end", "2", "-o", str(out), "--quiet", "--json"])
         summary = json.loads(capsys.readouterr().out)
         assert status == 0 and summary["status"] == "completed" and summary["rows"] == 201
         csvs.append((out / "cosim.csv").read_bytes())

@@ -139,8 +139,9 @@ PLANT_RUN = """
     import json, sys
     {block}
     import numpy as np
-    from flexase.fmi.plant import AircraftPlant
-    plant = AircraftPlant({model!r}, n_modes=12, darpa_u_g_m_s=1.0, darpa_t_g_s=0.2)
+    from flexase.params import Gust
+    from flexase.runtime.plant import AircraftPlant
+    plant = AircraftPlant({model!r}, n_modes=12, gust=Gust(u_g_m_s=1.0, t_g_s=0.2))
     plant.initialize(start_at_trim=True)
     plant.set_input("flap_symmetric_deg", plant.inputs["flap_symmetric_deg"] + 1.0)
     rows = []

@@ -32,7 +32,7 @@ def test_build_writes_both_fmus_and_the_ssp(dist):
 def test_cosim_cli_closed_loop_darpa_gust(dist, tmp_path, capsys):
     out = tmp_path / "cl"
     status = main(["cosim", "--plant", str(dist / "FlexibleAircraft.fmu"), "--controller",
-                   str(dist / "HinfController.fmu"), "--gust-ug", "0.2", "--gust-tg", "0.5",
+                   str(dist / "HinfController.fmu"), "--u-g-m-s", "0.2", "--t-g-s", "0.5",
                    "--t-end", "2", "--step", "0.02", "-o", str(out), "--quiet", "--json"])
     summary = json.loads(capsys.readouterr().out)
     assert status == 0 and summary["status"] == "completed" and summary["rows"] == 101

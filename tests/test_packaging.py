@@ -36,10 +36,11 @@ def test_plant_runtime_runs_on_its_own(tmp_path):
     package = stage_plant_runtime(tmp_path)
     bundled = {p.relative_to(package).parts[0] for p in package.rglob("*.py")}
     assert not bundled & {"cli", "analyses", "synthesis", "io"}
-    assert sorted(p.name for p in (package / "fmi").glob("*.py")) == ["__init__.py", "plant.py"]
+    assert not (package / "fmi").exists()
+    assert sorted(p.name for p in (package / "runtime").glob("*.py")) == ["__init__.py", "plant.py"]
     script = textwrap.dedent("""
         import sys
-        from flexase.fmi.plant import AircraftPlant
+        from flexase.runtime.plant import AircraftPlant
         plant = AircraftPlant(sys.argv[1], n_modes=8)
         plant.initialize(start_at_trim=True)
         assert plant.do_step(0.0, 0.01), plant.message
@@ -104,8 +105,8 @@ def test_fmu_src_dir_names_what_is_missing(monkeypatch, tmp_path, missing):
         fmu_src_dir()
 
 
-LAYERS = {"errors": 0, "limits": 0, "threads": 0, "model": 1, "structure": 2, "modal": 3, "aero": 3, "dynamics": 4,
-          "solvers": 5, "synthesis": 6, "io": 6, "fmi": 7, "analyses": 8, "cli": 9, "__main__": 9}
+LAYERS = {"errors": 0, "limits": 0, "threads": 0, "settings": 0, "params": 0, "model": 1, "structure": 2, "modal": 3, "aero": 3, "dynamics": 4,
+          "solvers": 5, "synthesis": 6, "io": 6, "runtime": 6, "fmi": 7, "analyses": 8, "cli": 9, "__main__": 9}
 """The pipeline, bottom up: a module may import flexase modules of its own layer or below."""
 
 

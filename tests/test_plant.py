@@ -16,7 +16,8 @@ from flexase.dynamics.measurements import (QUANTITY_UNITS, MeasurementError, Mea
                                   attitude_deg, measure, nodal_resultant_operator, output_matrix,
                                   reference_position, rotation_vector)
 from flexase.model import Measurement, NodeRef
-from flexase.fmi.plant import AircraftPlant, PlantError, input_names
+from flexase.params import Gust
+from flexase.runtime.plant import AircraftPlant, PlantError, input_names
 from flexase.modal.basis import default_n_modes
 from flexase.solvers.trim import trim
 
@@ -170,7 +171,7 @@ def test_rigid_body_outputs_at_trim_and_for_known_rotations(trimmed_wing):
 # ---------------------------------------------------------------------------------- plant
 def test_plant_names_and_defaults(models_dir):
     plant = AircraftPlant(models_dir / "goland.toml")
-    assert plant.parameters["n_modes"] == default_n_modes(plant.model, "plant") == 12
+    assert plant.parameters.n_modes == default_n_modes(plant.model, "plant") == 12
     assert plant.input_names == ["gust_velocity_m_s"]
     assert plant.output_names == ["x_ref_m", "y_ref_m", "z_ref_m", "pitch_deg", "roll_deg",
                                   "yaw_deg", "alpha_ref_deg"]
@@ -186,18 +187,28 @@ def test_plant_names_and_defaults(models_dir):
     (dict(payload_kg=float("nan")), "payload_kg"),
     (dict(n_modes=5), "n_modes"),
     (dict(n_modes=100000), "n_modes"),
-    (dict(gust_shape="triangle"), "gust_shape"),
-    (dict(darpa_t_g_s=0.0), "darpa_t_g_s"),
+    (dict(gust="cosine"), "gust"),
+    (dict(n_modes="12"), "n_modes"),
+    (dict(payload_kg="100"), "payload_kg"),
+    (dict(modal_bound=0.0), "modal_bound"),
+    (dict(limits={"flap_symmetric_deg": 5.0}), "limits"),
+    (dict(envelope="strict"), "envelope"),
     (dict(max_step_s=-0.01), "max_step_s"),
-    (dict(airspeed=0.0), "airspeed_m_s"),
+    (dict(airspeed_m_s=0.0), "airspeed_m_s"),
 ])
 def test_plant_parameter_errors_name_the_parameter(models_dir, kwargs, match):
     with pytest.raises(PlantError, match=match):
         AircraftPlant(models_dir / "flying_wing.toml", **kwargs)
 
 
+@pytest.mark.parametrize("model", [None, 3, ["models/goland.toml"]])
+def test_plant_needs_a_model_file_or_model(model):
+    with pytest.raises(PlantError, match="model"):
+        AircraftPlant(model)
+
+
 def test_plant_goland_steps_without_trim(models_dir):
-    plant = AircraftPlant(models_dir / "goland.toml", darpa_u_g_m_s=4.0, darpa_t_g_s=0.1)
+    plant = AircraftPlant(models_dir / "goland.toml", gust=Gust(u_g_m_s=4.0, t_g_s=0.1))
     with pytest.raises(PlantError, match="clamped"):
         plant.initialize(start_at_trim=True)
     plant.initialize(start_at_trim=False)
@@ -236,7 +247,7 @@ def test_plant_flying_wing_steps_without_trim(models_dir):
 
 
 def test_plant_state_get_and_set_reproduces_the_run(models_dir):
-    plant = AircraftPlant(models_dir / "goland.toml", n_modes=6, darpa_u_g_m_s=2.0, darpa_t_g_s=0.2)
+    plant = AircraftPlant(models_dir / "goland.toml", n_modes=6, gust=Gust(u_g_m_s=2.0, t_g_s=0.2))
     plant.initialize()
     assert plant.do_step(0.0, 0.05)
     saved = plant.get_state()
@@ -253,8 +264,8 @@ def test_plant_state_get_and_set_reproduces_the_run(models_dir):
 
 def test_plant_divergence_flag(models_dir):
     # A strong gust far above the flutter speed with a tight divergence bound.
-    plant = AircraftPlant(models_dir / "goland.toml", airspeed=200.0, modal_bound=200.0,
-                          darpa_u_g_m_s=5.0, darpa_t_g_s=0.05, max_step_s=0.005)
+    plant = AircraftPlant(models_dir / "goland.toml", airspeed_m_s=200.0, modal_bound=200.0,
+                          gust=Gust(u_g_m_s=5.0, t_g_s=0.05), max_step_s=0.005)
     plant.initialize()
     steps = 0
     while steps < 30 and plant.do_step(0.02 * steps, 0.02):

@@ -100,11 +100,28 @@ def test_plant_fmus_validate_and_name_variables(wing_fmu, goland_fmu):
     assert [x.name for x in gv.values() if x.causality == "output"][:3] == GOLAND_OUTPUTS
 
 
+def test_plant_fmu_parameters_are_the_params_table(wing_fmu):
+    """The FMU's fixed parameters are flexase.params.FMU_PARAMETERS: same order (value
+    references), type, unit, description and (inclusive) range."""
+    from flexase.params import FMU_PARAMETERS
+
+    variables = read_model_description(str(wing_fmu)).modelVariables
+    fixed = [x for x in variables if x.causality == "parameter"][:len(FMU_PARAMETERS)]
+    assert [x.name for x in fixed] == [f.name for f in FMU_PARAMETERS]
+    assert [x.valueReference for x in fixed] == list(range(len(FMU_PARAMETERS)))
+    for x, f in zip(fixed, FMU_PARAMETERS):
+        assert (x.type, x.unit or "", x.description) == (f.fmu_type, f.unit, f.description), f.name
+        if f.name not in ("n_modes", "payload_kg") and not f.exclusive and f.minimum is not None:
+            assert float(x.min) == f.minimum, f.name
+    names = [x.name for x in variables]
+    assert not [n for n in names if n.startswith("darpa_")]
+
+
 def test_plant_fmu_bundles_flexase_and_the_model(wing_fmu):
     with zipfile.ZipFile(wing_fmu) as zf:
         names = zf.namelist()
         assert zf.read("resources/model.toml") == (MODELS / "flying_wing.toml").read_bytes()
-    assert "resources/flexase/fmi/plant.py" in names and "resources/FlexibleAircraft.py" in names
+    assert "resources/flexase/runtime/plant.py" in names and "resources/FlexibleAircraft.py" in names
     assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
 
 
@@ -183,7 +200,7 @@ def test_calculated_trim_parameters_and_inputs(wing_fmu):
 
 def test_goland_fmu_without_trim_and_gust(goland_fmu):
     host = Host(goland_fmu)
-    fmu = host.new("g", {"n_modes": 6, "darpa_u_g_m_s": 3.0, "darpa_t_g_s": 0.1})
+    fmu = host.new("g", {"n_modes": 6, "u_g_m_s": 3.0, "t_g_s": 0.1})
     rows = _run(host, fmu, GOLAND_OUTPUTS, 4, 0.025)
     assert rows[0].tolist() == [0.0, 0.0, 0.0]
     assert np.all(np.isfinite(rows)) and np.all(np.abs(rows[-1]) > 1e-6)
@@ -215,7 +232,7 @@ def test_nan_input_is_rejected_and_host_survives(wing_fmu):
     ({"payload_kg": 1000.0}, "payload_kg"),
     ({"n_modes": 0}, "n_modes"),
     ({"gust_shape": 7}, "gust_shape"),
-    ({"darpa_t_g_s": math.nan}, "darpa_t_g_s"),
+    ({"t_g_s": math.nan}, "t_g_s"),
     ({"flap_symmetric_limit_deg": -1.0}, "flap_symmetric_limit_deg"),
 ])
 def test_bad_parameter_is_logged_and_steps_are_refused(goland_fmu, wing_fmu, params, name):
@@ -234,7 +251,7 @@ def test_actuator_limit_parameters_reach_the_plant(wing_fmu):
     plant's limits are checked against analytic answers in tests/test_actuators.py), and
     its state carries the servo."""
     from flexase.dynamics.actuators import ActuatorLimits
-    from flexase.fmi.plant import AircraftPlant
+    from flexase.runtime.plant import AircraftPlant
 
     v = {x.name: x for x in read_model_description(str(wing_fmu)).modelVariables}
     for group in ("flap_symmetric", "flap_differential"):
@@ -279,7 +296,7 @@ def test_actuator_limit_parameters_reach_the_plant(wing_fmu):
 def test_fmu_state_get_set_and_serialize(goland_fmu):
     host = Host(goland_fmu)
     names = GOLAND_OUTPUTS
-    fmu = host.new("s", {"n_modes": 6, "darpa_u_g_m_s": 3.0, "darpa_t_g_s": 0.1})
+    fmu = host.new("s", {"n_modes": 6, "u_g_m_s": 3.0, "t_g_s": 0.1})
     fmu.doStep(0.0, 0.02)
     state = fmu.getFMUstate()
     blob = fmu.serializeFMUstate(state)
@@ -452,7 +469,7 @@ def test_state_rollback_repeats_the_run_bit_for_bit(wing_fmu):
     """30 modes, u_g = 1 m/s: getFMUstate/setFMUstate (and serialisation) used to differ
     from the original run by ~1 ulp (3.6e-12)."""
     host = Host(wing_fmu)
-    fmu = host.new("rb", {"darpa_u_g_m_s": 1.0, "darpa_t_g_s": 1.0})
+    fmu = host.new("rb", {"u_g_m_s": 1.0, "t_g_s": 1.0})
     h = 0.01
     for k in range(20):
         fmu.doStep(k * h, h)
@@ -504,8 +521,8 @@ def test_fmu_in_a_python_without_numba(wing_fmu, tmp_path):
     """A host Python where numba cannot be imported runs the FMU on the numpy path
     (flexase.dynamics.kernels), with the outputs of this process's run (numba if
     installed) to 1e-10."""
-    options = dict(stop_time=0.3, step_size=0.01, start_values={"n_modes": 12, "darpa_u_g_m_s": 1.0,
-                                                                "darpa_t_g_s": 0.2})
+    options = dict(stop_time=0.3, step_size=0.01, start_values={"n_modes": 12, "u_g_m_s": 1.0,
+                                                                "t_g_s": 0.2})
     script = textwrap.dedent(f"""
         import sys
         sys.modules["numba"] = None
@@ -529,7 +546,7 @@ def test_a_50_ms_darpa_gust_sets_diverged_in_the_fmu(wing_fmu):
     27 deg); now doStep is discarded once a strip's angle of attack passes 15 deg, `diverged`
     turns true and the log names the reason."""
     host = Host(wing_fmu)
-    fmu = host.new("gust50", {**FAST, "darpa_u_g_m_s": 50.0, "darpa_t_g_s": 1.0})
+    fmu = host.new("gust50", {**FAST, "u_g_m_s": 50.0, "t_g_s": 1.0})
     h, t = 0.01, 0.0
     try:
         while t < 1.0:

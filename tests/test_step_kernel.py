@@ -8,7 +8,8 @@ compiled step declines and the integrator halves, with the same result."""
 import numpy as np
 import pytest
 
-import flexase.fmi.plant as plant_module
+import flexase.runtime.plant as plant_module
+from flexase.params import Gust
 from flexase.dynamics import step_kernel
 from flexase.dynamics.integrate import _condensed_solver, integrate
 from flexase.dynamics.system import AeroelasticSystem
@@ -63,8 +64,8 @@ def _plant_run(models_dir, n_modes, compiled_step, monkeypatch):
         return counted
 
     monkeypatch.setattr(plant_module, "fast_step", counting)
-    plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=n_modes, darpa_u_g_m_s=1.0,
-                                       darpa_t_g_s=0.2, darpa_start_s=0.1)
+    plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=n_modes,
+                                       gust=Gust(u_g_m_s=1.0, t_g_s=0.2, gust_start_s=0.1))
     plant.initialize(start_at_trim=True)
     plant.set_input("flap_symmetric_deg", plant.inputs["flap_symmetric_deg"] + 1.0)
     states, outputs = [], []

@@ -7,12 +7,14 @@ import sys
 from pathlib import Path
 
 from flexase.cli.common import UsageError, exit_status, finite_float
+from flexase.cli.options import renamed_option
 
 __all__ = ["add_commands"]
 
 
 def cmd_cosim(args) -> int:
     from flexase.fmi.cosim import cosimulate
+    from flexase.params import Gust
 
     for label, path in (("--plant", args.plant), ("--controller", args.controller)):
         if not Path(path).is_file():
@@ -21,12 +23,11 @@ def cmd_cosim(args) -> int:
         raise UsageError(f"--input {args.input}: no such file")
     if args.step <= 0 or args.t_end <= 0:
         raise UsageError("--step and --t-end must be positive")
-    gust = {}
-    if args.gust_ug is not None or args.gust_tg is not None:
-        if args.gust_ug is None or args.gust_tg is None or args.gust_tg <= 0:
-            raise UsageError("a DARPA gust needs both --gust-ug U [m/s] and --gust-tg T [s] > 0")
-        gust = {"gust_shape": 1, "darpa_u_g_m_s": args.gust_ug, "darpa_t_g_s": args.gust_tg,
-                "darpa_start_s": args.gust_start}
+    gust = None
+    if args.u_g_m_s is not None or args.t_g_s is not None:
+        if args.u_g_m_s is None or args.t_g_s is None or args.t_g_s <= 0:
+            raise UsageError("a DARPA gust needs both --u-g-m-s U [m/s] and --t-g-s T [s] > 0")
+        gust = Gust(u_g_m_s=args.u_g_m_s, t_g_s=args.t_g_s, gust_start_s=args.gust_start_s)
     width = 40
     tty = sys.stderr.isatty()
     shown = [-1]
@@ -40,7 +41,7 @@ def cmd_cosim(args) -> int:
         print(f"\r{bar}" if tty else bar, end="" if tty else "\n", file=sys.stderr, flush=True)
         return True
 
-    result = cosimulate(args.plant, args.controller, step=args.step, t_end=args.t_end, gust=gust or None,
+    result = cosimulate(args.plant, args.controller, step=args.step, t_end=args.t_end, gust=gust,
                         input_csv=args.input, start_at_trim=not args.no_trim, progress=progress,
                         out_dir=args.out)
     if not args.quiet and tty:
@@ -60,9 +61,9 @@ def add_commands(sub) -> None:
     p.add_argument("--controller", default="dist/HinfController.fmu", help="controller FMU")
     p.add_argument("--step", type=finite_float, default=0.01, help="communication step [s]")
     p.add_argument("--t-end", type=finite_float, default=20.0, help="[s]")
-    p.add_argument("--gust-ug", type=finite_float, default=None, help="DARPA gust strength u_g [m/s]")
-    p.add_argument("--gust-tg", type=finite_float, default=None, help="DARPA gust duration t_g [s]")
-    p.add_argument("--gust-start", type=finite_float, default=0.0, help="DARPA gust start [s]")
+    renamed_option(p, "cosim", "--u-g-m-s", type=finite_float, default=None, help="DARPA gust strength u_g [m/s]")
+    renamed_option(p, "cosim", "--t-g-s", type=finite_float, default=None, help="DARPA gust duration t_g [s]")
+    renamed_option(p, "cosim", "--gust-start-s", type=finite_float, default=0.0, help="DARPA gust start [s]")
     p.add_argument("--input", default=None, help="CSV of plant inputs over time")
     p.add_argument("--no-trim", action="store_true", help="start undeformed instead of at trim")
     p.add_argument("-o", "--out", default="out/cosim", help="folder for CSV and plots")

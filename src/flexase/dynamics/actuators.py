@@ -15,7 +15,7 @@ answer of a rate limiter, a ramp at the rate limit, until the deflection is with
 ``1 / omega_a``; a slow command is followed with a lag of ``1 / omega_a``.  The state makes
 the rate limit exact under any integrator (the right-hand side is Lipschitz), in the
 in-process closed loop (:class:`flexase.synthesis.closed_loop.ClosedLoop`) and in the
-plant (:class:`flexase.fmi.plant.AircraftPlant`, which holds the command over a
+plant (:class:`flexase.runtime.plant.AircraftPlant`, which holds the command over a
 communication step) alike, so the co-simulation converges to the in-process loop.
 
 Inputs are named as the plant's: ``<control group>_deg`` and ``<engine group>_N``; the

@@ -1,9 +1,6 @@
-"""FMI: the stepping plant behind the plant FMU, the controller exchange file, the FMU
-and SSP builders, and the fmpy co-simulation.
+"""FMI: the controller exchange file, the FMU and SSP builders, and the fmpy co-simulation
+(the stepping plant the plant FMU wraps is :mod:`flexase.runtime.plant`).
 
-* :mod:`flexase.fmi.plant` -- :class:`~flexase.fmi.plant.AircraftPlant`, the runtime that the
-  ``FlexibleAircraft`` FMU (``fmu_src/FlexibleAircraft.py``) wraps; the only module of this
-  package the plant FMU bundles;
 * :mod:`flexase.fmi.controller_file` -- the ``controller.npz`` that the ``HinfController``
   FMU (``fmu_src/HinfController.py``) bundles and reads;
 * :mod:`flexase.fmi.build` -- builds the FMUs reproducibly (behind ``build_fmu.py``);
@@ -12,6 +9,6 @@ and SSP builders, and the fmpy co-simulation.
 * :mod:`flexase.fmi.ssp` -- the closed-loop SSP archive;
 * :mod:`flexase.fmi.cosim` -- closed-loop co-simulation of the two FMUs with fmpy.
 
-Nothing is imported here, so that importing the plant runtime does not pull in fmpy,
+Nothing is imported here, so that importing this package does not pull in fmpy,
 pythonfmu or the builders.
 """

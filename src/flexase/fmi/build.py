@@ -349,11 +349,11 @@ def flexase_package_dir() -> Path:
     return Path(__file__).resolve().parents[1]
 
 
-PLANT_RUNTIME = ("__init__.py", "errors.py", "settings.py", "limits.py", "threads.py", "model", "structure", "modal", "aero",
-                 "dynamics", "solvers", "fmi/__init__.py", "fmi/plant.py")
+PLANT_RUNTIME = ("__init__.py", "errors.py", "settings.py", "limits.py", "threads.py", "params.py", "model",
+                 "structure", "modal", "aero", "dynamics", "solvers", "runtime")
 """What the plant FMU bundles of the ``flexase`` package (paths relative to it): the model
-loader, the physics, the solvers and the plant runtime -- no analyses, control design,
-FMU builders, co-simulation, plots or command line."""
+loader, the physics, the solvers and the plant runtime (:mod:`flexase.runtime`) -- no
+analyses, control design, FMI package, FMU builders, co-simulation, plots or command line."""
 
 
 def stage_plant_runtime(dest: str | PathLike) -> Path:

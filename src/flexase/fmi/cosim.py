@@ -73,6 +73,7 @@ from flexase.fmi.instance import Instance, StepFailed
 from flexase.io import interrupt
 from flexase.io.outputs import output_folder
 from flexase.io.rows import RowWriter
+from flexase.params import Gust
 
 __all__ = [
     "CosimResult",
@@ -230,6 +231,8 @@ def _exogenous(plant: Instance, driven: set[str], gust, input_csv):
         if name in constants or name in signals:
             raise ValueError(f"{source}: {name!r} is given twice")
 
+    if isinstance(gust, Gust):
+        gust = gust.fmu_parameters()
     for name, value in dict(gust or {}).items():
         if callable(value):
             check(name, "gust", need_input=True)
@@ -268,7 +271,7 @@ def cosimulate(
     *,
     step: float,
     t_end: float,
-    gust: Mapping[str, float | Callable[[float], float]] | None = None,
+    gust: Gust | Mapping[str, float | Callable[[float], float]] | None = None,
     input_csv: str | PathLike | None = None,
     start_at_trim: bool = True,
     align_commands: bool = False,
@@ -285,10 +288,12 @@ def cosimulate(
         Communication step h [s], > 0; ``t_end`` must be a multiple of it.
     t_end : float
         End time [s], >= 0 (start time is 0).
-    gust : mapping, optional
-        Exogenous plant settings by variable name: a number is set once before
-        initialisation (plant parameter or input), a callable ``f(t [s]) -> float``
-        drives a Real plant input at every communication point.
+    gust : flexase.params.Gust or mapping, optional
+        The plant's built-in gust (:class:`flexase.params.Gust`, set as its FMU parameters
+        ``gust_shape``, ``u_g_m_s``, ``t_g_s``, ``gust_start_s``), or exogenous plant
+        settings by variable name: a number is set once before initialisation (plant
+        parameter or input), a callable ``f(t [s]) -> float`` drives a Real plant input at
+        every communication point.
     input_csv : str or path-like, optional
         CSV with a first column ``time`` and columns named after plant inputs (headers may
         carry `` [unit]``); interpolated linearly, held constant outside its time range.

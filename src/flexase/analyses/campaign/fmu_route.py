@@ -25,11 +25,9 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from flexase.analyses.campaign.case import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
                                             bending_moment_name, case_model, classify, materialise, peak,
                                             settle_ratio, stored)
+from flexase.params import Gust
 
-__all__ = ["FmuFiles", "GUST_SHAPE_CODES", "attitude_change_from_euler_deg", "prepare_fmus", "run_fmu_case"]
-
-GUST_SHAPE_CODES = {"cosine": 1, "one_minus_cos": 2, "uniform": 3}
-"""The plant FMU's ``gust_shape`` parameter values."""
+__all__ = ["FmuFiles", "attitude_change_from_euler_deg", "prepare_fmus", "run_fmu_case"]
 
 
 class FmuFiles(WorkerPlugin):
@@ -91,8 +89,8 @@ def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> C
     model = case_model(case, settings)
     moment = bending_moment_name(model, settings.bending_moment)
     parameters = {"payload_kg": case.payload_kg, "airspeed_m_s": case.airspeed_m_s,
-                  "gust_shape": GUST_SHAPE_CODES[case.gust_shape], "darpa_u_g_m_s": case.u_g_m_s,
-                  "darpa_t_g_s": case.duration_s, "darpa_start_s": 0.0, "max_step_s": settings.step_s}
+                  **Gust(u_g_m_s=case.u_g_m_s, t_g_s=case.duration_s, shape=case.gust_shape).fmu_parameters(),
+                  "max_step_s": settings.step_s}
     if settings.n_modes is not None:
         parameters["n_modes"] = settings.n_modes
     parameters.update(limit_parameters(settings.options.get("actuator_limits")))

@@ -18,12 +18,12 @@ Inputs (absolute values, held constant over a ``do_step``):
 * ``<engine group>_N`` [N] for each ``[[engine_group]]`` (e.g. ``thrust_symmetric_N``, the
   thrust of each engine with gain 1);
 * ``gust_velocity_m_s`` [m/s]: an external gust intensity of the chosen gust shape,
-  added to the built-in DARPA gust.  The gust velocity field is
-  ``v_g(r, t) = shape(r) * (darpa(t) + gust_velocity_m_s)``, with
-  ``darpa(t) = darpa_intensity(t - darpa_start_s, darpa_t_g_s, darpa_u_g_m_s)`` (paper eq.
-  45; ``darpa_u_g_m_s > 0`` blows down, see :mod:`flexase.aero.gust`) and ``shape`` one of
-  :data:`GUST_SHAPES` centred on the reference node; a positive ``gust_velocity_m_s``
-  blows up (the shapes are upward per unit intensity).
+  added to the built-in DARPA gust ``gust`` (:class:`flexase.params.Gust`).  The gust
+  velocity field is ``v_g(r, t) = shape(r) * (darpa(t) + gust_velocity_m_s)``, with
+  ``darpa(t) = darpa_intensity(t - gust_start_s, t_g_s, u_g_m_s)`` (paper eq. 45;
+  ``u_g_m_s > 0`` blows down, see :mod:`flexase.aero.gust`) and ``shape`` one of
+  :data:`flexase.params.GUST_SHAPES` centred on the reference node; a positive
+  ``gust_velocity_m_s`` blows up (the shapes are upward per unit intensity).
 
 Outputs (:meth:`AircraftPlant.outputs`): the model's measurements
 (:mod:`flexase.dynamics.measurements`, Psi relative to the initial state), the reference node's
@@ -53,15 +53,16 @@ from os import PathLike
 import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
-from flexase.dynamics.actuators import Actuators
+from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.integrate import integrate, iteration_solver
 from flexase.dynamics.step_kernel import fast_step
 from flexase.errors import PlantError, TrimFailed
+from flexase.params import DEFAULT_MAX_STEP_S, GUST_SHAPES, MODAL_BOUND, Gust, PlantParameters
 from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg, attitude_deg, reference_position
-from flexase.model import Model, flight_override, load_model, values, with_payload
+from flexase.model import Model, flight_override, load_model, with_payload
 from flexase.structure import build_structure
 
 try:  # imported eagerly: inside an FMU the bundled package may vanish once the FMU is freed
@@ -74,18 +75,12 @@ except ImportError as _exc:  # pragma: no cover - trim ships with flexase
 __all__ = [
     "AircraftPlant",
     "DEFAULT_MAX_STEP_S",
-    "GUST_SHAPES",
     "PlantError",
     "PlantState",
     "RIGID_BODY_OUTPUTS",
     "input_names",
 ]
 
-DEFAULT_MAX_STEP_S = 0.01
-"""Default largest internal integration step [s]."""
-GUST_SHAPES = ("cosine", "one_minus_cos", "uniform")
-"""Spatial gust shapes (:class:`flexase.aero.gust.GustShape` constructors); ``"cosine"``
-is eq. 45's."""
 RIGID_BODY_OUTPUTS = {
     "x_ref_m": "m", "y_ref_m": "m", "z_ref_m": "m",
     "pitch_deg": "deg", "roll_deg": "deg", "yaw_deg": "deg",
@@ -93,8 +88,6 @@ RIGID_BODY_OUTPUTS = {
 }
 """Rigid-body outputs of the reference node and their units (besides the measurements)."""
 GUST_INPUT = "gust_velocity_m_s"
-MODAL_BOUND = 1e6
-"""Default divergence bound on |q1|, |q2|, |qa|."""
 POSITION_BOUND = 1e5
 """Divergence bound on nodal positions [m]."""
 
@@ -132,14 +125,6 @@ def input_names(model: Model) -> list[str]:
             + [f"{g.name}_N" for g in model.engine_groups] + [GUST_INPUT])
 
 
-def _number(value, name: str, **limits) -> float:
-    """``value`` checked by :func:`flexase.model.values.number`; PlantError naming ``name``."""
-    try:
-        return values.number(value, name, **limits)
-    except values.Invalid as exc:
-        raise PlantError(f"{name} = {value!r}: {exc.reason}") from None
-
-
 class AircraftPlant:
     """The nonlinear aeroelastic aircraft of a model file as a stepping plant.
 
@@ -147,19 +132,18 @@ class AircraftPlant:
     ----------
     model : str, path-like or Model
         Model file (or a loaded model).
-    airspeed : float, optional
+    airspeed_m_s : float, optional
         Flight speed [m/s], > 0 when the model has aerodynamics (default: the file's).
-    air_density : float, optional
+    air_density_kg_m3 : float, optional
         [kg/m^3], >= 0 (default: the file's).
     payload_kg : float, optional
         Payload mass [kg] in ``[0, payload.max_mass]`` (default: the file's).
     n_modes : int, optional
         Total modes, rigid-body modes included (default: :func:`default_n_modes`).
-    gust_shape : {"cosine", "one_minus_cos", "uniform"} or None
-        Spatial gust shape; None disables gusts (then gust inputs must stay 0).
-    darpa_u_g_m_s, darpa_t_g_s, darpa_start_s : float
-        Built-in DARPA gust (eq. 45): strength [m/s] (0: none), duration [s] (> 0),
-        onset time [s].
+    gust : flexase.params.Gust or None
+        Spatial gust shape and built-in DARPA gust (eq. 45; ``u_g_m_s = 0``, the default
+        ``Gust()``: none, the cosine shape still carries the gust input); None disables
+        gusts (then the gust input must stay 0).
     max_step_s : float
         Largest internal integration step [s] (> 0); each ``do_step(t, h)`` takes
         ``ceil(h / max_step_s)`` equal TR-BDF2 steps.
@@ -171,38 +155,48 @@ class AircraftPlant:
     limits : ActuatorLimits, optional
         Actuator limits by input name (module docstring); None: none.
 
+    The parameters are validated as :class:`flexase.params.PlantParameters`
+    (:attr:`parameters`).
+
     Raises
     ------
     PlantError
-        A parameter out of range (the message names it).
+        A parameter of the wrong type or out of range (the message names it).
     flexase.model.ModelError
         A bad model file.
     """
 
-    def __init__(self, model: str | PathLike | Model, *, airspeed: float | None = None,
-                 air_density: float | None = None, payload_kg: float | None = None,
-                 n_modes: int | None = None, gust_shape: str | None = "cosine",
-                 darpa_u_g_m_s: float = 0.0, darpa_t_g_s: float = 1.0,
-                 darpa_start_s: float = 0.0, max_step_s: float = DEFAULT_MAX_STEP_S,
-                 modal_bound: float = MODAL_BOUND, envelope: Envelope | None = DEFAULT_ENVELOPE,
-                 limits=None):
-        base = model if isinstance(model, Model) else load_model(model)
-        self.parameters = self._validated(base, airspeed, air_density, payload_kg, n_modes,
-                                          gust_shape, darpa_u_g_m_s, darpa_t_g_s, darpa_start_s,
-                                          max_step_s, modal_bound)
-        p = self.parameters
-        mod = flight_override(base, airspeed=p["airspeed_m_s"], air_density=p["air_density_kg_m3"])
+    def __init__(self, model: str | PathLike | Model, *, airspeed_m_s: float | None = None,
+                 air_density_kg_m3: float | None = None, payload_kg: float | None = None,
+                 n_modes: int | None = None, gust: Gust | None = Gust(),
+                 max_step_s: float = DEFAULT_MAX_STEP_S, modal_bound: float = MODAL_BOUND,
+                 envelope: Envelope | None = DEFAULT_ENVELOPE, limits=None):
+        if isinstance(model, Model):
+            base = model
+        elif isinstance(model, (str, PathLike)):
+            base = load_model(model)
+        else:
+            raise PlantError(f"model = {model!r}: expected a model file (str or path) or a flexase Model, "
+                             f"got {type(model).__name__}")
+        if not (envelope is None or isinstance(envelope, Envelope)):
+            raise PlantError(f"envelope = {envelope!r}: expected a flexase.dynamics.envelope.Envelope or None")
+        if not (limits is None or isinstance(limits, ActuatorLimits)):
+            raise PlantError(f"limits = {limits!r}: expected a flexase.dynamics.actuators.ActuatorLimits or None")
+        p = self.parameters = self._validated(base, airspeed_m_s, air_density_kg_m3, payload_kg, n_modes,
+                                              gust, max_step_s, modal_bound)
+        """The validated parameters (:class:`flexase.params.PlantParameters`)."""
+        mod = flight_override(base, airspeed=p.airspeed_m_s, air_density=p.air_density_kg_m3)
         if mod.payload is not None:
-            mod = with_payload(mod, p["payload_kg"])
+            mod = with_payload(mod, p.payload_kg)
         self.model = mod
         self.envelope = envelope
         self.structure = build_structure(mod)
         try:
-            choose_n_modes(self.structure, p["n_modes"], "plant")
+            choose_n_modes(self.structure, p.n_modes, "plant")
         except BasisError as exc:
             raise PlantError(str(exc)) from None
-        modes = modal_basis(self.structure, p["n_modes"])
-        shapes = [] if p["gust_shape"] is None else [getattr(GustShape, p["gust_shape"])()]
+        modes = modal_basis(self.structure, p.n_modes)
+        shapes = [] if p.gust is None else [getattr(GustShape, p.gust.shape)()]
         self.system = AeroelasticSystem(self.structure, modes, gust_shapes=shapes)
         self.measurements = MeasurementSet(self.system)
         clash = set(self.measurements.names) & (set(RIGID_BODY_OUTPUTS) | {"diverged"})
@@ -231,41 +225,28 @@ class AircraftPlant:
 
     # ------------------------------------------------------------------ parameters
     @staticmethod
-    def _validated(model, airspeed, air_density, payload_kg, n_modes, gust_shape, u_g, t_g,
-                   start, max_step, modal_bound) -> dict:
+    def _validated(model, airspeed, air_density, payload_kg, n_modes, gust, max_step, modal_bound
+                   ) -> PlantParameters:
+        """The parameters with the model's defaults, checked against the model; PlantError."""
         flight = model.flight
-        p = {}
-        p["airspeed_m_s"] = _number(flight.airspeed if airspeed is None else airspeed, "airspeed_m_s",
-                                    minimum=0.0)
-        p["air_density_kg_m3"] = _number(flight.air_density if air_density is None else air_density,
-                                         "air_density_kg_m3", minimum=0.0)
-        has_aero = bool(model.aero_surfaces) and p["air_density_kg_m3"] > 0.0
-        if has_aero and p["airspeed_m_s"] <= 0.0:
+        if not (gust is None or isinstance(gust, Gust)):
+            raise PlantError(f"gust = {gust!r}: expected a flexase.params.Gust or None "
+                             f"(gust shapes: {', '.join(GUST_SHAPES)})")
+        if model.payload is None and payload_kg not in (None, 0, 0.0):
+            raise PlantError(f"payload_kg = {payload_kg!r}: the model has no [payload]")
+        payload = (0.0 if model.payload is None else model.payload.mass) if payload_kg is None else payload_kg
+        p = PlantParameters(
+            airspeed_m_s=flight.airspeed if airspeed is None else airspeed,
+            air_density_kg_m3=flight.air_density if air_density is None else air_density,
+            payload_kg=payload,
+            n_modes=default_n_modes(model, "plant") if n_modes is None else n_modes,  # range: the structure's
+            gust=gust, max_step_s=max_step, modal_bound=modal_bound)
+        if model.payload is not None and p.payload_kg > model.payload.max_mass:
+            raise PlantError(f"payload_kg = {p.payload_kg:g} out of range: must be in [0, "
+                             f"{model.payload.max_mass:g}] (the model's payload.max_mass)")
+        if bool(model.aero_surfaces) and p.air_density_kg_m3 > 0.0 and p.airspeed_m_s <= 0.0:
             raise PlantError("airspeed_m_s = 0 out of range: must be > 0 for a model with "
                              "aerodynamic surfaces and air_density_kg_m3 > 0")
-        if model.payload is None:
-            if payload_kg not in (None, 0, 0.0):
-                raise PlantError(f"payload_kg = {payload_kg!r}: the model has no [payload]")
-            p["payload_kg"] = 0.0
-        else:
-            p["payload_kg"] = _number(model.payload.mass if payload_kg is None else payload_kg, "payload_kg",
-                                      minimum=0.0, maximum=model.payload.max_mass)
-        n = default_n_modes(model, "plant") if n_modes is None else n_modes
-        if isinstance(n, float) and n.is_integer():
-            n = int(n)
-        if not isinstance(n, (int, np.integer)) or isinstance(n, bool):
-            raise PlantError(f"n_modes = {n_modes!r} is not an integer")
-        p["n_modes"] = int(n)  # its range is checked against the structure
-        if gust_shape is not None and gust_shape not in GUST_SHAPES:
-            raise PlantError(f"gust_shape = {gust_shape!r} out of range: one of {GUST_SHAPES} or None")
-        p["gust_shape"] = gust_shape
-        p["darpa_u_g_m_s"] = _number(u_g, "darpa_u_g_m_s")
-        p["darpa_t_g_s"] = _number(t_g, "darpa_t_g_s", minimum=0.0, exclusive=True)
-        p["darpa_start_s"] = _number(start, "darpa_start_s")
-        if gust_shape is None and p["darpa_u_g_m_s"] != 0.0:
-            raise PlantError("darpa_u_g_m_s != 0 needs a gust_shape")
-        p["max_step_s"] = _number(max_step, "max_step_s", minimum=0.0, exclusive=True)
-        p["modal_bound"] = _number(modal_bound, "modal_bound", minimum=0.0, exclusive=True)
         return p
 
     # ---------------------------------------------------------------------- inputs
@@ -302,10 +283,10 @@ class AircraftPlant:
 
     def gust_intensity(self, t: float) -> float:
         """Total gust intensity [m/s] at time ``t`` [s] (DARPA gust + external input)."""
-        p = self.parameters
+        g = self.parameters.gust
         darpa = 0.0
-        if p["darpa_u_g_m_s"] != 0.0:
-            darpa = float(darpa_intensity(t - p["darpa_start_s"], p["darpa_t_g_s"], p["darpa_u_g_m_s"]))
+        if g is not None and g.u_g_m_s != 0.0:
+            darpa = float(darpa_intensity(t - g.gust_start_s, g.t_g_s, g.u_g_m_s))
         return darpa + float(self._u[-1])
 
     # -------------------------------------------------------------- initialisation
@@ -440,12 +421,12 @@ class AircraftPlant:
 
         if getattr(self, "_bound", None) is None or self._bound.size != n + act.n_states:
             bound = np.full(n + act.n_states, np.inf)
-            bound[:lay.qa.stop] = self.parameters["modal_bound"]
+            bound[:lay.qa.stop] = self.parameters.modal_bound
             bound[lay.quat] = 10.0
             bound[lay.pos] = POSITION_BOUND
             self._bound = bound
         bound = self._bound
-        n_sub = max(1, int(math.ceil(h / self.parameters["max_step_s"] - 1e-9)))
+        n_sub = max(1, int(math.ceil(h / self.parameters.max_step_s - 1e-9)))
         watch = Watch(system, self.envelope, gust=gust, check_start=False)
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,
