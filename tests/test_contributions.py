@@ -134,7 +134,7 @@ def test_contributions_cli_on_a_darpa_gust(capsys, models_dir, tmp_path):
     bending mode carry the largest energy changes of the closed-loop gust
     response; the tables come out as JSON and CSV."""
     code = main(["contributions", str(models_dir / "flying_wing.toml"), "--n-modes", "16", "--t-end", "6",
-                 "--step", "0.05", "--gust-ug", "1.0", "--top", "3", "--out", str(tmp_path), "--json"])
+                 "--step", "0.05", "--u-g-m-s", "1.0", "--top", "3", "--out", str(tmp_path), "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     energy = out["energy"]

@@ -59,7 +59,7 @@ def test_spanwise_shapes_values_and_symmetry():
 def test_gust_shape_and_darpa_velocity():
     r = np.zeros((3, 3))
     r[:, 1] = [-18.0, 0.0, 18.0]
-    gust = g.DarpaGust(u_g=2.0, t_g=1.0, t_start=0.5)
+    gust = g.DarpaGust(u_g_m_s=2.0, t_g_s=1.0, gust_start_s=0.5)
     assert gust.shape.name == "cosine"
     v = gust.velocity(1.0, r)  # mid-gust
     assert v.shape == (3, 3)

@@ -85,7 +85,7 @@ def test_gust_boundary_cli_on_two_workers(capsys, models_dir, controller16, tmp_
     """Two cases on a 2-worker cluster; a tight attitude limit makes them dives, whose settle
     ratio is JSON null (not NaN); the CSV has the documented columns."""
     code = main(["gust-boundary", str(models_dir / "flying_wing.toml"), "--controller", str(controller16),
-                 "--n-modes", str(MODES), "--ug", "2", "--tg", "1", "2", "--t-end", "4", "--step", "0.05",
+                 "--n-modes", str(MODES), "--u-g-m-s", "2", "--t-g-s", "1", "2", "--t-end", "4", "--step", "0.05",
                  "--attitude-limit-deg", "0.05", "--workers", "2", "--out", str(tmp_path), "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1], parse_constant=_strict)
@@ -104,7 +104,7 @@ def test_gust_boundary_cli_on_two_workers(capsys, models_dir, controller16, tmp_
 
 def test_gust_boundary_cli_errors(capsys, models_dir, tmp_path):
     model = str(models_dir / "flying_wing.toml")
-    assert main(["gust-boundary", model, "--tg", "0", "--controller", "x"]) == 2
+    assert main(["gust-boundary", model, "--t-g-s", "0", "--controller", "x"]) == 2
     assert "t_g must be positive" in capsys.readouterr().err
     assert main(["gust-boundary", model, "--settle-fraction", "2", "--controller", "x"]) == 2
     assert "settle_fraction" in capsys.readouterr().err

@@ -53,7 +53,7 @@ def test_state_names_are_checked(loop):
 def test_gust_response_cli(capsys, models_dir, loop, tmp_path):
     _, controller = loop
     code = main(["gust-response", str(models_dir / "flying_wing.toml"), "--controller", str(controller),
-                 "--n-modes", str(MODES), "--ug", "0.5", "2", "--t-end", "3", "--step", "0.05",
+                 "--n-modes", str(MODES), "--u-g-m-s", "0.5", "2", "--t-end", "3", "--step", "0.05",
                  "--out", str(tmp_path), "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -99,7 +99,7 @@ def test_ctrl_c_keeps_the_computed_strengths(loop, capsys, models_dir, tmp_path,
 
     monkeypatch.setattr(module, "gust_responses", interrupted_after_the_first)
     code = main(["gust-response", str(models_dir / "flying_wing.toml"), "--controller", str(controller),
-                 "--n-modes", str(MODES), "--ug", "0.5", "2", "--t-end", "1", "--step", "0.05",
+                 "--n-modes", str(MODES), "--u-g-m-s", "0.5", "2", "--t-end", "1", "--step", "0.05",
                  "--out", str(tmp_path), "--json"])
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert code == 130 and len(out["cases"]) == 1

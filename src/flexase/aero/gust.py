@@ -202,28 +202,29 @@ class GustShape:
 
 @dataclass(frozen=True)
 class DarpaGust:
-    """DARPA gust of eq. 45: ``darpa_intensity(t - t_start) * shape(r)``.
+    """DARPA gust of eq. 45: ``darpa_intensity(t - gust_start_s) * shape(r)`` (the fields
+    spelled as :class:`flexase.params.Gust`'s).
 
     Attributes
     ----------
-    u_g : float
-        Strength [m/s] (``u_g > 0`` blows down, see the module notes).
-    t_g : float
-        Duration [s].
-    t_start : float
+    u_g_m_s : float
+        Strength u_g [m/s] (``u_g > 0`` blows down, see the module notes).
+    t_g_s : float
+        Duration t_g [s].
+    gust_start_s : float
         Onset time [s].
     shape : GustShape
         Spatial factor (default: eq. 45's cosine, ``y0 = 0``, ``L_y = 72 m``).
     """
 
-    u_g: float
-    t_g: float
-    t_start: float = 0.0
+    u_g_m_s: float
+    t_g_s: float
+    gust_start_s: float = 0.0
     shape: GustShape = field(default_factory=GustShape.cosine)
 
     def intensity(self, t) -> np.ndarray:
         """Scalar intensity ``w_g(t)`` [m/s], same shape as ``t``."""
-        return darpa_intensity(np.asarray(t, float) - self.t_start, self.t_g, self.u_g)
+        return darpa_intensity(np.asarray(t, float) - self.gust_start_s, self.t_g_s, self.u_g_m_s)
 
     def velocity(self, t: float, positions) -> np.ndarray:
         """Global gust velocity at time ``t`` [s] and positions (n, 3) [m] -> (n, 3)."""

@@ -404,7 +404,7 @@ class ContributionsReport(Report):
     t_end_s : float
         Time reached [s].
     n_modes : int
-    gust_ug_m_s, gust_tg_s : float
+    u_g_m_s, t_g_s : float
         DARPA gust strength [m/s] and duration [s].
     energy : list of dict
         Per mode: ``mode``, ``type``, ``omega_rad_s``, ``q1_rms_J``, ``q2_rms_J`` (Table 4).
@@ -420,8 +420,8 @@ class ContributionsReport(Report):
     status: str
     t_end_s: float
     n_modes: int
-    gust_ug_m_s: float
-    gust_tg_s: float
+    u_g_m_s: float
+    t_g_s: float
     energy: list
     nonlinear: dict
     files: list
@@ -434,12 +434,12 @@ class ContributionsReport(Report):
         return self.simulation.integration.success
 
 
-def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, gust_tg: float = 1.0,
+def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t_g_s: float = 1.0,
                               t_end: float = 20.0, step: float = 0.02, rows: list[str] | None = None,
                               top: int = 7, payload_kg: float | None = None, n_modes: int | None = None,
                               spec=None, out=None) -> ContributionsReport:
     """Modal energy (Table 4) and nonlinear-coupling (Table 5) contributions of the closed
-    loop through a DARPA gust of strength ``gust_ug`` [m/s] and duration ``gust_tg`` [s],
+    loop through a DARPA gust of strength ``u_g_m_s`` [m/s] and duration ``t_g_s`` [s],
     simulated over ``t_end`` [s] with the fixed ``step`` [s].
 
     ``controller``: a controller file or loaded controller (designed into ``out`` with
@@ -460,8 +460,8 @@ def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, g
     from flexase.aero.gust import darpa_intensity
     from flexase.analyses.design import darpa_gust_loop
 
-    if not (t_end > 0 and step > 0 and gust_tg > 0):
-        raise InputError("t_end, step and gust_tg must be positive")
+    if not (t_end > 0 and step > 0 and t_g_s > 0):
+        raise InputError("t_end, step and t_g_s must be positive")
     limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
     with interrupt.deferred() as interrupted:
         loop, _ = darpa_gust_loop(model, controller, spec=spec, payload_kg=payload_kg, n_modes=n_modes,
@@ -470,7 +470,7 @@ def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, g
         n = system.layout.n_modes
         for name in rows or ():  # before the simulation
             system.state_index(name)
-        sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, gust_tg, gust_ug)],
+        sim = loop.simulate(t_end, step, gust=lambda t: [darpa_intensity(t, t_g_s, u_g_m_s)],
                             interrupted=interrupted)
     if interrupted() and len(sim.t) < 2:
         raise KeyboardInterrupt  # stopped before the first step: nothing to analyse
@@ -491,15 +491,15 @@ def closed_loop_contributions(model, *, controller=None, gust_ug: float = 2.0, g
         out.mkdir(parents=True, exist_ok=True)
         write_rows(out / "energy_contributions.csv", energy.rows())
         write_rows(out / "nonlinear_contributions.csv", table.as_rows())
-        scale, per = (abs(gust_ug), " / |u_g|") if gust_ug else (1.0, "")
+        scale, per = (abs(u_g_m_s), " / |u_g|") if u_g_m_s else (1.0, "")
         plots.plot_time_series(t, {
             f"({name} - trim){per}": (states[:, i] - loop.x_trim[i]) / scale
             for name, i in ((name, system.state_index(name)) for name in (f"q1_{top1 + 1}", f"q2_{top2 + 1}"))},
-            title=f"{system.structure.model.name}: DARPA gust u_g = {gust_ug:g} m/s, t_g = {gust_tg:g} s, "
+            title=f"{system.structure.model.name}: DARPA gust u_g = {u_g_m_s:g} m/s, t_g = {t_g_s:g} s, "
                   f"{n} modes", path=out / "modal_amplitudes.png")
         files = list(CONTRIBUTION_FILES)
     return ContributionsReport(
-        status=sim.integration.status, t_end_s=float(t[-1]), n_modes=n, gust_ug_m_s=gust_ug, gust_tg_s=gust_tg,
+        status=sim.integration.status, t_end_s=float(t[-1]), n_modes=n, u_g_m_s=u_g_m_s, t_g_s=t_g_s,
         energy=energy.rows(),
         nonlinear={"rows": table.rows, "pairs": table.pairs, "rms": table.rms, "other_rms": table.other_rms,
                    "total_rms": table.total_rms},

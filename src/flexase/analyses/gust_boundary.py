@@ -15,7 +15,7 @@ classified as
 * ``"undecided"``: neither by the end of the run (run longer);
 * ``"error"``: the case failed (its message is the status).
 
-The grid ``ug`` x ``tg`` runs on the campaign engine: a Dask LocalCluster of ``workers``
+The grid ``u_g_m_s`` x ``t_g_s`` runs on the campaign engine: a Dask LocalCluster of ``workers``
 worker processes, which design the controller when none is given and build and trim the
 plant (once per worker); the cases are also recorded in ``out/results.csv``, so a rerun
 with the same settings into the same folder runs only the cases not yet recorded.
@@ -133,12 +133,12 @@ def _controller_file(controller, folder: Path) -> str:
     return str(path.resolve())
 
 
-def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1.0, 2.0, 5.0, 10.0),
+def gust_boundary(model, *, controller=None, u_g_m_s=(0.5, 1.0, 2.0, 4.0, 6.0), t_g_s=(1.0, 2.0, 5.0, 10.0),
                   t_end: float = 40.0, step: float = 0.02, attitude_limit_deg: float = 45.0,
                   settle_fraction: float = 0.2, workers: int = 1, payload_kg: float | None = None,
                   n_modes: int | None = None, spec=None, limits=None, out=None, scheduler: str | None = None,
                   on_case: Callable[[GustCase], None] | None = None) -> GustBoundaryReport:
-    """Every DARPA gust of the grid ``ug`` [m/s] x ``tg`` [s] through the closed loop, each
+    """Every DARPA gust of the grid ``u_g_m_s`` [m/s] x ``t_g_s`` [s] through the closed loop, each
     simulated over ``t_end`` [s] with the fixed ``step`` [s] and classified
     (:data:`OUTCOMES`), on ``workers`` worker processes (or the Dask scheduler at
     ``scheduler``).  ``model``: a model file or a loaded model; ``controller``: a
@@ -158,14 +158,14 @@ def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1
     from flexase.modal.basis import default_n_modes
     from flexase.model import as_model
 
-    if t_end <= 0 or step <= 0 or min(tg) <= 0:
+    if t_end <= 0 or step <= 0 or min(t_g_s) <= 0:
         raise InputError("t_end, step and every t_g must be positive")
     if not 0 < settle_fraction < 1 or attitude_limit_deg <= 0:
         raise InputError("settle_fraction must lie in (0, 1) and attitude_limit_deg be positive")
     settled_from = 1.0 - SETTLE_WINDOW
-    if max(tg) >= settled_from * t_end:
+    if max(t_g_s) >= settled_from * t_end:
         raise InputError(f"t_end = {t_end:g} s: the last {SETTLE_WINDOW:.0%} of the run must come after the "
-                         f"longest gust (t_g = {max(tg):g} s); use t_end > {max(tg) / settled_from:g}")
+                         f"longest gust (t_g = {max(t_g_s):g} s); use t_end > {max(t_g_s) / settled_from:g}")
     if controller is not None and Path(str(controller)).suffix.lower() == ".fmu":
         raise InputError(f"controller {controller}: give the controller file (.npz) the FMU was built from "
                          "(it is inside the FMU as resources/controller.npz), not the FMU")
@@ -181,8 +181,8 @@ def gust_boundary(model, *, controller=None, ug=(0.5, 1.0, 2.0, 4.0, 6.0), tg=(1
                "settle_fraction": float(settle_fraction)}
         if n_modes is not None:
             top["n_modes"] = int(n_modes)
-        data = {"campaign": top, "grid": {"gust": [{"kind": "darpa", "u_g_m_s": [float(u) for u in ug],
-                                                    "t_g_s": [float(t) for t in tg], "shape": "cosine"}]}}
+        data = {"campaign": top, "grid": {"gust": [{"kind": "darpa", "u_g_m_s": [float(u) for u in u_g_m_s],
+                                                    "t_g_s": [float(t) for t in t_g_s], "shape": "cosine"}]}}
         if controller is None:
             data["design"] = {} if spec is None else {"spec": str(Path(spec).resolve())}
         if payload_kg is not None:

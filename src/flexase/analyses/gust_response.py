@@ -122,7 +122,7 @@ class GustResponseReport(Report):
     Attributes
     ----------
     n_modes : int
-    gust_tg_s : float
+    t_g_s : float
         Gust duration [s].
     channels, units : list of str
         The controller's measurements, its commands and the modal amplitudes asked for.
@@ -136,7 +136,7 @@ class GustResponseReport(Report):
     """
 
     n_modes: int
-    gust_tg_s: float
+    t_g_s: float
     channels: list
     units: list
     cases: list
@@ -148,11 +148,11 @@ class GustResponseReport(Report):
         return all(r.status == "completed" for r in self.responses)
 
 
-def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gust_tg: float = 1.0,
+def closed_loop_gust_responses(model, *, controller=None, u_g_m_s=(0.2, 1.0, 2.0), t_g_s: float = 1.0,
                                t_end: float = 20.0, step: float = 0.02, states: list[str] | None = None,
                                payload_kg: float | None = None, n_modes: int | None = None,
                                spec=None, out=None) -> GustResponseReport:
-    """DARPA gusts of the strengths ``ug`` [m/s] (non-zero) and duration ``gust_tg`` [s]
+    """DARPA gusts of the strengths ``u_g_m_s`` [m/s] (non-zero) and duration ``t_g_s`` [s]
     through the closed loop (:func:`gust_responses`), over ``t_end`` [s] with the fixed
     ``step`` [s]; ``states`` the modal amplitudes to follow (default: the forward
     rigid-body mode and the first elastic mode's q2).  With ``out``: ``gust_response.csv``
@@ -168,12 +168,12 @@ def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gu
     """
     from flexase.analyses.design import darpa_gust_loop
 
-    if not (t_end > 0 and step > 0 and gust_tg > 0):
-        raise InputError("t_end, step and gust_tg must be positive")
-    if any(u == 0.0 for u in ug):
-        raise InputError("ug: every gust strength must be non-zero (responses are divided by it)")
+    if not (t_end > 0 and step > 0 and t_g_s > 0):
+        raise InputError("t_end, step and t_g_s must be positive")
+    if any(u == 0.0 for u in u_g_m_s):
+        raise InputError("u_g_m_s: every gust strength must be non-zero (responses are divided by it)")
     limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
-    limits.check_count(limits.STEPS, len(ug) * limits.run_steps(t_end, step), f"{len(ug)} closed-loop runs",
+    limits.check_count(limits.STEPS, len(u_g_m_s) * limits.run_steps(t_end, step), f"{len(u_g_m_s)} closed-loop runs",
                        "run fewer strengths, lengthen --step or shorten --t-end")
     with interrupt.deferred() as interrupted:
         loop, _ = darpa_gust_loop(model, controller, spec=spec, payload_kg=payload_kg, n_modes=n_modes,
@@ -181,7 +181,7 @@ def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gu
         n = loop.system.layout.n_modes
         if states is None:
             states = ["q1_2", f"q2_{int(loop.system.modes.elastic[0]) + 1}"]
-        names, units, responses = gust_responses(loop, ug, gust_tg, t_end, step, states, interrupted)
+        names, units, responses = gust_responses(loop, u_g_m_s, t_g_s, t_end, step, states, interrupted)
     files = []
     if out is not None:
         from flexase.io import plots
@@ -191,10 +191,10 @@ def closed_loop_gust_responses(model, *, controller=None, ug=(0.2, 1.0, 2.0), gu
         write_csv(out / "gust_response.csv", names, units, responses)
         plots.plot_gust_responses(names, units, responses,
                                   title=f"{loop.system.structure.model.name}: closed loop, DARPA gust "
-                                        f"t_g = {gust_tg:g} s, {n} modes", path=out / "gust_response.png")
+                                        f"t_g = {t_g_s:g} s, {n} modes", path=out / "gust_response.png")
         files = list(GUST_RESPONSE_FILES)
     cases = [{"u_g_m_s": r.u_g_m_s, "status": r.status, "t_end_s": float(r.t[-1]),
               "peak_per_unit": dict(zip(names, map(float, np.abs(r.per_unit).max(axis=0)))),
               "nonlinearity": dict(zip(names, map(float, r.nonlinearity)))} for r in responses]
-    return GustResponseReport(n_modes=n, gust_tg_s=gust_tg, channels=names, units=units, cases=cases, files=files,
+    return GustResponseReport(n_modes=n, t_g_s=t_g_s, channels=names, units=units, cases=cases, files=files,
                               responses=responses)

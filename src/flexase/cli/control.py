@@ -11,6 +11,7 @@ from flexase.analyses.gust_boundary import OUTCOMES, gust_boundary
 from flexase.analyses.gust_response import closed_loop_gust_responses
 from flexase.cli.common import (aircraft_arguments, closed_loop_arguments, exit_status, finite_float, note,
                                 positive_float, positive_int, print_report, spec_argument)
+from flexase.cli.options import renamed_option
 
 __all__ = ["add_commands"]
 
@@ -51,8 +52,8 @@ def cmd_design(args) -> int:
 
 def cmd_contributions(args) -> int:
     _announce_design(args)
-    r = closed_loop_contributions(args.model, controller=args.controller, gust_ug=args.gust_ug,
-                                  gust_tg=args.gust_tg, t_end=args.t_end, step=args.step, rows=args.rows,
+    r = closed_loop_contributions(args.model, controller=args.controller, u_g_m_s=args.u_g_m_s,
+                                  t_g_s=args.t_g_s, t_end=args.t_end, step=args.step, rows=args.rows,
                                   top=args.top, payload_kg=args.payload_kg, n_modes=args.n_modes, spec=args.spec,
                                   out=args.out)
     lines = [f"{r.status}; {r.n_modes} modes; largest energy changes (r.m.s., J):"]
@@ -66,7 +67,7 @@ def cmd_contributions(args) -> int:
 
 def cmd_gust_response(args) -> int:
     _announce_design(args)
-    r = closed_loop_gust_responses(args.model, controller=args.controller, ug=args.ug, gust_tg=args.gust_tg,
+    r = closed_loop_gust_responses(args.model, controller=args.controller, u_g_m_s=args.u_g_m_s, t_g_s=args.t_g_s,
                                    t_end=args.t_end, step=args.step, states=args.states,
                                    payload_kg=args.payload_kg, n_modes=args.n_modes, spec=args.spec, out=args.out)
     lines = []
@@ -96,7 +97,7 @@ def cmd_gust_boundary(args) -> int:
 
         limits = ActuatorLimits.uniform([g.name for g in load_model(args.model).control_groups],
                                         deflection_deg=args.flap_limit_deg, rate_deg_s=args.flap_rate_limit_deg_s)
-    r = gust_boundary(args.model, controller=args.controller, ug=args.ug, tg=args.tg, t_end=args.t_end,
+    r = gust_boundary(args.model, controller=args.controller, u_g_m_s=args.u_g_m_s, t_g_s=args.t_g_s, t_end=args.t_end,
                       step=args.step, attitude_limit_deg=args.attitude_limit_deg,
                       settle_fraction=args.settle_fraction, workers=args.workers, payload_kg=args.payload_kg,
                       n_modes=args.n_modes, spec=args.spec, limits=limits, out=args.out, on_case=report)
@@ -118,8 +119,9 @@ def add_commands(sub) -> None:
                        help="modal energy and nonlinear-coupling contributions of a closed-loop DARPA gust "
                             "response (Tables 4-5)")
     closed_loop_arguments(p, t_end=20.0, out="out/contributions")
-    p.add_argument("--gust-ug", type=finite_float, default=2.0, help="DARPA gust strength u_g [m/s]")
-    p.add_argument("--gust-tg", type=finite_float, default=1.0, help="DARPA gust duration t_g [s]")
+    renamed_option(p, "contributions", "--u-g-m-s", type=finite_float, default=2.0,
+                   help="DARPA gust strength u_g [m/s]")
+    renamed_option(p, "contributions", "--t-g-s", type=finite_float, default=1.0, help="DARPA gust duration t_g [s]")
     p.add_argument("--rows", nargs="+", default=None,
                    help="rates to analyse, e.g. q1_2 q1_3 q1_7 q2_7 (default: the 3 most energetic q1 "
                         "and the most energetic q2)")
@@ -130,8 +132,9 @@ def add_commands(sub) -> None:
     p = sub.add_parser("gust-response",
                        help="closed-loop DARPA gust responses per unit strength vs the linear loop (Fig. 14-17, 20)")
     closed_loop_arguments(p, t_end=20.0, out="out/gust_response")
-    p.add_argument("--ug", type=finite_float, nargs="+", default=[0.2, 1.0, 2.0], help="gust strengths u_g [m/s]")
-    p.add_argument("--gust-tg", type=finite_float, default=1.0, help="DARPA gust duration t_g [s]")
+    renamed_option(p, "gust-response", "--u-g-m-s", type=finite_float, nargs="+", default=[0.2, 1.0, 2.0],
+                   help="gust strengths u_g [m/s]")
+    renamed_option(p, "gust-response", "--t-g-s", type=finite_float, default=1.0, help="DARPA gust duration t_g [s]")
     p.add_argument("--states", nargs="*", default=None,
                    help="modal amplitudes to plot, e.g. q1_2 q2_7 (default: forward rigid-body mode and "
                         "the first elastic mode's q2)")
@@ -140,9 +143,10 @@ def add_commands(sub) -> None:
     p = sub.add_parser("gust-boundary",
                        help="closed-loop DARPA gusts over strength and duration: returned or diverged (Fig. 19)")
     closed_loop_arguments(p, t_end=40.0, out="out/gust_boundary")
-    p.add_argument("--ug", type=finite_float, nargs="+", default=[0.5, 1.0, 2.0, 4.0, 6.0],
+    renamed_option(p, "gust-boundary", "--u-g-m-s", type=finite_float, nargs="+", default=[0.5, 1.0, 2.0, 4.0, 6.0],
                    help="gust strengths u_g [m/s]")
-    p.add_argument("--tg", type=finite_float, nargs="+", default=[1.0, 2.0, 5.0, 10.0], help="gust durations t_g [s]")
+    renamed_option(p, "gust-boundary", "--t-g-s", type=finite_float, nargs="+", default=[1.0, 2.0, 5.0, 10.0],
+                   help="gust durations t_g [s]")
     p.add_argument("--attitude-limit-deg", type=finite_float, default=45.0,
                    help="attitude change from the trim that counts as divergence [deg]")
     p.add_argument("--settle-fraction", type=finite_float, default=0.2,

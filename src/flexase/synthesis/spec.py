@@ -29,12 +29,11 @@ from flexase.errors import DesignSpecError
 from flexase.model import values as val
 from flexase.model.source import read_document
 from flexase.model.values import Invalid
+from flexase.params import GUST_SHAPES  # the gust shapes a disturbance channel can name
 
 __all__ = ["CONTROL_SUFFIXES", "GUST_SHAPES", "REDUCTION_SCALINGS", "Control", "DesignChecks", "DesignGust",
            "DesignSpec", "Disturbance", "MeasurementWeights", "Weight", "default_spec_path", "load_design_spec"]
 
-GUST_SHAPES = ("cosine", "one_minus_cos", "uniform")
-"""Gust shapes a disturbance channel can name (:class:`flexase.aero.gust.GustShape`)."""
 REDUCTION_SCALINGS = ("weights", "none")
 """How the channels are scaled for the balanced reduction: by their weights, or not at all."""
 CONTROL_SUFFIXES = ("_deg", "_N")

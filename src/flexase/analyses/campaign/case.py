@@ -56,10 +56,11 @@ from pathlib import Path
 
 import numpy as np
 
+from flexase.params import GUST_KINDS
+
 __all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "FileRef", "GUST_KINDS", "OUTCOMES",
            "PLANT_CACHE_SIZE", "SETTLE_WINDOW", "attitude_change_deg", "run_case", "settle_ratio"]
 
-GUST_KINDS = ("darpa", "one_minus_cosine")
 CASE_STATUSES = ("completed", "diverged", "error")
 OUTCOMES = ("returned", "diverged", "undecided")
 SETTLE_WINDOW = 0.2
@@ -78,7 +79,7 @@ class CaseParameters:
     airspeed_m_s : float
     gust_kind : {"darpa", "one_minus_cosine"}
     gust_shape : {"cosine", "one_minus_cos", "uniform"}
-        Spanwise shape (:data:`flexase.fmi.plant.GUST_SHAPES`), centred on the reference node.
+        Spanwise shape (:data:`flexase.params.GUST_SHAPES`), centred on the reference node.
     u_g_m_s : float
         Strength [m/s] (> 0 blows down, eq. 45).
     t_g_s : float or None
