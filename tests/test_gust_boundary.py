@@ -108,7 +108,7 @@ def test_gust_boundary_cli_errors(capsys, models_dir, tmp_path):
     assert "t_g must be positive" in capsys.readouterr().err
     assert main(["gust-boundary", model, "--settle-fraction", "2", "--controller", "x"]) == 2
     assert "settle_fraction" in capsys.readouterr().err
-    assert main(["gust-boundary", model, "--tg", "10", "--t-end", "10", "--controller", "x"]) == 2
+    assert main(["gust-boundary", model, "--t-g-s", "10", "--t-end", "10", "--controller", "x"]) == 2
     assert "must come after the longest gust" in capsys.readouterr().err
     fmu = tmp_path / "HinfController.fmu"
     fmu.write_bytes(b"PK")

@@ -62,7 +62,7 @@ def test_gust_response_cli(capsys, models_dir, loop, tmp_path):
     rows = list(csv.reader(open(tmp_path / "gust_response.csv")))
     assert len(rows[0]) == 2 + 2 * len(out["channels"]) and len(rows) == 1 + 2 * 61
     assert (tmp_path / "gust_response.png").stat().st_size > 0
-    assert main(["gust-response", str(models_dir / "flying_wing.toml"), "--ug", "0"]) == 2
+    assert main(["gust-response", str(models_dir / "flying_wing.toml"), "--u-g-m-s", "0"]) == 2
     assert "non-zero" in capsys.readouterr().err
 
 
@@ -92,10 +92,10 @@ def test_ctrl_c_keeps_the_computed_strengths(loop, capsys, models_dir, tmp_path,
     _, controller = loop
     real = module.gust_responses
 
-    def interrupted_after_the_first(loop_, ug, *args):
+    def interrupted_after_the_first(loop_, u_g_m_s, *args):
         flag = args[-1]
         flag.requested = True  # as a Ctrl-C during the first run does
-        return real(loop_, ug, *args)
+        return real(loop_, u_g_m_s, *args)
 
     monkeypatch.setattr(module, "gust_responses", interrupted_after_the_first)
     code = main(["gust-response", str(models_dir / "flying_wing.toml"), "--controller", str(controller),

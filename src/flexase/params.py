@@ -30,7 +30,7 @@ from flexase.errors import InputError, PlantError
 
 __all__ = ["DEFAULT_MAX_STEP_S", "FMU_PARAMETERS", "Field", "GUST_FIELDS", "GUST_KINDS", "GUST_SHAPES",
            "GUST_SHAPE_CODES", "Gust", "MODAL_BOUND", "NO_GUST_CODE", "PLANT_FIELDS", "PlantParameters",
-           "START_AT_TRIM", "field_table", "gust_from_code", "gust_shape_code"]
+           "START_AT_TRIM", "gust_from_code", "gust_shape_code"]
 
 GUST_SHAPE_CODES = {"cosine": 1, "one_minus_cos": 2, "uniform": 3}
 """Spatial gust shapes (:class:`flexase.aero.gust.GustShape` constructors, centred on the
@@ -336,10 +336,3 @@ class PlantParameters:
         return {"airspeed_m_s": self.airspeed_m_s, "air_density_kg_m3": self.air_density_kg_m3,
                 "payload_kg": self.payload_kg, "n_modes": self.n_modes, **Gust.fmu_parameters_of(self.gust),
                 "max_step_s": self.max_step_s}
-
-
-def field_table(rows=FMU_PARAMETERS) -> str:
-    """A Markdown table of ``rows`` (variable, type, unit, range, description)."""
-    lines = ["| variable | type | unit | range | description |", "|---|---|---|---|---|"]
-    lines += [f"| `{f.name}` | {f.fmu_type} | {f.unit} | {f.range_text()} | {f.description} |" for f in rows]
-    return "\n".join(lines)
