@@ -136,11 +136,11 @@ CASES = {
 }
 
 PLANT_CASES = {
-    "AircraftPlant model None": ((None,), {}, "file name"),
-    "AircraftPlant model dict": (({"beam": []},), {}, "file name"),
+    "AircraftPlant model None": ((None,), {}, "model = None"),
+    "AircraftPlant model dict": (({"beam": []},), {}, "model = "),
     "AircraftPlant missing file": ((MISSING,), {}, "no_such_model.toml"),
-    "AircraftPlant airspeed string": ((WING,), {"airspeed": "fast"}, "airspeed"),
-    "AircraftPlant airspeed negative": ((WING,), {"airspeed": -10.0}, "airspeed"),
+    "AircraftPlant airspeed string": ((WING,), {"airspeed_m_s": "fast"}, "airspeed_m_s"),
+    "AircraftPlant airspeed negative": ((WING,), {"airspeed_m_s": -10.0}, "airspeed_m_s"),
     "AircraftPlant payload negative": ((WING,), {"payload_kg": -1.0}, "payload_kg"),
     "AircraftPlant payload string": ((WING,), {"payload_kg": "heavy"}, "payload_kg"),
     "AircraftPlant n_modes string": ((WING,), {"n_modes": "30"}, "n_modes"),

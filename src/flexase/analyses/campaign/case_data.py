@@ -19,12 +19,12 @@ from flexase.aero.gust import darpa_intensity, one_minus_cosine_intensity
 from flexase.analyses.campaign.worker import WORKER, FileRef
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.model import flight_override, load_model, with_payload
+from flexase.params import GUST_KINDS
 
 __all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS", "OUTCOMES",
            "SETTLE_WINDOW", "actuator_limits", "attitude_change_deg", "bending_moment_name", "case_model",
            "classify", "limits_option", "peak", "settle_ratio"]
 
-GUST_KINDS = ("darpa", "one_minus_cosine")
 CASE_STATUSES = ("completed", "diverged", "error")
 OUTCOMES = ("returned", "diverged", "undecided")
 SETTLE_WINDOW = 0.2
@@ -41,7 +41,7 @@ class CaseParameters:
     airspeed_m_s : float
     gust_kind : {"darpa", "one_minus_cosine"}
     gust_shape : {"cosine", "one_minus_cos", "uniform"}
-        Spanwise shape (:data:`flexase.fmi.plant.GUST_SHAPES`), centred on the reference node.
+        Spanwise shape (:data:`flexase.params.GUST_SHAPES`), centred on the reference node.
     u_g_m_s : float
         Strength [m/s] (> 0 blows down, eq. 45).
     t_g_s : float or None
