@@ -1,6 +1,7 @@
 """Shared fixtures: the shipped models, built once per test session."""
 
 import os
+import signal
 
 # Dense eigen-solutions of a few hundred dofs run 5-7x slower with OpenBLAS's
 # threads than without on this 2-core class of machine (measured); must be
@@ -15,6 +16,19 @@ from flexase.model import load_model  # noqa: E402
 from flexase.structure import build_structure  # noqa: E402
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
+
+# A background job or a CI runner may start the suite with SIGINT ignored, and an ignored
+# signal stays ignored in every child: the Ctrl-C tests (in-process, and of child processes)
+# would test nothing.  Restore Python's default handling here, for this process, and give
+# each child that a test signals a default disposition (:func:`default_signals`).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def default_signals() -> None:
+    """``preexec_fn`` of a child a test signals: SIGINT and SIGTERM at their defaults."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")

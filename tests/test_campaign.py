@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import default_signals
 from flexase.analyses.campaign import load_spec, run_campaign, spec_from_dict
 from flexase.analyses.campaign.results import COLUMNS
 from flexase.cli import main
@@ -205,7 +206,7 @@ def scheduler(tmp_path_factory):
 def _cli(*args):
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     return subprocess.Popen([sys.executable, "-m", "flexase.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO, preexec_fn=default_signals)
 
 
 def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_dir, controller16, scheduler,

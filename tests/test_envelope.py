@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import default_signals
 from flexase.analyses.flight import aircraft, simulate
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.envelope import OUTSIDE, Envelope, strip_velocities, violation
@@ -135,7 +136,7 @@ def test_ctrl_c_ends_a_response_with_its_rows_and_exit_130(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "flexase", "response", str(WING), "--n-modes", "8",
                              "--t-end", "900", "--out", str(out), "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+                            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"}, preexec_fn=default_signals)
     csv_file = out / "response.csv"
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None:

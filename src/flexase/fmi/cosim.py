@@ -326,8 +326,9 @@ def cosimulate(
     n_steps = int(round(t_end / step))
     if abs(n_steps * step - t_end) > 1e-9 * max(1.0, abs(t_end)):
         raise InputError(f"t_end = {t_end} s is not a multiple of step = {step} s")
-    if gust is not None and not isinstance(gust, Mapping):
-        raise InputError(f"gust = {gust!r}: expected a mapping of plant variable names to numbers or functions")
+    if gust is not None and not isinstance(gust, (Gust, Mapping)):
+        raise InputError(f"gust = {gust!r}: expected a flexase.params.Gust or a mapping of plant variable names "
+                         "to numbers or functions")
     val.argument(input_csv, "input_csv", val.file_name, optional=True)
     val.argument(start_at_trim, "start_at_trim", val.boolean)
     val.argument(align_commands, "align_commands", val.boolean)
