@@ -12,6 +12,9 @@
   * :class:`BasisError` -- a number of modes outside the admissible range;
   * :class:`ResourceError` -- a request beyond a documented limit (file size, nodes, modes,
     steps, sweep points, memory; :mod:`flexase.limits`), refused before anything is allocated;
+  * defined beside their checks: ``flexase.structure.modes.SingularStructure`` (and its
+    ``SingularMass``; a model file's structure whose modes cannot be computed) and
+    ``flexase.fmi.pyhost.LinkError`` (the machine cannot link an FMU to libpython);
 
 * :class:`SolverError` -- a solver that did not converge or failed on valid input (a trim,
   an H-infinity design that does not stabilise): exit status 1;

@@ -255,8 +255,8 @@ def design_hinf(model, spec=None, *, payload_kg: float | None = None, n_modes: i
     Raises
     ------
     InputError
-        A clamped model, ``n_modes`` out of range, no or a bad design file
-        (:class:`flexase.errors.DesignSpecError`).
+        An argument of the wrong type, a clamped model, ``n_modes`` out of range, no or a
+        bad design file (:class:`flexase.errors.DesignSpecError`).
     TrimFailed, DesignFailed
         The trim does not converge; the synthesis fails or the controller does not
         stabilise the full-order model.

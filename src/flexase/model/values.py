@@ -11,7 +11,6 @@ to an argument of an API function and raises :class:`flexase.errors.InputError` 
 from __future__ import annotations
 
 import math
-
 import os
 
 import numpy as np
@@ -68,14 +67,13 @@ def at(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
 
 
-def argument(value, name: str, reader, *args, optional: bool = False, error: type[InputError] = InputError,
-             **kwargs):
+def argument(value, name: str, reader, *args, optional: bool = False, **kwargs):
     """``reader(value, name, *args, **kwargs)`` (one of the readers here) for the argument
     ``name`` of an API function; ``None`` passes unchecked when ``optional``.
 
     Raises
     ------
-    error (default flexase.errors.InputError)
+    flexase.errors.InputError
         ``"<name> = <value>: <reason>"`` when the reader refuses the value.
     """
     if optional and value is None:
@@ -84,7 +82,7 @@ def argument(value, name: str, reader, *args, optional: bool = False, error: typ
         return reader(value, name, *args, **kwargs)
     except Invalid as exc:
         shown = repr(value) if len(repr(value)) <= 60 else f"<{type(value).__name__}>"
-        raise error(f"{name} = {shown}: {exc.reason}") from None
+        raise InputError(f"{name} = {shown}: {exc.reason}") from None
 
 
 def kind(value) -> str:
@@ -167,16 +165,14 @@ def range_text(minimum, maximum, exclusive) -> str:
     return f"must be in {brackets[0]}{minimum:g}, {maximum:g}{brackets[1]}"
 
 
-def integer(value, where: str, minimum=None, maximum=None) -> int:
-    """An integer (a NumPy integer too, returned as int) within ``[minimum, maximum]``."""
+def integer(value, where: str, minimum=None) -> int:
+    """An integer (a NumPy integer too, returned as int), at least ``minimum``."""
     if isinstance(value, np.integer):
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int):
         raise Invalid(where, f"expected an integer, got {kind(value)}")
     if minimum is not None and value < minimum:
         raise Invalid(where, f"must be >= {minimum} (got {value})")
-    if maximum is not None and value > maximum:
-        raise Invalid(where, f"must be <= {maximum} (got {value})")
     return value
 
 
