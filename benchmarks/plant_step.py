@@ -164,10 +164,13 @@ def main(argv=None) -> int:
     import threadpoolctl
 
     try:
-        from flexase.dynamics.kernels import compiled
-    except ImportError:  # a baseline from before the kernels
-        def compiled():
-            return None
+        from flexase.dynamics.kernel_cache import load as compiled
+    except ImportError:  # a baseline from before the kernel cache module
+        try:
+            from flexase.dynamics.kernels import compiled
+        except ImportError:  # a baseline from before the kernels
+            def compiled():
+                return None
 
     if args.no_fmu:
         cases = run(args.modes, None)

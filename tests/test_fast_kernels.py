@@ -109,7 +109,8 @@ def trimmed_pair(flying_wing):
 @pytest.mark.parametrize("case", ["flap", "gust"])
 def test_nodal_and_tensor_trajectories_agree(trimmed_pair, case):
     """1.5 s of TR-BDF2 from the trim, through a flap pulse or a DARPA gust,
-    with the nodal system and with the tensor system: the same trajectory."""
+    with the nodal system (compiled when numba is installed) and with the tensor
+    system (never compiled): the same trajectory to 1e-10, not bit for bit."""
     nodal, tensor, result = trimmed_pair
     u0 = result.inputs
 
@@ -128,6 +129,7 @@ def test_nodal_and_tensor_trajectories_agree(trimmed_pair, case):
                               (0.0, 1.5), result.state, 0.02, inputs=inputs, condense=system.layout.qa))
     fast, reference = runs
     assert fast.success and reference.success
+    assert not tensor.compiled and not np.array_equal(fast.x, reference.x)  # two paths, not one under two names
     moved = np.abs(fast.x - result.state).max(axis=0)
     assert moved[nodal.layout.q2].max() > 1e-3  # the wing responds
     assert np.abs(fast.x - reference.x).max(axis=0).max() <= 1e-10 * np.abs(reference.x).max()

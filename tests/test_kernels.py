@@ -10,12 +10,12 @@ import json
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from flexase.aero.gust import GustShape, darpa_intensity
-from flexase.dynamics import kernels
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.integrate import integrate
 from flexase.dynamics.measurements import _node_rotation_vector, rotation_vector
@@ -158,7 +158,7 @@ def test_plant_without_numba_and_with_the_switch_off(models_dir):
     runs = {
         "compiled": _python(PLANT_RUN.format(block="", model=model)),
         "no numba": _python(PLANT_RUN.format(block="sys.modules['numba'] = None", model=model)),
-        "switch": _python(PLANT_RUN.format(block="", model=model), env={kernels.NUMBA_ENV: "0"}),
+        "switch": _python(PLANT_RUN.format(block="", model=model), env={"FLEXASE_NUMBA": "0"}),
     }
     results = {k: json.loads(v.strip().splitlines()[-1]) for k, v in runs.items()}
     assert [r["compiled"] for r in results.values()] == [True, False, False]
@@ -170,31 +170,59 @@ def test_plant_without_numba_and_with_the_switch_off(models_dir):
 
 
 def test_compiled_code_is_cached_by_content(tmp_path):
-    """The first process compiles into the cache folder; a copy of the kernels
-    module elsewhere (as an FMU unpacks its package) loads from it."""
+    """The first process compiles into the cache folder (a copy of the kernel sources
+    named by their digest, numba's own in-tree cache next to it); a copy of the whole
+    package elsewhere (as an FMU unpacks it) finds the same folder and loads from it."""
+    import shutil
+
+    import flexase
+
     cache = tmp_path / "cache"
     copy = tmp_path / "copy"
-    copy.mkdir()
-    for source in kernels.SOURCES:  # the files of the package's compiled code
-        (copy / source.name).write_text(source.read_text())
+    shutil.copytree(Path(flexase.__file__).parent, copy / "flexase", ignore=shutil.ignore_patterns("__pycache__"))
     script = """
         import sys
         sys.path.insert(0, {folder!r})  # '': the installed package
         import numpy as np
-        import {module} as k
-        shape, rates = k.compiled()
+        import flexase
+        from flexase.dynamics import kernel_cache
+        loaded = kernel_cache.load()
+        shape = loaded.rhs.shape_kernel
         q2 = np.ones(1); phi2 = np.zeros((1, 12))
         args = (q2, phi2, np.tile(np.eye(6), (1, 1, 1)), np.ones(1), np.array([1]), np.array([0]),
                 np.array([0]), np.array([False]), np.tile(np.eye(3), (1, 1, 1)), np.tile(np.eye(3), (1, 1, 1)),
                 np.zeros((1, 3)), 0, np.array([1.0, 0, 0, 0]), np.zeros(3), np.empty((1, 2, 6)),
                 np.empty((1, 2, 6)), np.empty((2, 3)), np.empty((2, 3, 3)))
         shape(*args)
-        print(k.cache_dir(), sum(shape.stats.cache_hits.values()), sum(shape.stats.cache_misses.values()))
+        print(flexase.__file__, loaded.folder, loaded.rhs.__file__, sum(shape.stats.cache_hits.values()),
+              sum(shape.stats.cache_misses.values()))
     """
-    env = {kernels.CACHE_ENV: str(cache)}
-    first = _python(script.format(folder="", module="flexase.dynamics.kernels"), env=env).split()
-    second = _python(script.format(folder=str(copy), module="kernels"), env=env).split()
-    assert first[0] == second[0] and first[0].startswith(str(cache))
+    env = {"FLEXASE_NUMBA_CACHE": str(cache)}
+    first = _python(script.format(folder=""), env=env).split()
+    second = _python(script.format(folder=str(copy)), env=env).split()
+    assert first[0] != second[0] and second[0].startswith(str(copy))  # two copies of the package
+    assert first[1] == second[1] and first[1].startswith(str(cache))  # one folder of compiled code
+    assert first[2] == second[2] and first[2].startswith(first[1])  # the kernels imported from it
     assert list(cache.rglob("*.nbi"))
-    assert (int(first[1]), int(first[2])) == (0, 1)  # compiled
-    assert (int(second[1]), int(second[2])) == (1, 0)  # loaded, not compiled
+    assert (int(first[3]), int(first[4])) == (0, 1)  # compiled
+    assert (int(second[3]), int(second[4])) == (1, 0)  # loaded, not compiled
+
+
+def test_the_cache_key_follows_the_kernel_sources_and_their_arrays(tmp_path, monkeypatch):
+    """The cache folder is named by the text of the kernel sources and of the definition
+    of the arrays they are given: a change of either is a new folder."""
+    from flexase.dynamics import kernel_cache
+
+    assert set(kernel_cache.SOURCES) < set(kernel_cache.KEYED) and "kernel_arrays.py" in kernel_cache.KEYED
+    here = Path(kernel_cache.__file__).parent
+    key = kernel_cache.cache_key()
+    assert kernel_cache.cache_key(here) == key
+    for name in ("step_kernel.py", "kernel_arrays.py", "trbdf2.py"):
+        fake = tmp_path / name.replace(".py", "")
+        fake.mkdir()
+        for other in kernel_cache.KEYED:
+            text = (here / other).read_text()
+            (fake / other).write_text(text + "\n# changed\n" if other == name else text)
+        assert kernel_cache.cache_key(fake) != key, name
+    monkeypatch.setenv("FLEXASE_NUMBA_CACHE", str(tmp_path / "base"))
+    assert kernel_cache.cache_folder() == tmp_path / "base" / key / kernel_cache.PACKAGE

@@ -10,7 +10,9 @@ import pytest
 
 import flexase.fmi.plant as plant_module
 from flexase.dynamics import step_kernel
-from flexase.dynamics.integrate import _condensed_solver, integrate
+from flexase.dynamics.integrate import integrate
+from flexase.dynamics.iteration_matrix import condensed_solver
+from flexase.dynamics.kernel_cache import load
 from flexase.dynamics.system import AeroelasticSystem
 
 pytest.importorskip("numba")
@@ -36,11 +38,11 @@ def test_compiled_condensed_solve_matches(one_per_row):
     rng = np.random.default_rng(3)
     n, start, stop = 40, 12, 30
     m = _matrix(n, start, stop, rng, one_per_row)
-    solver = _condensed_solver(m, slice(start, stop))
+    solver = condensed_solver(m, slice(start, stop))
     assert solver is not None and solver.sparse == one_per_row
     assert len(solver.rows) and solver.rows[-1] - solver.rows[0] + 1 > len(solver.rows)  # a gather, not a slice
     r = rng.normal(size=n)
-    z = step_kernel._solve(r, *solver.arrays)
+    z = load().step.condensed_solve(r, *solver.arrays)
     assert np.abs(z - solver(r)).max() <= 1e-14 * np.abs(z).max()
     assert np.abs(m @ z - r).max() <= 1e-12 * np.abs(r).max()
 

@@ -9,6 +9,7 @@ from flexase.aero.gust import GustShape
 from flexase.dynamics.simulate import simulate, structural_energy
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.tensor_form import TensorSystem
+from flexase.errors import InputError
 
 
 def _perturbed(system, rng, scale=1.0):
@@ -65,18 +66,73 @@ def test_jacobian_matches_finite_differences(request, which):
             assert np.abs(a - b).max() <= 1e-7 * np.abs(a).max()
 
 
+def _numba_or_skip():
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        pytest.skip("numba is not installed")
+
+
 @pytest.mark.parametrize("which", ["goland", "wing"])
-def test_tensor_and_nodal_forms_agree(request, which):
+@pytest.mark.parametrize("compiled", [False, True])
+def test_tensor_and_nodal_forms_agree(request, which, compiled):
+    """The tensor path against the nodal path (its numpy form, and its compiled
+    kernels when numba is installed): right-hand sides to 1e-12 and Jacobians to
+    1e-12 relative on random states."""
     nodal, tensor = request.getfixturevalue(f"{which}_systems")
+    if compiled:
+        _numba_or_skip()
+    nodal = AeroelasticSystem(nodal.structure, nodal.modes, airspeed=nodal.airspeed, gust_shapes=nodal.gust_shapes,
+                              compiled=compiled)
+    assert nodal.compiled == compiled and not tensor.compiled
     rng = np.random.default_rng(4)
+    for _ in range(3):
+        x = _perturbed(nodal, rng)
+        u = rng.normal(size=nodal.n_inputs)
+        w = rng.normal(size=len(nodal.gust_shapes))
+        a, b = nodal.rhs(x, u, w), tensor.rhs(x, u, w)
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+    for ja, jb in zip(nodal.jacobian(x, u, w), tensor.jacobian(x, u, w)):
+        if ja.size:
+            assert np.abs(ja - jb).max() <= 1e-12 * np.abs(ja).max()
+
+
+def test_tensor_path_is_computed_apart(wing_systems, monkeypatch):
+    """The tensor path is not the nodal path under another name: on a random
+    state the two differ in the last bits, and spoiling a tensor (Gamma1, H1)
+    spoils the tensor path's right-hand side, Jacobian and a trajectory step and
+    leaves the nodal path's (numpy and compiled) as they were."""
+    import dataclasses
+
+    from flexase.dynamics.integrate import integrate
+
+    nodal, tensor = wing_systems
+    rng = np.random.default_rng(8)
     x = _perturbed(nodal, rng)
     u = rng.normal(size=nodal.n_inputs)
     w = rng.normal(size=len(nodal.gust_shapes))
-    a, b = nodal.rhs(x, u, w), tensor.rhs(x, u, w)
-    assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max()
-    for ja, jb in zip(nodal.jacobian(x, u, w), tensor.jacobian(x, u, w)):
-        if ja.size:
-            assert np.abs(ja - jb).max() <= 1e-10 * np.abs(ja).max()
+    numpy_nodal = AeroelasticSystem(nodal.structure, nodal.modes, gust_shapes=nodal.gust_shapes, compiled=False)
+    before = [system.rhs(x, u, w) for system in (nodal, numpy_nodal, tensor)]
+    assert not np.array_equal(before[2], before[0]) and not np.array_equal(before[2], before[1])
+
+    def run(system):
+        return integrate(lambda t, s: system.rhs(s, u, w), lambda t, s: system.jacobian(s, u, w)[0], (0.0, 0.01),
+                         x, 0.01)
+
+    for name, spoiled in (("tensors", dataclasses.replace(tensor.tensors,
+                                                         gamma1=np.full_like(tensor.tensors.gamma1, np.nan))),
+                          ("h1", np.full_like(tensor.h1, np.nan))):
+        with monkeypatch.context() as patch:
+            patch.setattr(tensor, name, spoiled)
+            assert np.isnan(tensor.rhs(x, u, w)).any(), name
+            assert np.isnan(tensor.jacobian(x, u, w)[0]).any(), name
+            result = run(tensor)
+            assert not result.success and "non-finite" in result.status, name
+            for system, reference in zip((nodal, numpy_nodal), before):
+                np.testing.assert_array_equal(system.rhs(x, u, w), reference)
+    np.testing.assert_array_equal(tensor.rhs(x, u, w), before[2])
+    with pytest.raises(InputError):
+        TensorSystem(nodal.structure, nodal.modes, compiled=True)
 
 
 def test_gravity_thrust_and_lift_on_the_rigid_modes(flying_wing, wing_systems):
@@ -193,7 +249,7 @@ def test_a_wing_built_towards_port_lifts_like_its_mirror(models_dir):
         x = system.initial_state()
         q1, _, qa, _, _ = system.split(x)
         strips = system.layout_strips
-        x1 = (system._aero_amplitudes(q1) @ system._phi1_aero_flat).reshape(strips.n, 6)
+        x1 = (system.aero_amplitudes(q1) @ system._phi1_aero_flat).reshape(strips.n, 6)
         f = aero.loads(x1, (qa @ system.kappa_phi).T, np.zeros(strips.n), 50.0, strips.strips)
         force = np.einsum("sij,sj->si", system.strip_frames, f[:, :3]) * strips.strips.width[:, None]
         pitch = np.einsum("si,s->i", system.strip_frames[:, :, 0], f[:, 3] * strips.strips.width)

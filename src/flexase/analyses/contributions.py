@@ -244,7 +244,7 @@ class _PairModel:
             self.h1 = system.h1[q1_rows]
             self.h3 = [h[q1_rows] for h in system.h3]
             self.h2 = system.h2[q1_rows]  # (r1, Na, n_lag, Na)
-        self.a0 = system._aero_amplitudes(x0[lay.q1])
+        self.a0 = system.aero_amplitudes(x0[lay.q1])
         self.s0 = self._star(x0, self.w0)
         self.qa0 = x0[lay.qa].reshape(lay.n_lag, lay.n_aero)
         eta_g, deta_g = exact.gravity_terms(exact.shape(x0, derivatives=True), x0[lay.quat], jacobian=True)
@@ -259,9 +259,9 @@ class _PairModel:
     def _star(self, x, w):
         exact, lay = self.exact, self.lay
         if not self.aero or len(w) == 0:
-            return exact._aero_amplitudes(x[lay.q1])
+            return exact.aero_amplitudes(x[lay.q1])
         q1g, _, _ = exact.gust_matrix(exact.shape(x), x[lay.quat])
-        return exact._aero_amplitudes(x[lay.q1], q1g @ w)
+        return exact.aero_amplitudes(x[lay.q1], q1g @ w)
 
     def sample(self, x, u, w):
         """(remainder (r1 + r2,), {family: (rows, K, L)})."""
@@ -269,7 +269,7 @@ class _PairModel:
         full = self.exact.rhs(x, u, w) - self.f0 - self.jx @ (x - self.x0) - self.ju @ (u - self.u0) \
             - self.jw @ w
         remainder = np.concatenate([full[lay.q1][self.q1_rows], full[lay.q2][self.q2_rows]])
-        da = system._aero_amplitudes(x[lay.q1]) - self.a0
+        da = system.aero_amplitudes(x[lay.q1]) - self.a0
         dq2 = x[lay.q2] - self.x0[lay.q2]
         gravity = self._gravity(x) - self.g_0 - self.g_jac @ (x - self.x0)
         family = {"q1q1": _pair_terms(self.g1, da, da, True), "q2q2": _pair_terms(self.g2, dq2, dq2, True),

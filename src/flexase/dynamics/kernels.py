@@ -31,121 +31,49 @@ point by point; only the order of the floating-point sums differs
 gust field and the shape derivatives stay in numpy.
 
 Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
-numba).  Cache: compiled code is written to ``$FLEXASE_NUMBA_CACHE`` or the
-user cache folder (``$XDG_CACHE_HOME/flexase/numba`` or
-``~/.cache/flexase/numba``), in a sub-folder keyed by the content of this
-file, of :mod:`flexase.dynamics.step_kernel` (the compiled TR-BDF2 step,
-which calls :func:`rhs_kernel`) and of :mod:`flexase.dynamics.integrate` (whose
-coefficients it compiles in), so that a copy of the package unpacked anywhere (an FMU's resources,
-freshly extracted by each host) finds the code compiled by an earlier one;
-when that folder is not writable numba's own places are used (next to the
-module, then its user-wide cache).  ``NUMBA_CACHE_DIR``, if set, wins.
+numba); read through :func:`flexase.settings.numba_enabled` when this module is
+first imported.  Cache: numba's own (``cache=True``).  The compiled code is
+loaded through :mod:`flexase.dynamics.kernel_cache`, which imports this file
+from a copy in a folder keyed by the content of the kernel sources, so that a
+package unpacked anywhere (an FMU's resources, freshly extracted by each host)
+finds the code compiled by an earlier run.  :mod:`flexase.dynamics.step_kernel`
+imports this module and the TR-BDF2 coefficients (:mod:`flexase.dynamics.trbdf2`)
+relatively, and the three import nothing else of flexase but its settings, so
+that the copy is self-contained.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 
-NUMBA_ENV = "FLEXASE_NUMBA"
-"""Environment variable: ``0`` forces the numpy path."""
-CACHE_ENV = "FLEXASE_NUMBA_CACHE"
-"""Environment variable: folder of the compiled-code cache."""
-
-SOURCES = tuple(Path(__file__).resolve().with_name(name) for name in ("kernels.py", "step_kernel.py", "integrate.py"))
-"""The files the cached compiled code depends on: this one, the step kernel (which calls this
-one's kernels) and the integrator (whose TR-BDF2 coefficients the step kernel compiles in)."""
-
-
-def cache_dir() -> Path:
-    """Folder of the compiled-code cache of the kernels of :data:`SOURCES`, keyed by their
-    content (numba does not notice a change of a called function in another file)."""
-    base = os.environ.get(CACHE_ENV, "").strip()
-    if not base:
-        root = os.environ.get("XDG_CACHE_HOME", "").strip() or os.path.join(os.path.expanduser("~"), ".cache")
-        base = os.path.join(root, "flexase", "numba")
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in SOURCES if p.exists())).hexdigest()[:16]
-    return Path(base) / digest
-
-
-def enabled() -> bool:
-    """True unless ``FLEXASE_NUMBA=0``."""
-    return os.environ.get(NUMBA_ENV, "").strip() != "0"
-
-
-def compiled():
-    """``(shape_kernel, rates_kernel)`` compiled by numba (:func:`rhs_kernel` too), or None (numba missing,
-    or ``FLEXASE_NUMBA=0`` when this module was first imported).  The first call
-    of each loads it from the cache or compiles it (seconds)."""
-    return (shape_kernel, rates_kernel) if _numba is not None else None
-
-
-def _install_locator(numba) -> None:
-    """Let numba cache this file's kernels in :func:`cache_dir` (before its
-    in-tree and user-wide places, after a user-provided ``NUMBA_CACHE_DIR``),
-    with the file's content as its freshness stamp.  Uses numba's cache-locator
-    interface; if a numba release changes it, numba's own places are used."""
-    try:
-        from numba.core import caching
-
-        impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")
-        base = caching._CacheLocator
-        classes = impl._locator_classes
-    except (ImportError, AttributeError):
-        return
-    here = {str(p) for p in SOURCES}
-
-    class FlexaseCacheLocator(base):
-        def __init__(self, py_func, py_file):
-            self._py_file = py_file
-            self._lineno = py_func.__code__.co_firstlineno
-            self._cache_path = str(cache_dir())
-
-        def get_cache_path(self):
-            return self._cache_path
-
-        def get_source_stamp(self):
-            return hashlib.sha256(Path(self._py_file).read_bytes()).hexdigest()
-
-        def get_disambiguator(self):
-            return str(self._lineno)
-
-        @classmethod
-        def from_function(cls, py_func, py_file):
-            if str(Path(py_file).resolve()) not in here or os.environ.get("NUMBA_CACHE_DIR"):
-                return None
-            locator = cls(py_func, py_file)
-            try:
-                locator.ensure_cache_path()
-            except OSError:  # not writable: numba's next places
-                return None
-            return locator
-
-    if not any(getattr(c, "__name__", "") == "FlexaseCacheLocator" for c in classes):
-        classes.insert(0, FlexaseCacheLocator)
+from flexase import settings
 
 
 def _load_numba():
-    """numba with this module's cache locator, or None."""
-    if not enabled():
+    """numba, or None (not installed, or ``FLEXASE_NUMBA=0``)."""
+    if not settings.numba_enabled():
         return None
     try:
         import numba
     except ImportError:
         return None
-    _install_locator(numba)
     return numba
 
 
 _numba = _load_numba()
 
 
-def _jit(**options):
-    """numba.njit (cached) when numba is used, else the plain function."""
+def available() -> bool:
+    """True when this module's kernels are compiled by numba (numba installed, and
+    ``FLEXASE_NUMBA`` not 0 when this module was imported)."""
+    return _numba is not None
+
+
+def jit(**options):
+    """numba.njit (cached on disk, no GIL, numpy error model) when numba is used,
+    else the plain function (the decorator of every kernel)."""
     if _numba is None:
         return lambda function: function
     return _numba.njit(cache=True, nogil=True, error_model="numpy", **options)
@@ -154,7 +82,7 @@ def _jit(**options):
 # ----------------------------------------------------------------------------
 # Kernels: plain loops (numba nopython mode); see the module notes.
 # ----------------------------------------------------------------------------
-@_jit()
+@jit()
 def _structure_and_air(q1a, qstar, phi1, x1n, x1s):
     """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1 (one BLAS product)."""
     coefficients = np.empty((2, q1a.shape[0]))
@@ -165,7 +93,7 @@ def _structure_and_air(q1a, qstar, phi1, x1n, x1s):
     x1s[:] = both[1]
 
 
-@_jit()
+@jit()
 def _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, root,
                        quat, p_root, strain, pos, rot):
     """Strains at the Gauss points of x2g and the deformed shape (see :func:`shape_kernel`)."""
@@ -274,7 +202,7 @@ def _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, revers
                 rot[b, i, j] = rot[a, i, 0] * local[0, j] + rot[a, i, 1] * local[1, j] + rot[a, i, 2] * local[2, j]
 
 
-@_jit()
+@jit()
 def _gauss_forces(q2, phi2, x2g):
     """x2g (E, 2, 6) = q2 @ phi2 (a BLAS product)."""
     if q2.shape[0]:
@@ -283,7 +211,7 @@ def _gauss_forces(q2, phi2, x2g):
         x2g[:] = 0.0
 
 
-@_jit()
+@jit()
 def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
                  root, quat, p_root, x2g, strain, pos, rot):
     """x2 and strains at the Gauss points, positions and orientations of all nodes.
@@ -309,7 +237,7 @@ def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse
                        quat, p_root, strain, pos, rot)
 
 
-@_jit()
+@jit()
 def rates_kernel(q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
                  phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn,
                  gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi,
@@ -354,7 +282,7 @@ def rates_kernel(q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n,
            strain, rot, dx, i_q2, i_qa, i_quat)
 
 
-@_jit()
+@jit()
 def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust,
                nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn, quadratic,
                control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, compliance, lengths,
@@ -402,7 +330,7 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, e
     return dx
 
 
-@_jit()
+@jit()
 def _rates(x1n, x1s, q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n, omega_e, elastic,
            phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
            turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,

@@ -4,7 +4,7 @@ A fixed step of :func:`flexase.dynamics.integrate.integrate` (its ``fast_step``)
 for the common case of a plant: right-hand side by
 :func:`flexase.dynamics.kernels.rhs_kernel` (no gust acting during the step,
 no servo states), iteration matrix solved by the condensed solver
-(:class:`flexase.dynamics.integrate.CondensedSolver`).  It takes the same
+(:class:`flexase.dynamics.iteration_matrix.CondensedSolver`).  It takes the same
 stages, the same simplified Newton iterations with the same convergence and
 divergence tests and the same solves, in the same floating-point operations,
 as ``integrate``'s Python step; only the BLAS library doing the matrix-vector
@@ -16,7 +16,9 @@ small modal basis.
 Any failure (non-finite value, Newton iteration diverging or too slow) makes it
 decline: ``integrate`` then takes the step itself and reports the failure
 with its message.  Without numba (or with ``FLEXASE_NUMBA=0``)
-:func:`fast_step` returns None and ``integrate`` does every step.
+:func:`flexase.dynamics.compiled.fast_step` returns None and ``integrate`` does
+every step.  The kernels here are compiled from the copy that
+:mod:`flexase.dynamics.kernel_cache` loads (hence the relative imports).
 """
 
 from __future__ import annotations
@@ -25,17 +27,16 @@ import math
 
 import numpy as np
 
-from flexase.dynamics import kernels
-from flexase.dynamics.integrate import GAMMA, _D, _W0, _W1, CondensedSolver
-
-_jit = kernels._jit
+from . import kernels
+from .kernels import jit
+from .trbdf2 import GAMMA, STAGE, W0, W1
 
 OK = 0
 """Status of a completed step; anything else: declined."""
 _NON_FINITE, _DIVERGING, _TOO_SLOW, _NOT_CONVERGED = 1, 2, 3, 4
 
 
-@_jit()
+@jit()
 def _all_finite(v):
     for i in range(v.shape[0]):
         if not math.isfinite(v[i]):
@@ -43,8 +44,8 @@ def _all_finite(v):
     return True
 
 
-@_jit()
-def _solve(r, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols):
+@jit()
+def condensed_solve(r, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gather, m_dk, cols):
     """The condensed solve of :class:`CondensedSolver` (its ``__call__``), same operations."""
     n = r.shape[0]
     nd = stop - start
@@ -70,7 +71,7 @@ def _solve(r, start, stop, inv_d, rows, m_kd, schur_inverse, sparse, values, gat
     return out
 
 
-@_jit()
+@jit()
 def _wrms(v, ref, rtol, atol):
     """Weighted RMS norm of v with scale atol + rtol |ref| (integrate's ``_Solver.wrms``)."""
     if v.shape[0] == 0:
@@ -79,7 +80,7 @@ def _wrms(v, ref, rtol, atol):
     return math.sqrt(np.dot(scaled, scaled) / v.shape[0])
 
 
-@_jit()
+@jit()
 def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
     """Solve z - dh f(z) = c (integrate's ``_Solver.newton``); (status, z, theta_max, eta)."""
     eta = max(eta_in, 1e-16) ** 0.8
@@ -95,7 +96,7 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, sol
             return _NON_FINITE, z, theta_max, eta
         g = z - dh * f - c
         counts[2] += 1
-        dz = _solve(g, *solver)
+        dz = condensed_solve(g, *solver)
         if not _all_finite(dz):
             return _NON_FINITE, z, theta_max, eta
         dz = -dz
@@ -118,18 +119,18 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, sol
     return _NOT_CONVERGED, z, theta_max, eta
 
 
-@_jit()
+@jit()
 def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
     """One stage: the predictor base + solve(predictor), then Newton on z - dh f(z) = c
     with the norm's reference ``base``; (status, z, theta_max, eta)."""
     counts[2] += 1
-    s = _solve(predictor, *solver)
+    s = condensed_solve(predictor, *solver)
     if not _all_finite(s):
         return _NON_FINITE, base, 0.0, eta
     return _newton(c, dh, base + s, base, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts)
 
 
-@_jit()
+@jit()
 def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver):
     """One TR-BDF2 step of dx/dt = rhs_kernel(x, u, *rhs_args) from (x, fx).
 
@@ -155,14 +156,14 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver)
     Newton iterations and solves); ``status`` is :data:`OK` or the reason it declined.
     """
     counts = np.zeros(3, np.int64)
-    dh = _D * h
+    dh = STAGE * h
     c1 = x + dh * fx  # trapezoidal stage to t + gamma h
     status, zg, th1, eta = _stage(GAMMA * h * fx, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args,
                                   solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts
     fg = (zg - c1) / dh
-    c2 = _W1 * zg - _W0 * x  # BDF2 stage to t + h
+    c2 = W1 * zg - W0 * x  # BDF2 stage to t + h
     status, x1, th2, eta = _stage(c2 + dh * fg - zg, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args,
                                   solver, counts)
     if status != OK:
@@ -173,41 +174,8 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver)
 
 
 def fast_step(system, u, gust=None):
-    """The ``fast_step`` of :func:`flexase.dynamics.integrate.integrate` for ``system``
-    with the inputs ``u`` held, or None (no numba, ``FLEXASE_NUMBA=0``).
+    """The compiled step of ``system``: :func:`flexase.dynamics.compiled.fast_step`
+    (the Python side, kept importable from here for its callers)."""
+    from flexase.dynamics.compiled import fast_step as compiled_fast_step
 
-    Parameters
-    ----------
-    system : AeroelasticSystem
-        Integrated alone (a state of its ``layout.size``, no servo or controller states).
-    u : ndarray (system.n_inputs,)
-        Control deflections [rad] then engine thrusts [N].
-    gust : callable, optional
-        ``w(t)`` (n_gust,) [m/s] of the run: the compiled step declines a step in
-        which a gust acts at a stage time (t + gamma h or t + h); those take the
-        Python path, whose right-hand side includes the gust.
-
-    Returns
-    -------
-    callable or None
-    """
-    rates = getattr(system, "_compiled", None)
-    if rates is None:
-        return None
-    u = np.ascontiguousarray(u, dtype=float)
-    rhs_args = rates._rhs_constants
-    size = system.layout.size
-    acts = gust is not None and rates.data.gust
-
-    def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol):
-        if not isinstance(solve, CondensedSolver) or x.shape[0] != size:
-            return None
-        if acts and (np.any(gust(t + GAMMA * h)) or np.any(gust(t + h))):
-            return None
-        status, x1, theta, eta_new, counts = trbdf2_step(x, fx, float(h), float(eta), float(kappa), int(max_iter),
-                                                         float(rtol), float(atol), u, rhs_args, solve.arrays)
-        if status != OK:
-            return None
-        return x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2]))
-
-    return step
+    return compiled_fast_step(system, u, gust)

@@ -39,13 +39,14 @@ same right-hand side and Jacobian from the coupling tensors.  With numba
 installed the right-hand side (without Jacobian) and the deformed shape
 (without derivatives) run on the compiled loops of
 :mod:`flexase.dynamics.kernels` (``compiled=False`` or ``FLEXASE_NUMBA=0``:
-numpy); both give the same numbers to round-off.
+numpy); both give the same numbers to round-off.  The kernels read the system
+through one public structure, :attr:`AeroelasticSystem.kernel_arrays`
+(:class:`flexase.dynamics.kernel_arrays.KernelArrays`).
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -55,49 +56,16 @@ from flexase.aero.gust import GustShape
 from flexase.aero.pointwise import StripKernel
 from flexase.aero.surfaces import StripLayout, build_strips
 from flexase.dynamics import kinematics as kin
+from flexase.dynamics.compiled import CompiledRates
+from flexase.dynamics.freestream import with_freestream
+from flexase.dynamics.kernel_arrays import KernelArrays, kernel_arrays_of
+from flexase.dynamics.layout import StateLayout
 from flexase.errors import InputError, ModelError
 from flexase.modal.couplings import NodalCouplings
 from flexase.structure import Structure
 from flexase.structure.fem import skew
 from flexase.structure.modes import IntrinsicModes
 from flexase.structure.recovery import DeformedShape, integrate_strains, traversal
-
-
-@dataclass(frozen=True)
-class StateLayout:
-    """Sizes and slices of the state vector."""
-
-    n_modes: int
-    n_elastic: int
-    n_lag: int
-    n_aero: int
-    n_nodes: int
-
-    @cached_property
-    def q1(self) -> slice:
-        return slice(0, self.n_modes)
-
-    @cached_property
-    def q2(self) -> slice:
-        return slice(self.q1.stop, self.q1.stop + self.n_elastic)
-
-    @cached_property
-    def qa(self) -> slice:
-        return slice(self.q2.stop, self.q2.stop + self.n_lag * self.n_aero)
-
-    @cached_property
-    def quat(self) -> slice:
-        """Quaternion of the reference node (4)."""
-        return slice(self.qa.stop, self.qa.stop + 4)
-
-    @cached_property
-    def pos(self) -> slice:
-        """Position of the reference node (3) [m]."""
-        return slice(self.quat.stop, self.quat.stop + 3)
-
-    @cached_property
-    def size(self) -> int:
-        return self.pos.stop
 
 
 class AeroelasticSystem:
@@ -123,6 +91,13 @@ class AeroelasticSystem:
         :mod:`flexase.dynamics.kernels`; default: when numba is installed and
         not disabled by ``FLEXASE_NUMBA=0``.  False: the numpy path.
         The same numbers either way (to round-off).
+
+    Raises
+    ------
+    flexase.errors.InputError
+        ``compiled=True`` without numba (or with ``FLEXASE_NUMBA=0``); an airspeed
+        argument that is not positive with aerodynamics (a model's own:
+        :class:`~flexase.errors.ModelError`).
 
     Notes
     -----
@@ -191,7 +166,7 @@ class AeroelasticSystem:
                 thrust[:, c] += gain * modes.phi1[:, node, :3] @ local
         self.thrust_matrix = thrust
 
-        self.structural_modes = _with_freestream(structure, modes) if self.freestream else modes
+        self.structural_modes = with_freestream(structure, modes) if self.freestream else modes
         self._couplings = NodalCouplings(self.structural_modes)
         self._mass_translation = np.ascontiguousarray(modes.nodal_mass[:, :, :3])  # (nodes, 6, 3)
         if s is not None:
@@ -230,16 +205,19 @@ class AeroelasticSystem:
             self._strip_aero_modes = np.ascontiguousarray(self.phi1_aero[:, :, 1:4].transpose(1, 2, 0))
         self._compiled = None
         if compiled is None or compiled:
-            from flexase.dynamics.compiled import CompiledRates
-
             self._compiled = CompiledRates.of(self)
             if compiled and self._compiled is None:
-                raise ValueError("compiled=True needs numba (and FLEXASE_NUMBA not 0)")
+                raise InputError("compiled=True needs numba (and FLEXASE_NUMBA not 0)")
 
     @property
     def compiled(self) -> bool:
         """True when the right-hand side runs on the numba kernels."""
         return self._compiled is not None
+
+    @cached_property
+    def kernel_arrays(self) -> KernelArrays:
+        """The arrays the compiled kernels read (:class:`~flexase.dynamics.kernel_arrays.KernelArrays`)."""
+        return kernel_arrays_of(self, self._path, self._mass_translation, getattr(self, "_strip_kernel", None))
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -259,20 +237,20 @@ class AeroelasticSystem:
 
         Raises
         ------
-        ValueError
+        flexase.errors.InputError
             If the name is not of that form, j is out of range, or a ``q2``
             is asked of a rigid-body mode.
         """
         lay = self.layout
         kind, _, number = str(name).partition("_")
         if kind not in ("q1", "q2") or not number.isdigit() or not 1 <= int(number) <= lay.n_modes:
-            raise ValueError(f"{name!r}: expected q1_<j> or q2_<j> with 1 <= j <= {lay.n_modes}")
+            raise InputError(f"{name!r}: expected q1_<j> or q2_<j> with 1 <= j <= {lay.n_modes}")
         j = int(number) - 1
         if kind == "q1":
             return lay.q1.start + j
         elastic = [int(e) for e in self.modes.elastic]
         if j not in elastic:
-            raise ValueError(f"{name!r}: mode {j + 1} is a rigid-body mode and has no q2")
+            raise InputError(f"{name!r}: mode {j + 1} is a rigid-body mode and has no q2")
         return lay.q2.start + elastic.index(j)
 
     def shape(self, x: np.ndarray, derivatives: bool = False, strain=None, store: bool = True) -> DeformedShape:
@@ -336,10 +314,14 @@ class AeroelasticSystem:
 
     def steady_lag(self, q1: np.ndarray, q1g: np.ndarray | None = None) -> np.ndarray:
         """Lag states (n_lag, Na) stationary for constant q1 (and gust q1g)."""
-        qa = self._aero_amplitudes(q1, q1g)
+        qa = self.aero_amplitudes(q1, q1g)
         return qa[None, :] / self.lag_rates[:, None]
 
-    def _aero_amplitudes(self, q1, q1g=None):
+    def aero_amplitudes(self, q1: np.ndarray, q1g: np.ndarray | None = None) -> np.ndarray:
+        """Amplitudes (Na,) of the aerodynamic basis: the modal velocities q1 (N,)
+        relative to the air (plus the gust's modal velocity q1g (N,), if given),
+        followed by the freestream mode's amplitude (the airspeed [m/s]) when the
+        model has one."""
         qs = q1 if q1g is None else q1 + q1g
         if self.freestream:
             qs = np.concatenate([qs, [self.airspeed]])
@@ -471,7 +453,7 @@ class AeroelasticSystem:
         modes = self.structural_modes
         couplings = self._couplings
         n = self.layout.n_modes
-        q1a = self._aero_amplitudes(q1) if self.freestream else q1
+        q1a = self.aero_amplitudes(q1) if self.freestream else q1
         x2g, strain = couplings.strains(q2) if gauss is None else gauss
         s = self.layout_strips
         if s is not None and qstar is not None:
@@ -535,7 +517,7 @@ class AeroelasticSystem:
             gusting = jacobian or np.any(w != 0.0)
             q1g, dq1g_dq2, dq1g_dquat = (self.gust_matrix(shape, quat, derivatives=jacobian) if gusting
                                          else (None, None, None))
-            qstar = self._aero_amplitudes(q1, None if q1g is None else q1g @ w)
+            qstar = self.aero_amplitudes(q1, None if q1g is None else q1g @ w)
             dx[lay.qa] = (qstar[None, :] - self.lag_rates[:, None] * qa).ravel()
         gust_moves_air = q1g is not None and np.any(w != 0.0)
         dq1, dq2, blocks = self._modal_terms(q1, q2, qstar if gust_moves_air else None, qa, u, shape, quat,
@@ -594,22 +576,6 @@ class AeroelasticSystem:
                 for lag in range(lay.n_lag):
                     jx[lay.qa.start + lag * na + np.arange(n), cols] += g
         return dx, jx, ju, jw
-
-
-def _with_freestream(structure: Structure, modes: IntrinsicModes) -> IntrinsicModes:
-    """``modes`` with a unit forward-translation velocity field (1 m/s along
-    global x) appended as a last, non-elastic velocity mode."""
-    import dataclasses
-
-    mesh = structure.mesh
-    ex = np.array([1.0, 0.0, 0.0])
-    nodes = np.zeros((1, mesh.n_nodes, 6))
-    nodes[0, :, :3] = np.einsum("nia,i->na", mesh.node_frames, ex)
-    gauss = np.zeros((1, mesh.n_elements, 2, 6))
-    gauss[0, :, :, :3] = np.einsum("eia,i->ea", mesh.element_frames, ex)[:, None, :]
-    return dataclasses.replace(modes, omega=np.append(modes.omega, 0.0),
-                               phi1=np.concatenate([modes.phi1, nodes]),
-                               phi1_gauss=np.concatenate([modes.phi1_gauss, gauss]))
 
 
 def _shape_gradient(shape: GustShape, rel: np.ndarray, h: float = 1e-4) -> np.ndarray:

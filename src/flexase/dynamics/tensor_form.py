@@ -6,6 +6,14 @@ aerodynamic quadratic terms contracted from precomputed tensors instead of
 evaluated point by point.  It is O(N^3) per evaluation and exists to check
 the nodal path and to expose the paper's analysis objects (Table 5).
 
+It is computed apart from the nodal path, numba or not: its right-hand
+side, Jacobian and trajectories never run the compiled kernels of
+:mod:`flexase.dynamics.kernels` (a ``TensorSystem`` is always built with
+``compiled=False``); it shares with the nodal path's numpy code only the
+deformed shape, gravity, the gust field and the kinematics of the reference
+node, and contracts the structural (Gamma1, Gamma2, Gamma3) and aerodynamic
+(H1, H2, H3) quadratic terms from the tensors.
+
 Tensors (Na = aerodynamic basis size, N plus the freestream mode if any):
 
     H1_jkl    = sum_s w_s phi1_j^T rho b A1(phi1a_k) phi1a_l            (N, Na, Na)
@@ -21,6 +29,7 @@ import numpy as np
 
 from flexase.aero import strip as aero
 from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError
 from flexase.modal.couplings import coupling_tensors
 
 
@@ -32,12 +41,16 @@ def _quadratic(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class TensorSystem(AeroelasticSystem):
     """The aeroelastic system of eq. 34 evaluated from coupling tensors.
 
-    Same parameters as :class:`AeroelasticSystem`.  Building the tensors costs
-    O(N^3 n_points) time and O(N^3) memory (N = 300: about 1.5 GB).
+    Same parameters as :class:`AeroelasticSystem` but ``compiled``: the tensor
+    path is numpy only (``compiled=True`` raises :class:`~flexase.errors.InputError`).
+    Building the tensors costs O(N^3 n_points) time and O(N^3) memory (N = 300:
+    about 1.5 GB).
     """
 
     def __init__(self, structure, modes, **kwargs):
-        super().__init__(structure, modes, **kwargs)
+        if kwargs.pop("compiled", None):
+            raise InputError("TensorSystem is the numpy reference path: compiled=True does not apply")
+        super().__init__(structure, modes, compiled=False, **kwargs)
         self.tensors = coupling_tensors(self.structural_modes)
         self.h1 = self.h2 = self.h3 = None
         if self.layout_strips is not None:
@@ -69,6 +82,18 @@ class TensorSystem(AeroelasticSystem):
         self.h2 = np.einsum("jks,l,ms->jklm", per_strip, lagw, self.kappa_phi)
         self.h3 = h3
 
+    def rhs(self, x, u=None, w=None):
+        """dx/dt (size,) of eq. 34 from the tensors (see :meth:`AeroelasticSystem.rhs`)."""
+        return self._evaluate(x, u, w, jacobian=False)[0]
+
+    def jacobian(self, x, u=None, w=None):
+        """(df/dx, df/du, df/dw) from the tensors (see :meth:`AeroelasticSystem.jacobian`)."""
+        return self._evaluate(x, u, w, jacobian=True)[1:]
+
+    def rhs_and_jacobian(self, x, u=None, w=None):
+        """(dx/dt, df/dx, df/du, df/dw) of one evaluation from the tensors."""
+        return self._evaluate(x, u, w, jacobian=True)
+
     def _modal_terms(self, q1, q2, qstar, qa, u, shape, quat, jacobian, gauss=None):
         """The modal rates and Jacobian blocks of
         :meth:`AeroelasticSystem._modal_terms`, from the tensors."""
@@ -77,7 +102,7 @@ class TensorSystem(AeroelasticSystem):
         dq1 = dq1 + eta_g
         blocks = {"q1_q1": j11, "q1_q2": j12, "q2_q1": j21, "q2_q2": j22, "gravity": deta_g} if jacobian else None
         if self.layout_strips is not None:
-            qs = self._aero_amplitudes(q1) if qstar is None else qstar
+            qs = self.aero_amplitudes(q1) if qstar is None else qstar
             eta, deta_dqs, deta_dqa, deta_du = self.aero_terms(qs, qa, u, jacobian)
             dq1 = dq1 + eta
             if jacobian:
@@ -87,7 +112,7 @@ class TensorSystem(AeroelasticSystem):
     def structural_terms(self, q1, q2, jacobian):
         ct = self.tensors
         n = self.layout.n_modes
-        q1a = self._aero_amplitudes(q1) if self.freestream else q1
+        q1a = self.aero_amplitudes(q1) if self.freestream else q1
         dq1, dq2 = ct.rates(q1a, q2)
         if not jacobian:
             return dq1[:n], dq2, None, None, None, None, None
