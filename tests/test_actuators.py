@@ -45,13 +45,13 @@ def test_the_servo_alone_is_a_ramp_then_an_exponential():
 
 
 def test_limits_are_checked_by_name_and_value():
-    with pytest.raises(ValueError, match="rate limit on 'thrust_symmetric_N': not a plant input of that kind"):
+    with pytest.raises(InputError, match="rate limit on 'thrust_symmetric_N': not a plant input of that kind"):
         Actuators(ActuatorLimits(rate_deg_s={"thrust_symmetric_N": 1.0}), INPUTS)
-    with pytest.raises(ValueError, match="deflection limit on 'aileron_deg'"):
+    with pytest.raises(InputError, match="deflection limit on 'aileron_deg'"):
         Actuators(ActuatorLimits(deflection_deg={"aileron_deg": 5.0}), INPUTS)
-    with pytest.raises(ValueError, match="must be positive and finite"):
+    with pytest.raises(InputError, match="must be positive and finite"):
         Actuators(ActuatorLimits(deflection_deg={"flap_symmetric_deg": -5.0}), INPUTS)
-    with pytest.raises(ValueError, match="needs finite min < max"):
+    with pytest.raises(InputError, match="needs finite min < max"):
         Actuators(ActuatorLimits(thrust_N={"thrust_symmetric_N": (50.0, 10.0)}), INPUTS)
     none = Actuators(None, INPUTS)
     assert not none.active and none.n_states == 0

@@ -21,6 +21,7 @@ from flexase.analyses.flight import aircraft, simulate
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.envelope import OUTSIDE, Envelope, strip_velocities, violation
 from flexase.dynamics.measurements import alpha_deg, attitude_deg
+from flexase.errors import InputError
 from flexase.fmi.plant import AircraftPlant
 from flexase.solvers.trim import trim
 
@@ -84,7 +85,7 @@ def test_a_yaw_rate_that_moves_the_tips_at_the_airspeed(trimmed):
 
 
 def test_envelope_parameters_are_checked():
-    with pytest.raises(ValueError, match="max_alpha_deg = -1"):
+    with pytest.raises(InputError, match="max_alpha_deg = -1"):
         Envelope(max_alpha_deg=-1)
 
 

@@ -217,3 +217,16 @@ def test_save_every_and_last_step():
     assert res.n_steps == 11
     np.testing.assert_allclose(res.t, [0.0, 0.4, 0.8, 1.05])
     assert res.x[-1, 0] == pytest.approx(np.exp(-1.05), rel=1e-3)
+
+
+@pytest.mark.parametrize("options, match", [({"scheme": "euler"}, "unknown scheme"),
+                                            ({"scheme": "trapezoidal", "adaptive": True}, "adaptive"),
+                                            ({"t_span": (1.0, 1.0)}, "tf > t0"), ({"h": 0.0}, "positive")])
+def test_bad_arguments_are_input_errors(options, match):
+    """Bad arguments raise flexase's InputError (exit status 2 at the command line), not a bare ValueError."""
+    from flexase.errors import InputError
+
+    args = {"t_span": (0.0, 1.0), "h": 0.1, **options}
+    with pytest.raises(InputError, match=match):
+        integrate(lambda t, x: -x, None, args.pop("t_span"), np.ones(2), args.pop("h"), **args)
+

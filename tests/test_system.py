@@ -258,3 +258,18 @@ def test_a_wing_built_towards_port_lifts_like_its_mirror(models_dir):
     assert f_star[2] > 0 and f_port[2] == pytest.approx(f_star[2], rel=1e-12)
     # The nose-up moment is about -y on both wings (b1 of the strip points to starboard).
     assert m_star[1] < 0 and m_port[1] == pytest.approx(m_star[1], rel=1e-12)
+
+
+def test_bad_input_raises_flexase_errors(wing_systems):
+    """A modal state name that does not exist, and a measurement that cannot be
+    evaluated, are bad input (InputError; MeasurementError is one)."""
+    from flexase.dynamics.measurements import MeasurementError, MeasurementSet
+
+    system = wing_systems[0]
+    for name in ("q3_1", "q1_999", "q2_1"):  # q2_1: a rigid-body mode
+        with pytest.raises(InputError):
+            system.state_index(name)
+    assert issubclass(MeasurementError, InputError)
+    with pytest.raises(MeasurementError, match="expected flexase.model.Measurement"):
+        MeasurementSet(system, ["not a measurement"])
+

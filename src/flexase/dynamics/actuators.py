@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from flexase.errors import InputError
+
 __all__ = ["DEFAULT_BANDWIDTH_RAD_S", "ActuatorLimits", "Actuators"]
 
 DEFAULT_BANDWIDTH_RAD_S = 50.0
@@ -74,9 +76,9 @@ def _positive(value, what: str) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{what} = {value!r} is not a number") from None
+        raise InputError(f"{what} = {value!r} is not a number") from None
     if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{what} = {v!r}: must be positive and finite")
+        raise InputError(f"{what} = {v!r}: must be positive and finite")
     return v
 
 
@@ -91,7 +93,7 @@ class Actuators:
 
     Raises
     ------
-    ValueError
+    flexase.errors.InputError
         A limit on an input the system does not have (a thrust range on a control group,
         a deflection limit on an engine group), or a value that is not positive and
         finite, or a thrust range with min >= max (the message names it).
@@ -112,7 +114,7 @@ class Actuators:
             for name in table:
                 if name not in names or names.index(name) not in allowed:
                     listed = ", ".join(names[i] for i in allowed) or "none"
-                    raise ValueError(f"{kind} on '{name}': not a plant input of that kind (inputs: {listed})")
+                    raise InputError(f"{kind} on '{name}': not a plant input of that kind (inputs: {listed})")
         for name, value in limits.deflection_deg.items():
             i = names.index(name)
             self.upper[i] = np.radians(_positive(value, f"deflection limit of {name} [deg]"))
@@ -124,9 +126,9 @@ class Actuators:
             try:
                 lo, hi = (float(b) for b in bounds)
             except (TypeError, ValueError):
-                raise ValueError(f"thrust range of {name} = {bounds!r}: expected (min, max) in N") from None
+                raise InputError(f"thrust range of {name} = {bounds!r}: expected (min, max) in N") from None
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ValueError(f"thrust range of {name} = ({lo!r}, {hi!r}) N: needs finite min < max")
+                raise InputError(f"thrust range of {name} = ({lo!r}, {hi!r}) N: needs finite min < max")
             self.lower[i], self.upper[i] = lo, hi
         self.limits = limits
         self.names = names

@@ -34,6 +34,7 @@ from typing import Callable
 import numpy as np
 
 from flexase.dynamics.measurements import attitude_deg
+from flexase.errors import InputError
 
 __all__ = ["DEFAULT_ENVELOPE", "Envelope", "OUTSIDE", "Watch", "violation"]
 
@@ -66,7 +67,7 @@ class Envelope:
         for name in ("max_alpha_deg", "max_pitch_deg", "max_roll_deg", "max_rotation_speed"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0):
-                raise ValueError(f"Envelope.{name} = {value!r}: must be a positive number")
+                raise InputError(f"Envelope.{name} = {value!r}: must be a positive number")
 
 
 DEFAULT_ENVELOPE = Envelope()

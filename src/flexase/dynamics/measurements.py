@@ -53,6 +53,7 @@ import numpy as np
 
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.system import AeroelasticSystem
+from flexase.errors import InputError
 from flexase.model import Measurement
 from flexase.structure.fem import GAUSS_POINTS
 
@@ -80,8 +81,9 @@ QUANTITY_UNITS = {
 _EX = np.array([1.0, 0.0, 0.0])
 
 
-class MeasurementError(ValueError):
-    """A measurement cannot be evaluated (bad node, missing linear states...)."""
+class MeasurementError(InputError):
+    """A measurement cannot be evaluated (bad node, missing linear states, a state of the
+    wrong size, an object that is not a measurement...): bad input."""
 
 
 # --------------------------------------------------------------------------------------
@@ -186,8 +188,8 @@ class MeasurementSet:
     Raises
     ------
     MeasurementError
-        A node set that does not exist, or a force/moment measurement at a node on no
-        beam element.
+        An entry that is not a :class:`flexase.model.Measurement`, a node set that does
+        not exist, or a force/moment measurement at a node on no beam element.
 
     Attributes
     ----------
@@ -207,7 +209,7 @@ class MeasurementSet:
         outputs = []
         for m in meas:
             if not isinstance(m, Measurement):
-                raise TypeError(f"expected flexase.model.Measurement, got {type(m).__name__}")
+                raise MeasurementError(f"expected flexase.model.Measurement, got {type(m).__name__}")
             if m.node_set not in model.node_sets:
                 raise MeasurementError(f"measurement {m.name!r}: no node set {m.node_set!r} "
                                        f"(node sets: {sorted(model.node_sets)})")
