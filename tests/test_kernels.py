@@ -226,3 +226,24 @@ def test_the_cache_key_follows_the_kernel_sources_and_their_arrays(tmp_path, mon
         assert kernel_cache.cache_key(fake) != key, name
     monkeypatch.setenv("FLEXASE_NUMBA_CACHE", str(tmp_path / "base"))
     assert kernel_cache.cache_folder() == tmp_path / "base" / key / kernel_cache.PACKAGE
+
+
+def test_an_unwritable_cache_folder_falls_back_to_the_package_files(tmp_path):
+    """FLEXASE_NUMBA_CACHE that cannot be made a folder: the kernels are imported from the
+    package's own files (numba caching next to them), still compiled; the package's
+    module itself holds plain functions."""
+    blocker = tmp_path / "a file"
+    blocker.write_text("")
+    script = """
+        import flexase.dynamics.kernels as package
+        from flexase.dynamics import kernel_cache
+        loaded = kernel_cache.load()
+        from pathlib import Path
+        print(loaded.folder == Path(package.__file__).resolve().parent, loaded.rhs.available(),
+              loaded.rhs.__name__ != package.__name__, package.available(),
+              type(loaded.rhs.rhs_kernel).__name__, type(package.rhs_kernel).__name__)
+    """
+    out = _python(script, env={"FLEXASE_NUMBA_CACHE": str(blocker / "cache")}).split()
+    assert out[:4] == ["True", "True", "True", "False"]
+    assert out[4] == "CPUDispatcher" and out[5] == "function"
+

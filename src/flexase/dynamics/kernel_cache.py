@@ -14,7 +14,10 @@ another file included, which numba alone would not notice) is a new folder.
 
 The folder: ``<settings.numba_cache_dir()>/<digest>/flexase_kernels``
 (``FLEXASE_NUMBA_CACHE``, else the user cache folder's ``flexase/numba``).  When it
-cannot be written, the package's own modules are imported (numba's own places).
+cannot be written, the package's own files are imported the same way (numba then
+caches next to them, or in its user-wide folder).  The package's modules
+``flexase.dynamics.kernels`` and ``step_kernel`` themselves hold the plain Python
+functions (importing them costs no numba set-up).
 ``NUMBA_CACHE_DIR``, if set, wins as numba documents.
 """
 
@@ -98,9 +101,9 @@ def _copy_sources(folder: Path) -> None:
             raise
 
 
-def _import_copy(folder: Path) -> CompiledKernels:
-    """Import the copied package in ``folder`` under a name of its own."""
-    name = f"_{PACKAGE}_{folder.parent.name}"
+def _import_copy(folder: Path, name: str) -> CompiledKernels:
+    """Import the kernel sources in ``folder`` as a package of the name ``name``
+    (its kernels then compiled by numba: ``kernels.LOADED``)."""
     if name not in sys.modules:
         spec = importlib.util.spec_from_file_location(name, folder / "__init__.py",
                                                       submodule_search_locations=[str(folder)])
@@ -129,10 +132,7 @@ def load() -> CompiledKernels | None:
     try:
         folder = cache_folder()
         _copy_sources(folder)
-        kernels = _import_copy(folder)
-    except OSError:  # the cache folder cannot be written: the package's own modules, numba's own places
-        from flexase.dynamics import kernels as rhs
-        from flexase.dynamics import step_kernel as step
-
-        kernels = CompiledKernels(rhs, step, _HERE)
+        kernels = _import_copy(folder, f"_{PACKAGE}_{folder.parent.name}")
+    except OSError:  # the cache folder cannot be written: the package's files, numba's own places
+        kernels = _import_copy(_HERE, f"_{PACKAGE}_package")
     return kernels if kernels.rhs.available() else None

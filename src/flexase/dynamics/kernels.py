@@ -34,7 +34,8 @@ Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
 numba); read through :func:`flexase.settings.numba_enabled` when this module is
 first imported.  Cache: numba's own (``cache=True``).  The compiled code is
 loaded through :mod:`flexase.dynamics.kernel_cache`, which imports this file
-from a copy in a folder keyed by the content of the kernel sources, so that a
+under a name of its own (:data:`LOADED`), from a copy in a folder keyed by the
+content of the kernel sources, so that a
 package unpacked anywhere (an FMU's resources, freshly extracted by each host)
 finds the code compiled by an earlier run.  :mod:`flexase.dynamics.step_kernel`
 imports this module and the TR-BDF2 coefficients (:mod:`flexase.dynamics.trbdf2`)
@@ -62,12 +63,16 @@ def _load_numba():
     return numba
 
 
-_numba = _load_numba()
+LOADED = __name__ != "flexase.dynamics.kernels"
+"""True in the copy :func:`flexase.dynamics.kernel_cache.load` imports, whose kernels
+numba compiles; the package's own module (``flexase.dynamics.kernels``, imported
+for its names) keeps them plain Python functions and costs no numba set-up."""
+_numba = _load_numba() if LOADED else None
 
 
 def available() -> bool:
-    """True when this module's kernels are compiled by numba (numba installed, and
-    ``FLEXASE_NUMBA`` not 0 when this module was imported)."""
+    """True when this module's kernels are compiled by numba (a loaded copy, numba
+    installed, and ``FLEXASE_NUMBA`` not 0 when it was imported)."""
     return _numba is not None
 
 
