@@ -19,6 +19,11 @@ caches next to them, or in its user-wide folder).  The package's modules
 ``flexase.dynamics.kernels`` and ``step_kernel`` themselves hold the plain Python
 functions (importing them costs no numba set-up).
 ``NUMBA_CACHE_DIR``, if set, wins as numba documents.
+
+Not chosen: ``NUMBA_CACHE_DIR`` alone (numba names the sub-folder after the source's
+folder, fresh for each FMU run), and a locator class of our own (numba's
+``NUMBA_CACHE_LOCATOR_CLASSES`` takes one, but only as a process-wide environment
+variable read when numba is imported, which a host may have done before us).
 """
 
 from __future__ import annotations
