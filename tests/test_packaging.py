@@ -116,8 +116,6 @@ LAYERS = {"errors": 0, "settings": 0, "params": 0, "limits": 0, "threads": 0, "m
 MAX_LINES = 600
 """Most lines of one module."""
 
-SPLIT_ELSEWHERE = {"dynamics/integrate.py", "dynamics/system.py"}
-"""Modules over :data:`MAX_LINES` being split on the DYN branch (remove this set once it is merged)."""
 
 
 def module_name(path: Path) -> str:
@@ -222,6 +220,6 @@ def test_no_module_over_600_lines():
     for path in _sources():
         lines = len(path.read_text().splitlines())
         where = path.relative_to(SRC).as_posix() if path.is_relative_to(SRC) else path.relative_to(REPO).as_posix()
-        if lines > MAX_LINES and where not in SPLIT_ELSEWHERE:
+        if lines > MAX_LINES:
             long[where] = lines
     assert long == {}

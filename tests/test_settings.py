@@ -19,9 +19,6 @@ NAMES = {v.name for v in settings.VARIABLES}
 FMU_NAMES = {v.name for v in settings.VARIABLES if v.fmu}
 MENTION = re.compile(r"\bFLEXASE_[A-Z0-9_]*[A-Z0-9]")
 
-NOT_YET_CONVERTED = {"dynamics/kernels.py"}
-"""Modules still reading FLEXASE_* themselves: converted on the DYN branch (remove this
-set once that branch is merged)."""
 
 WHOLE = "<the whole environment>"
 UNKNOWN = "<a name not known from the source>"
@@ -92,7 +89,7 @@ def test_only_settings_reads_flexase_variables():
     found = {}
     for path in _modules(SRC):
         where = path.relative_to(SRC).as_posix()
-        if where == "settings.py" or where in NOT_YET_CONVERTED:
+        if where == "settings.py":
             continue
         reads = [k for k in environment_reads(path.read_text()) if k.startswith("FLEXASE_") or k in (WHOLE, UNKNOWN)]
         if reads:
