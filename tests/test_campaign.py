@@ -127,6 +127,23 @@ def test_a_limits_table_limits_the_flaps_of_every_case(models_dir, controller16)
     assert [r.status for r in rows] == ["completed", "completed"]
     assert abs(rows[1].peak_M2_change_N_m) > 1.02 * abs(rows[0].peak_M2_change_N_m)  # 4% here
 
+def test_a_limits_spec_runs_end_to_end_on_both_routes(models_dir, controller16, scheduler, tmp_path):
+    """Issue 20: a spec with a ``[limits]`` table made every case an ``error`` row
+    (``TypeError: '>' not supported between 'float' and 'dict'``: the actuator limits
+    overwrote the attitude limit), on both routes, with exit 0."""
+    from distributed import Client
+
+    data = _spec(models_dir, controller16, u_g=(1.0,), t_g=(0.5,), t_end=1.0, step_s=0.05)
+    data["limits"] = {"deflection_deg": 10.0, "rate_deg_s": 40.0}
+    spec = spec_from_dict(data, tmp_path / "a")
+    assert spec.attitude_limit_deg == 45.0 and "actuator_limits" in spec.options
+    with Client(scheduler, timeout="60s") as client:
+        for route in ("in-process", "fmu"):
+            routed = spec_from_dict({**data, "campaign": {**data["campaign"], "route": route}}, tmp_path / route)
+            (row,) = run_campaign(routed, tmp_path / route, client=client, plots=False).rows
+            assert row["status"] == "completed", (route, row["message"])
+
+
 # --------------------------------------------------------------------------------------
 # the example campaign on a 2-worker LocalCluster
 # --------------------------------------------------------------------------------------

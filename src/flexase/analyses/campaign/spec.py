@@ -282,9 +282,9 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     options = {}
     if "limits" in data:
         table = values.table(data["limits"], "limits", *SPEC_TABLES["limits"])
-        limit = {k: values.number(table[k], f"limits.{k}", minimum=0.0, exclusive=True)
-                 for k in ("deflection_deg", "rate_deg_s", "bandwidth_rad_s") if k in table}
-        limits = ActuatorLimits.uniform([g.name for g in model.control_groups], **limit)
+        actuator = {k: values.number(table[k], f"limits.{k}", minimum=0.0, exclusive=True)
+                    for k in ("deflection_deg", "rate_deg_s", "bandwidth_rad_s") if k in table}
+        limits = ActuatorLimits.uniform([g.name for g in model.control_groups], **actuator)
         if limits.active:
             options["actuator_limits"] = limits_option(limits)
     plant_fmu = controller_fmu = None
