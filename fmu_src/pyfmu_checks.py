@@ -12,7 +12,7 @@ terminated) and rejects, with a logged ``fmi2Error`` message, what a host may no
 * a state from ``fmi2DeSerializeFMUstate`` that is not one of this FMU's states;
 * mode changes out of order (``fmi2EnterInitializationMode`` twice, ...).
 
-What the host sees (pythonfmu 0.7; see the README, "Using the FMUs from a non-Python
+What the host sees (pythonfmu 0.7; see docs/fmus.md, "Using the FMUs from a non-Python
 host"): a rejected ``fmi2DoStep`` returns ``fmi2Discard`` (the only non-OK status a slave
 can give without killing the instance: a Python exception becomes ``fmi2Fatal`` and
 pythonfmu releases the instance); any other rejected call returns ``fmi2OK`` and has no

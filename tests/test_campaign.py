@@ -369,14 +369,14 @@ def test_no_traceback_for_an_unreachable_scheduler(models_dir, controller16, tmp
     assert "cannot connect" in capsys.readouterr().err
 
 
-def test_readme_documents_every_spec_key():
-    """The README's campaign spec tables list exactly the keys the spec reader accepts."""
+def test_docs_document_every_spec_key():
+    """docs/campaigns.md's spec tables list exactly the keys the spec reader accepts."""
     from test_model_docs import documented_tables
 
     from flexase.analyses.campaign.spec import SPEC_TABLES
 
-    readme = (REPO / "README.md").read_text()
-    section = readme[readme.index("\n### Campaign spec files\n"):readme.index("\n## Measured against the paper\n")]
+    page = (REPO / "docs" / "campaigns.md").read_text()
+    section = page[page.index("\n## Campaign spec files\n"):]
     tables = documented_tables(section)
     assert set(tables) == set(SPEC_TABLES)
     for name, (required, optional) in SPEC_TABLES.items():

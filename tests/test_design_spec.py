@@ -209,17 +209,6 @@ def test_docs_design_files_match_the_loader():
     check_docs_against_the_loader((REPO / "docs" / "design-files.md").read_text())
 
 
-def test_readme_design_files_section_is_the_docs_page():
-    import re
-
-    readme = (REPO / "README.md").read_text()
-    start = readme.index("\n## Design files\n") + 1
-    section = readme[start:readme.index("\n## ", start)]
-    docs = (REPO / "docs" / "design-files.md").read_text()
-    shifted = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 1) + " ", docs, flags=re.M)
-    assert section.strip() == shifted.strip()
-
-
 def test_the_docs_check_catches_an_undocumented_key():
     text = (REPO / "docs" / "design-files.md").read_text()
     with pytest.raises(AssertionError):

@@ -73,13 +73,13 @@ def test_docs_model_files_match_the_loader():
     check_against_schema((REPO / "docs" / "model-files.md").read_text())
 
 
-def test_readme_model_files_section_is_the_docs_page():
+def test_the_readme_links_every_docs_page():
+    """The README is the map: every page under docs/ is linked from it, and every link
+    into docs/ names a page that exists."""
     readme = (REPO / "README.md").read_text()
-    start = readme.index("\n## Model files\n") + 1
-    section = readme[start:readme.index("\n## ", start)]  # up to the next section
-    docs = (REPO / "docs" / "model-files.md").read_text()
-    shifted = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 1) + " ", docs, flags=re.M)
-    assert section.strip() == shifted.strip()
+    linked = set(re.findall(r"\]\((docs/[\w./-]+\.md)\)", readme))
+    pages = {p.relative_to(REPO).as_posix() for p in (REPO / "docs").glob("*.md")}
+    assert linked == pages
 
 
 def test_the_check_catches_an_undocumented_key():

@@ -128,9 +128,9 @@ def test_plant_parameters_reject_bad_fields_naming_them(kwargs, name):
         PlantParameters(**{**base, **kwargs})
 
 
-def test_readme_plant_fmu_table_matches_the_fmu_parameters():
-    """Each FMU parameter of flexase.params has its README row: name, causality, type, unit."""
-    readme = (REPO / "README.md").read_text()
+def test_docs_plant_fmu_table_matches_the_fmu_parameters():
+    """Each FMU parameter of flexase.params has its row in docs/fmus.md: name, causality, type, unit."""
+    readme = (REPO / "docs" / "fmus.md").read_text()
     rows = {m.group(1): m.group(0) for m in re.finditer(r"^\| `(\w+)` \| parameter \| (\w+) \|([^|]*)\|", readme,
                                                           re.M)}
     for f in FMU_PARAMETERS:

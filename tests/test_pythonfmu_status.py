@@ -1,8 +1,8 @@
 """What pythonfmu (0.7) does with a slave's return values, exceptions and log messages:
-the facts behind the README's "Status codes" table and the slaves' error handling.
+the facts behind the "Status codes" table of docs/fmus.md and the slaves' error handling.
 
 Measured on tests/fixtures/StatusProbe.py through fmpy (the same binary a C host loads).
-If pythonfmu changes any of this, these tests fail and the README needs updating.
+If pythonfmu changes any of this, these tests fail and docs/fmus.md needs updating.
 """
 
 from __future__ import annotations

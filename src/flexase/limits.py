@@ -1,7 +1,7 @@
 """Resource limits: what flexase refuses before it allocates memory or starts a long loop,
 and the estimates the refusals are based on.
 
-Every limit has a documented default (README, "Limits and errors") and an environment
+Every limit has a documented default (docs/limits-and-errors.md) and an environment
 variable that changes it:
 
 =====================  ==============================  ===========================

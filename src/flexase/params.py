@@ -9,7 +9,7 @@ ranges and FMU codes.
   from; :data:`PLANT_FIELDS` describes each field (name, unit, range, description), and
   :data:`FMU_PARAMETERS` the ``FlexibleAircraft`` FMU's parameters in the order of their
   value references -- the slave (``fmu_src/FlexibleAircraft.py``) registers its variables
-  from it and the README's table is checked against it (``tests/test_params.py``).
+  from it and docs/fmus.md's table is checked against it (``tests/test_params.py``).
 
 The spellings here are the project's one spelling of each quantity (CLI options, API
 keywords, JSON keys, FMU variables): ``u_g_m_s`` (eq. 45's ``u_g``), ``t_g_s`` (its

@@ -2,7 +2,7 @@
 the plant FMU) and the FMU build set them here, in one place.
 
 On the 2-core machines this project runs on, one BLAS thread is fastest for
-every command measured (README, "Performance"): the matrices of a modal
+every command measured (docs/performance.md): the matrices of a modal
 basis of up to 300 modes are too small for a second thread to pay for its
 synchronisation, and a second thread competes with the other process of a
 co-simulation.  ``FLEXASE_BLAS_THREADS`` overrides the number (``0``: leave

@@ -115,7 +115,7 @@ def main(argv=None) -> int:
         return 2
     except MemoryError:
         print("flexase: error: out of memory (the request is beyond this machine; see "
-              "FLEXASE_MEMORY_LIMIT_MB in the README's 'Limits and errors')", file=sys.stderr)
+              "FLEXASE_MEMORY_LIMIT_MB in docs/limits-and-errors.md)", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("\nflexase: interrupted", file=sys.stderr)

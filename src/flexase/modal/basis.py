@@ -15,7 +15,7 @@ purpose         default
                 P L^2/EI = 1..10 (tests/test_statics.py)
 ``flutter``     :data:`FLUTTER_MODES`: the paper's 11 bending/torsion + 1 axial modes
 ``flight``      :data:`FLIGHT_MODES` (6 rigid + 144 symmetric, or every one): trim
-                within 0.005 deg (alpha) and 0.05 deg (flap) of 300 modes (README)
+                within 0.005 deg (alpha) and 0.05 deg (flap) of 300 modes (docs/paper.md)
 ``plant``       6 rigid + :data:`PLANT_ELASTIC_MODES_FREE` symmetric for a free model,
                 :data:`PLANT_MODES_CLAMPED` for a clamped one: the plant FMU, the
                 in-process closed loop and the H-infinity design (150 modes for the

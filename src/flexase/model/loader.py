@@ -15,8 +15,7 @@ Loading gives a :class:`flexase.model.schema.Model` of frozen dataclasses; any
 problem raises one :class:`flexase.errors.ModelError` naming the file, the table
 path and the reason.
 
-The file format is documented key by key in docs/model-files.md (also in
-README.md, "Model files").
+The file format is documented key by key in docs/model-files.md.
 """
 
 from __future__ import annotations

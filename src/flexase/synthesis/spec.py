@@ -5,7 +5,7 @@ the control inputs it drives and the disturbance channels it is designed against
 each channel its weight of eq. 43: ``W_s`` (performance) and ``W_m`` (noise) per
 measurement, ``W_u`` per control, ``W_d`` per disturbance.  :func:`load_design_spec` reads
 and validates it; every problem raises one :class:`flexase.errors.DesignSpecError` naming
-the file, the key and the reason.  The keys are documented in the README ("Design files").
+the file, the key and the reason.  The keys are documented in docs/design-files.md.
 
 A weight is a constant (a number) or a first-order shape raised to an order::
 

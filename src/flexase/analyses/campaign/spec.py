@@ -4,8 +4,8 @@ A spec names the model, the controller (a file, or ``"design"``), the basis, the
 run length, the route, and the grid: payloads x airspeeds x every ``[[grid.gust]]`` table's
 own product of strengths and durations (or gradient lengths).  Relative paths are relative
 to the spec file.  Every problem raises one :class:`flexase.errors.SpecError` naming the
-file, the key and the reason; unknown keys are errors.  The tables are documented in the
-README ("Campaign spec files")::
+file, the key and the reason; unknown keys are errors.  The tables are documented in
+docs/campaigns.md ("Campaign spec files")::
 
     [campaign]
     model = "flying_wing.toml"
