@@ -90,7 +90,8 @@ from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 
 from flexase.dynamics.actuators import DEFAULT_BANDWIDTH_RAD_S, ActuatorLimits  # noqa: E402
 from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
-from flexase.model import ModelError, load_model  # noqa: E402
+from flexase.errors import FlexaseError  # noqa: E402
+from flexase.model import load_model  # noqa: E402
 from flexase.params import (DEFAULT_MAX_STEP_S, FMU_PARAMETERS, GUST_SHAPE_CODES, NO_GUST_CODE,  # noqa: E402
                             Gust, gust_from_code)
 from flexase.runtime.plant import RIGID_BODY_OUTPUTS, AircraftPlant, PlantError, PlantState, input_names  # noqa: E402
@@ -295,7 +296,7 @@ class FlexibleAircraft(CheckedSlave):
                 n_modes=p["n_modes"], gust=gust, max_step_s=p["max_step_s"], limits=self._limits())
             plant.set_inputs({n: v for n, v in self._inputs.items() if math.isfinite(v)})
             plant.initialize(bool(p["start_at_trim"]))
-        except (PlantError, ModelError, ValueError) as exc:
+        except FlexaseError as exc:  # bad parameters, a model that fails, a trim that fails
             self._problem = str(exc)
         except Exception as exc:  # noqa: BLE001 - an exception would be fmi2Fatal
             self._problem = f"internal error {type(exc).__name__}: {exc}"

@@ -106,7 +106,7 @@ def test_a_limits_table_limits_the_flaps_of_every_case(models_dir, controller16)
     model (the ``actuator_limits`` option), changes the case ids, and acts in the
     in-process loop: with a 1.5 deg deflection limit (the trim needs 1.2) the same gust bends the wing more."""
     from flexase.analyses.campaign import case_id, run_case
-    from flexase.analyses.campaign.case import CaseSettings
+    from flexase.analyses.campaign.case_data import CaseSettings
     from flexase.analyses.campaign.engine import campaign_identity
     from flexase.model import load_model
 

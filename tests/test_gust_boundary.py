@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexase.analyses.campaign.case import CaseParameters, CaseSettings, run_case
+from flexase.analyses.campaign.case import run_case
+from flexase.analyses.campaign.case_data import CaseParameters, CaseSettings
 from flexase.analyses.campaign.fmu_route import attitude_change_from_euler_deg
 from flexase.analyses.gust_boundary import attitude_change_deg, settle_ratio
 from flexase.cli import main

@@ -10,7 +10,7 @@ import pytest
 
 import flexase.runtime.plant as plant_module
 from flexase.params import Gust
-from flexase.dynamics import step_kernel
+from flexase.dynamics import compiled
 from flexase.dynamics.integrate import integrate
 from flexase.dynamics.iteration_matrix import condensed_solver
 from flexase.dynamics.kernel_cache import load
@@ -51,7 +51,7 @@ def test_compiled_condensed_solve_matches(one_per_row):
 def _plant_run(models_dir, n_modes, compiled_step, monkeypatch):
     """40 steps of 0.01 s from the trim: +1 deg flap, a DARPA gust of 0.2 s from t = 0.1 s."""
     used = {"made": 0, "taken": 0}
-    real = step_kernel.fast_step
+    real = compiled.fast_step
 
     def counting(*args, **kwargs):
         step = real(*args, **kwargs) if compiled_step else None
@@ -101,7 +101,7 @@ def test_failing_step_is_declined_and_halved(flying_wing):
     u = result.inputs.copy()
     u[0] += np.radians(5.0)
     calls = {"taken": 0, "declined": 0}
-    step = step_kernel.fast_step(system, u)
+    step = compiled.fast_step(system, u)
 
     def counted(*a):
         out = step(*a)

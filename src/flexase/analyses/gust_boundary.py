@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Callable
 
-from flexase.analyses.campaign.case import SETTLE_WINDOW, attitude_change_deg, limits_option, settle_ratio
+from flexase.analyses.campaign.case_data import SETTLE_WINDOW, attitude_change_deg, limits_option, settle_ratio
 from flexase.analyses.report import Report, jsonable
 from flexase.errors import InputError, SpecError
 

@@ -64,7 +64,7 @@ from flexase.dynamics.iteration_matrix import iteration_solver
 from flexase.dynamics.trbdf2 import GAMMA, LTE_CONSTANT, STAGE, W0, W1
 from flexase.errors import InputError
 
-__all__ = ["GAMMA", "LTE_CONSTANT", "IntegrationResult", "integrate", "iteration_solver"]
+__all__ = ["IntegrationResult", "integrate"]
 
 _NUMERIC_ERRORS = (ArithmeticError, np.linalg.LinAlgError, RuntimeError)
 

@@ -172,10 +172,3 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver)
         return _NON_FINITE, x, 0.0, eta, counts
     return OK, x1, max(th1, th2), eta, counts
 
-
-def fast_step(system, u, gust=None):
-    """The compiled step of ``system``: :func:`flexase.dynamics.compiled.fast_step`
-    (the Python side, kept importable from here for its callers)."""
-    from flexase.dynamics.compiled import fast_step as compiled_fast_step
-
-    return compiled_fast_step(system, u, gust)

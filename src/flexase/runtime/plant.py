@@ -55,9 +55,10 @@ import numpy as np
 from flexase.aero.gust import GustShape, darpa_intensity
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
-from flexase.dynamics.integrate import integrate, iteration_solver
-from flexase.dynamics.step_kernel import fast_step
-from flexase.errors import PlantError, TrimFailed
+from flexase.dynamics.compiled import fast_step
+from flexase.dynamics.integrate import integrate
+from flexase.dynamics.iteration_matrix import iteration_solver
+from flexase.errors import InputError, PlantError, TrimFailed
 from flexase.params import DEFAULT_MAX_STEP_S, GUST_SHAPES, MODAL_BOUND, Gust, PlantParameters
 from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
 from flexase.dynamics.system import AeroelasticSystem
@@ -208,7 +209,7 @@ class AircraftPlant:
         self._u = np.zeros(len(self.input_names))  # deg, N, then gust m/s
         try:
             self.actuators = Actuators(limits, self.input_names[:-1])
-        except ValueError as exc:
+        except InputError as exc:
             raise PlantError(f"actuator limits: {exc}") from None
         self.servo = np.zeros(self.actuators.n_states)  # deflections of the rate-limited surfaces [rad]
         self.time = 0.0
@@ -317,7 +318,7 @@ class AircraftPlant:
                                  f"({_TRIM_IMPORT_ERROR})")
             try:
                 result = _trim(self.system)
-            except ValueError as exc:
+            except InputError as exc:
                 raise PlantError(f"start_at_trim: {exc}") from None
             if not result.converged:
                 raise TrimFailed(f"start_at_trim: {result.message}")

@@ -53,11 +53,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexase.aero.gust import GustShape
-from flexase.analyses.campaign.case_data import (CASE_STATUSES, GUST_KINDS, OUTCOMES, SETTLE_WINDOW, CaseParameters,
-                                                 CaseResult, CaseSettings, actuator_limits, attitude_change_deg,
-                                                 bending_moment_name, case_model, classify, limits_option, peak,
-                                                 settle_ratio)
-from flexase.analyses.campaign.worker import PLANT_CACHE_SIZE, WORKER, FileRef, digest
+from flexase.analyses.campaign.case_data import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
+                                                 actuator_limits, attitude_change_deg, bending_moment_name,
+                                                 case_model, classify, peak, settle_ratio)
+from flexase.analyses.campaign.worker import WORKER, digest
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg
 from flexase.errors import InputError
@@ -67,10 +66,7 @@ from flexase.solvers.trim import trimmed_aircraft
 from flexase.structure import build_structure
 from flexase.synthesis.closed_loop import ClosedLoop
 
-# The case types and measures live in case_data.py (both routes use them); they stay importable from here.
-__all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "FileRef", "GUST_KINDS", "OUTCOMES",
-           "PLANT_CACHE_SIZE", "SETTLE_WINDOW", "attitude_change_deg", "limits_option", "plant_key", "run_case",
-           "settle_ratio"]
+__all__ = ["plant_key", "run_case", "tip_height", "trim_commands"]
 
 
 # -- the in-process route -----------------------------------------------------------------

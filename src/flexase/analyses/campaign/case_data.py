@@ -19,7 +19,7 @@ from flexase.aero.gust import darpa_intensity, one_minus_cosine_intensity
 from flexase.analyses.campaign.worker import WORKER, FileRef
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.model import flight_override, load_model, with_payload
-from flexase.params import GUST_KINDS
+from flexase.params import GUST_KINDS, Gust
 
 __all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS", "OUTCOMES",
            "SETTLE_WINDOW", "actuator_limits", "attitude_change_deg", "bending_moment_name", "case_model",
@@ -59,11 +59,16 @@ class CaseParameters:
     gradient_length_m: float | None = None
 
     @property
+    def gust(self) -> Gust:
+        """The case's gust as a :class:`flexase.params.Gust` (starting at t = 0)."""
+        if self.gust_kind == "darpa":
+            return Gust(u_g_m_s=self.u_g_m_s, t_g_s=self.t_g_s, shape=self.gust_shape)
+        return Gust.one_minus_cosine(self.u_g_m_s, self.gradient_length_m, self.airspeed_m_s, shape=self.gust_shape)
+
+    @property
     def duration_s(self) -> float:
         """How long the gust lasts [s]."""
-        if self.gust_kind == "darpa":
-            return float(self.t_g_s)
-        return 2.0 * float(self.gradient_length_m) / self.airspeed_m_s
+        return self.gust.t_g_s
 
     @property
     def gust_length_m(self) -> float:

@@ -27,7 +27,6 @@ from flexase.analyses.campaign.case_data import (SETTLE_WINDOW, CaseParameters, 
 from flexase.analyses.campaign.worker import WORKER
 from flexase.fmi.controller_file import load_controller
 from flexase.fmi.cosim import cosimulate
-from flexase.params import Gust
 
 __all__ = ["FmuFiles", "attitude_change_from_euler_deg", "prepare_fmus", "run_fmu_case"]
 
@@ -88,7 +87,7 @@ def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> C
     model = case_model(case, settings)
     moment = bending_moment_name(model, settings.bending_moment)
     parameters = {"payload_kg": case.payload_kg, "airspeed_m_s": case.airspeed_m_s,
-                  **Gust(u_g_m_s=case.u_g_m_s, t_g_s=case.duration_s, shape=case.gust_shape).fmu_parameters(),
+                  **case.gust.fmu_parameters(),
                   "max_step_s": settings.step_s}
     if settings.n_modes is not None:
         parameters["n_modes"] = settings.n_modes

@@ -38,13 +38,13 @@ from dataclasses import asdict, dataclass, field
 from itertools import product
 from pathlib import Path
 
-from flexase.analyses.campaign.case import GUST_KINDS, SETTLE_WINDOW, CaseParameters, limits_option
+from flexase.analyses.campaign.case_data import SETTLE_WINDOW, CaseParameters, limits_option
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
 from flexase.model import load_model, values
 from flexase.model.source import read_document
-from flexase.params import GUST_SHAPES
+from flexase.params import GUST_KINDS, GUST_SHAPES
 from flexase.synthesis.spec import default_spec_path, load_design_spec
 
 __all__ = ["CampaignSpec", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
@@ -98,7 +98,7 @@ class CampaignSpec:
         the model's ``<model stem>_hinf.toml``).
     options : dict
         Plant and closed-loop options handed to every case: ``actuator_limits`` (the
-        ``[limits]`` table, :func:`flexase.analyses.campaign.case.limits_option`).
+        ``[limits]`` table, :func:`flexase.analyses.campaign.case_data.limits_option`).
     """
 
     path: Path
