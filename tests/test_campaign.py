@@ -365,8 +365,9 @@ def test_no_traceback_for_an_unreachable_scheduler(models_dir, controller16, tmp
     spec.write_text(f"[campaign]\nmodel = '{models_dir / 'flying_wing.toml'}'\ncontroller = '{controller16}'\n"
                     "t_end_s = 3.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\nu_g_m_s = 1.0\nt_g_s = 1.0\n")
     shutil.rmtree(tmp_path / "out", ignore_errors=True)
-    assert main(["campaign", str(spec), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "out")]) == 2
-    assert "cannot connect" in capsys.readouterr().err
+    assert main(["campaign", str(spec), "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "out")]) == 75
+    err = capsys.readouterr().err
+    assert "cannot connect" in err and "Traceback" not in err
 
 
 def test_docs_document_every_spec_key():

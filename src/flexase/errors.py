@@ -20,7 +20,11 @@
   an H-infinity design that does not stabilise): exit status 1;
 
   * :class:`TrimFailed` -- the trim an analysis starts from did not converge;
-  * :class:`DesignFailed` -- the H-infinity design failed.
+  * :class:`DesignFailed` -- the H-infinity design failed;
+
+* :class:`ClusterError` -- the computing infrastructure failed, not the input nor a solver
+  (a Dask scheduler lost, unreachable or silent, no workers): exit status 75 (``EX_TEMPFAIL``,
+  try again: a campaign rerun resumes).
 
 Every class also derives from ``ValueError`` (what these errors were before the hierarchy
 existed), so a caller's ``except ValueError`` keeps catching them.  The converse does not
@@ -34,7 +38,7 @@ only fail through a bug in flexase (an internal invariant) raises ``RuntimeError
 
 from __future__ import annotations
 
-__all__ = ["BasisError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FileError", "FlexaseError",
+__all__ = ["BasisError", "ClusterError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FileError", "FlexaseError",
            "InputError", "ModelError", "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
 
 
@@ -110,3 +114,8 @@ class TrimFailed(SolverError):
 
 class DesignFailed(SolverError):
     """The H-infinity design failed (e.g. the controller does not stabilise the full-order model)."""
+
+
+class ClusterError(FlexaseError):
+    """The Dask cluster failed (scheduler lost or unreachable, no workers): not a result of
+    any case, which stay unrecorded for a rerun (CLI exit status 75)."""

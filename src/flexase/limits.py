@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from flexase import settings
 from flexase.errors import ResourceError
 
-__all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "Limit", "basis_bytes", "check_memory",
+__all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "Limit", "basis_bytes", "check_count", "check_memory",
            "check_run", "history_bytes", "machine_memory_bytes", "run_steps", "structure_bytes"]
 
 _MIB = 2 ** 20

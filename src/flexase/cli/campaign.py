@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from pathlib import Path
 
 from flexase.analyses.campaign import load_spec, run_campaign
 from flexase.cli.common import note, positive_int, print_report
+from flexase.errors import ClusterError
 
-__all__ = ["ProgressBar", "add_commands"]
+__all__ = ["CLUSTER_FAILED", "ProgressBar", "add_commands"]
+
+CLUSTER_FAILED = 75
+"""Exit status of a campaign stopped by its cluster (``EX_TEMPFAIL``: run it again to resume)."""
 
 
 def _clock(seconds: float) -> str:
@@ -64,8 +69,14 @@ def cmd_campaign(args) -> int:
     where = f"the scheduler at {args.scheduler}" if args.scheduler else \
         f"a local cluster of {args.workers or 'one worker per core'}{' workers' if args.workers else ''}"
     note(f"{bar.total} cases into {out} on {where}")
-    r = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, on_case=bar,
-                     retry_errors=args.retry_errors)
+    # Dask logs the faults of its own connections with tracebacks; a campaign reports them in one line
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    try:
+        r = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, on_case=bar,
+                         retry_errors=args.retry_errors, on_warning=lambda text: note(f"warning: {text}"))
+    except ClusterError as err:
+        print(f"\nflexase: error: {err}" if bar.tty else f"flexase: error: {err}", file=sys.stderr)
+        return CLUSTER_FAILED
     if bar.skipped == bar.total:
         bar.draw()
     print_report(r, args.json, f"{r.cases} cases: {r.completed} completed, {r.diverged} diverged, {r.errors} errors "

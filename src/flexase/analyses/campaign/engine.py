@@ -12,7 +12,16 @@ Rows are appended to ``results.csv`` as cases finish, so an interrupted campaign
 not recorded yet (``skipped`` counts the others).  A case whose worker process dies is
 rescheduled by Dask on another worker; if that worker dies too (the scheduler's
 ``distributed.scheduler.allowed-failures``, set to 1 on the clusters started here) the case
-is recorded as ``error`` with the reason and the campaign goes on.
+is recorded as ``error`` with the reason and the campaign goes on.  A fault of the cluster
+itself (the scheduler lost or silent, no workers; :mod:`flexase.analyses.campaign.cluster`)
+is no case's result: the run stops with a :class:`flexase.errors.ClusterError` and leaves
+the unfinished cases unrecorded for the rerun.
+
+Before any case: the spec's grid, steps and memory are within :mod:`flexase.limits` (the
+spec reader checks), one campaign holds the folder (:class:`~flexase.analyses.campaign.folder.FolderLock`),
+``results.csv`` is opened (a damaged line moved aside) or created, the plot files are
+writable, and a ``controller.npz`` or FMU in the folder that the campaign did not make is
+refused (:mod:`flexase.analyses.campaign.folder`).
 
 Files in ``DIR``: ``results.csv``; ``controller.npz`` and ``controller.json`` (what it was
 designed from) when designed; ``fmu/`` (the FMUs and ``fmu/source.json``) when built;
@@ -22,10 +31,10 @@ designed from) when designed; ``fmu/`` (the FMUs and ``fmu/source.json``) when b
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
 import uuid
+import warnings
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,20 +42,30 @@ from typing import Callable
 
 from flexase.analyses.campaign.case import plant_key, run_case
 from flexase.analyses.campaign.case_data import CaseResult, CaseSettings
+from flexase.analyses.campaign.cluster import connect, wait_any, wait_for_workers
+from flexase.analyses.campaign.folder import FolderLock, owned_file, write_owned
 from flexase.analyses.campaign.preparation import build_fmus, design_controller
 from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.campaign.worker import FileRef, digest
 from flexase.analyses.report import Report, detail
-from flexase.errors import InputError
+from flexase.errors import ClusterError, InputError
 from flexase.io import plots as figures
+from flexase.io.outputs import output_file
 from flexase.model import values
 
-__all__ = ["CAMPAIGN_FILES", "CampaignReport", "campaign_identity", "run_campaign", "start_client"]
+__all__ = ["CAMPAIGN_FILES", "CampaignReport", "CampaignWarning", "campaign_identity", "run_campaign",
+           "start_client"]
 
 CAMPAIGN_FILES = ("results.csv", "loads_envelope.png", "gust_map.png")
 ALLOWED_FAILURES = 1
 """Worker deaths a case survives on the clusters started here (then it is an error)."""
+
+
+class CampaignWarning(UserWarning):
+    """Something about the campaign folder the user should know (damaged rows moved aside)."""
+
+
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
 
 
@@ -100,17 +119,18 @@ def start_client(workers: int | None = None, scheduler: str | None = None):
     Raises
     ------
     InputError
-        The scheduler cannot be reached, or ``workers`` < 1.
+        A malformed scheduler address, or ``workers`` < 1.
+    ClusterError
+        The scheduler does not answer, or has no worker, within the timeouts of
+        :mod:`flexase.analyses.campaign.cluster`.
     """
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        client = connect(scheduler)
         try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        try:
+            wait_for_workers(client, f"--scheduler {scheduler}")
             yield client
         finally:
             client.close()
@@ -144,16 +164,26 @@ def _designed_controller(spec: CampaignSpec, client, out: Path, model_file: byte
     model and options, else designed now by a worker and written there."""
     path, source = out / "controller.npz", out / "controller.json"
     wanted = {"model": digest(model_file), "n_modes": spec.n_modes, **_design(spec)}
-    if path.is_file() and source.is_file():
-        with contextlib.suppress(ValueError):
-            if json.loads(source.read_text()) == wanted:
-                return path.read_bytes()
-    data = client.submit(design_controller, model_file, spec.model_path.name, spec.design_spec.read_bytes(),
-                         spec.design_spec.name, n_modes=spec.n_modes, pure=False,
-                         key=f"design-{uuid.uuid4().hex[:8]}", **spec.design).result()
-    path.write_bytes(data)
-    source.write_text(json.dumps(wanted) + "\n")
+    data = owned_file(path, source, wanted)
+    if data is not None:
+        return data
+    data = _result(client, client.submit(design_controller, model_file, spec.model_path.name,
+                                         spec.design_spec.read_bytes(), spec.design_spec.name, n_modes=spec.n_modes,
+                                         pure=False, key=f"design-{uuid.uuid4().hex[:8]}", **spec.design),
+                   "the controller design")
+    write_owned({path: data}, source, wanted)
     return data
+
+
+def _result(client, future, what: str):
+    """The result of a preparation task (a design, an FMU build), every wait bounded."""
+    wait_any(client, [future], f"the campaign, waiting for {what}")
+    try:
+        return future.result()
+    except Exception as exc:  # noqa: BLE001 - sorted below: the task's own error, or the cluster's
+        if _is_cluster_fault(exc):
+            raise ClusterError(f"the campaign, waiting for {what}: {_cluster_reason(exc)}") from None
+        raise
 
 
 def _fmus(spec: CampaignSpec, client, out: Path, model_file: bytes, controller_file: bytes) -> tuple:
@@ -167,34 +197,66 @@ def _fmus(spec: CampaignSpec, client, out: Path, model_file: bytes, controller_f
     folder = out / "fmu"
     plant, controller, source = folder / PLANT_FMU_NAME, folder / CONTROLLER_FMU_NAME, folder / "source.json"
     wanted = {"model": digest(model_file), "controller": digest(controller_file)}
-    if plant.is_file() and controller.is_file() and source.is_file():
-        with contextlib.suppress(ValueError):
-            if json.loads(source.read_text()) == wanted:
-                return plant.read_bytes(), controller.read_bytes()
-    data = client.submit(build_fmus, model_file, spec.model_path.name, controller_file, pure=False,
-                         key=f"build-fmus-{uuid.uuid4().hex[:8]}").result()
-    folder.mkdir(parents=True, exist_ok=True)
-    plant.write_bytes(data[0])
-    controller.write_bytes(data[1])
-    source.write_text(json.dumps(wanted) + "\n")
+    found = owned_file(plant, source, wanted), owned_file(controller, source, wanted)
+    if None not in found:
+        return found
+    data = _result(client, client.submit(build_fmus, model_file, spec.model_path.name, controller_file, pure=False,
+                                         key=f"build-fmus-{uuid.uuid4().hex[:8]}"), "the FMU build")
+    write_owned({plant: data[0], controller: data[1]}, source, wanted)
     return data
 
 
-def _failure(exc: BaseException) -> CaseResult:
-    """The error result of a task that did not return (its worker died, or Dask failed)."""
+def check_folder(out: Path, spec: CampaignSpec, plots: bool) -> None:
+    """Refuse, before any case, a campaign folder whose outputs cannot be written or that
+    holds files this campaign would overwrite but did not make.
+
+    Raises
+    ------
+    InputError
+    """
+    from flexase.fmi.build import CONTROLLER_FMU_NAME, PLANT_FMU_NAME
+
+    if plots:
+        for name in CAMPAIGN_FILES[1:]:
+            output_file(out / name, "the campaign's plot")
+    fresh = not (out / "results.csv").is_file()
+    ours = [out / "controller.npz", out / "controller.json", out / "fmu" / PLANT_FMU_NAME,
+            out / "fmu" / CONTROLLER_FMU_NAME, out / "fmu" / "source.json"]
+    if fresh:
+        ours += [out / name for name in CAMPAIGN_FILES[1:]]
+    for path in ours:
+        if fresh and path.exists():
+            raise InputError(f"{path}: exists in a folder without a campaign (no results.csv); this campaign "
+                             "would overwrite it: move it away or use another --out")
+        if path.exists() and not path.is_file():
+            raise InputError(f"{path}: is a folder; the campaign writes a file there")
+
+
+def _is_cluster_fault(exc: BaseException) -> bool:
+    """True unless ``exc`` is the case's own failure (its worker died on every retry): a
+    task here never raises (:func:`~flexase.analyses.campaign.case.run_case` returns its
+    errors), so any other exception is Dask's (cancelled by a lost scheduler, a lost
+    connection, a timeout)."""
     from distributed import KilledWorker
 
-    if isinstance(exc, KilledWorker):
-        reason = (f"its worker process died while running it, on every retry ({exc.args[0] if exc.args else ''}"
-                  f"; last worker {exc.last_worker.address if getattr(exc, 'last_worker', None) else '?'})")
-    else:
-        reason = f"{type(exc).__name__}: {exc}"
+    return not isinstance(exc, KilledWorker)
+
+
+def _cluster_reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())[:160]
+    return f"{type(exc).__name__}{': ' + text if text else ''}"
+
+
+def _failure(exc: BaseException) -> CaseResult:
+    """The error result of a case whose worker process died on every retry (KilledWorker)."""
+    reason = (f"its worker process died while running it, on every retry ({exc.args[0] if exc.args else ''}"
+              f"; last worker {exc.last_worker.address if getattr(exc, 'last_worker', None) else '?'})")
     return CaseResult(status="error", outcome="", message=f"task failed: {reason}")
 
 
 def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, scheduler: str | None = None,
                  client=None, on_case: Callable[[dict, bool], None] | None = None, retry_errors: bool = False,
-                 plots: bool = True) -> CampaignReport:
+                 plots: bool = True, on_warning: Callable[[str], None] | None = None) -> CampaignReport:
     """Run every case of ``spec`` not yet recorded in ``out/results.csv``.
 
     Parameters
@@ -215,6 +277,9 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
         Run the cases recorded as ``error`` again.
     plots : bool
         Write the loads envelope and the gust map.
+    on_warning : callable, optional
+        ``on_warning(text)`` for a remark on the folder (damaged rows of ``results.csv``
+        moved aside); default a :class:`CampaignWarning`.
 
     Returns
     -------
@@ -223,8 +288,12 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
     Raises
     ------
     InputError
-        An argument of the wrong type, an unusable campaign folder, an unreachable
-        scheduler, ``workers`` < 1.
+        An argument of the wrong type, an unusable campaign folder (unwritable, held by
+        another running campaign, holding a file the campaign did not make), a malformed
+        scheduler address, ``workers`` < 1.
+    ClusterError
+        The cluster failed (scheduler unreachable, silent or lost, no workers); the
+        unfinished cases are not recorded, a rerun runs them.
     KeyboardInterrupt
         After cancelling the pending cases; every finished row is in ``results.csv``.
     """
@@ -237,13 +306,30 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
     values.argument(plots, "plots", values.boolean)
     if on_case is not None and not callable(on_case):
         raise InputError(f"on_case = {on_case!r}: expected a function on_case(row, skipped) or None")
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"out = {out}: is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"out = {out}: cannot create the folder ({exc.strerror or exc})") from None
+    with FolderLock(out):
+        return _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plots, on_warning)
+
+
+def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plots, on_warning) -> CampaignReport:
     model_file = spec.model_path.read_bytes()
     controller_file = spec.controller_path.read_bytes() if spec.controller_path is not None else None
     identity = campaign_identity(spec, model_file, controller_file)
     cases = spec.cases()
     ids = [case_id(c, identity) for c in cases]
     results = ResultsFile(out / "results.csv")
+    for text in results.warnings:
+        if on_warning is not None:
+            on_warning(text)
+        else:
+            warnings.warn(text, CampaignWarning, stacklevel=3)
+    check_folder(out, spec, plots)
+    results.start()
     recorded = {i for i in ids if i in results.rows
                 and not (retry_errors and results.rows[i]["status"] == "error")}
     pending = [(i, c) for i, c in zip(ids, cases) if i not in recorded]
@@ -265,8 +351,13 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
         files.append("controller.npz")
     if plots and rows:
         name = spec.path.stem
-        figures.plot_loads_envelope(rows, title=f"{name}: peak loads", path=out / "loads_envelope.png")
-        figures.plot_gust_map(rows, title=f"{name}: outcome", path=out / "gust_map.png")
+        for plot, path, title in ((figures.plot_loads_envelope, out / "loads_envelope.png", "peak loads"),
+                                  (figures.plot_gust_map, out / "gust_map.png", "outcome")):
+            try:
+                plot(rows, title=f"{name}: {title}", path=path)
+            except OSError as exc:
+                raise InputError(f"{path}: cannot write the plot ({exc.strerror or exc}); every row is in "
+                                 f"{out / 'results.csv'}") from None
         files += ["loads_envelope.png", "gust_map.png"]
     count = {s: sum(r["status"] == s for r in rows) for s in ("completed", "diverged", "error")}
     return CampaignReport(cases=len(cases), completed=count["completed"], diverged=count["diverged"],
@@ -274,8 +365,6 @@ def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, schedul
 
 
 def _run(spec, client, out, pending, results, model_file, controller_file, on_case) -> None:
-    from distributed import as_completed
-
     if controller_file is None:
         controller_file = _designed_controller(spec, client, out, model_file)
     run = uuid.uuid4().hex[:8]
@@ -300,30 +389,40 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
     # and the scheduler never holds the whole grid.
     queue = deque(sorted(pending, key=lambda item: repr(plant_key(item[1], settings)[4:])))
     futures: dict = {}
-    finished = as_completed()
 
     def submit_more():
-        capacity = max(1, sum(client.nthreads().values()))
+        try:
+            capacity = max(1, sum(client.nthreads().values()))
+        except Exception as exc:  # noqa: BLE001 - the scheduler did not answer
+            raise ClusterError(f"the campaign: lost the scheduler ({_cluster_reason(exc)})") from None
         while queue and len(futures) < capacity:
             cid, case = queue.popleft()
             future = client.submit(run_case, case, settings, key=f"case-{cid}-{run}", pure=False)
             futures[future] = (cid, case)
-            finished.add(future)
 
     try:
         submit_more()
-        for future in finished:
-            cid, case = futures.pop(future)
-            try:
-                result = future.result()
-            except Exception as exc:  # noqa: BLE001 - the case is recorded as an error
-                result = _failure(exc)
-            row = results.append(cid, case, result)
-            if on_case is not None:
-                on_case(row, False)
+        while futures:
+            fault = None
+            for future in sorted(wait_any(client, futures, "the campaign"), key=lambda f: f.key):
+                try:
+                    result = future.result()
+                except Exception as exc:  # noqa: BLE001 - sorted: the case's failure, or the cluster's
+                    if _is_cluster_fault(exc):
+                        fault = fault or exc  # no row: the case was not at fault; the others are recorded
+                        continue
+                    result = _failure(exc)
+                cid, case = futures.pop(future)
+                row = results.append(cid, case, result)
+                if on_case is not None:
+                    on_case(row, False)
+            if fault is not None:
+                raise ClusterError(f"the campaign: the cluster failed ({_cluster_reason(fault)}); {len(futures)} "
+                                   f"unfinished case(s) left unrecorded, a rerun into the same folder runs them")
             submit_more()
     finally:
-        client.cancel(list(futures), force=True)
+        with contextlib.suppress(Exception):
+            client.cancel(list(futures), force=True)
         if plugin is not None:
             with contextlib.suppress(Exception):
                 client.unregister_worker_plugin(plugin)

@@ -6,14 +6,19 @@ Columns (:data:`COLUMNS`): ``case_id``, the case parameters (``payload_kg``,
 ``gradient_length_m``; the timing that does not apply is empty), ``gust_duration_s``,
 ``gust_length_m``, then the fields of :class:`flexase.analyses.campaign.case_data.CaseResult`.
 Numbers are written with 17 significant digits (exact round trip); NaN as an empty field.
-A row cut short (a process killed while writing it) is ignored when read back; a case
-recorded twice (rerun with ``retry_errors``) counts by its last row.
+Every row is one line (messages are made one line), so a damaged line cannot hide the
+next: a line that is not a whole row (cut short by a killed process, an unclosed quote, a
+field that is not a number, an unknown status) is moved aside, verbatim, to
+``results.csv.damaged-N`` (the first free N) when the file is opened, and the file is
+rewritten without it (atomically); :attr:`ResultsFile.warnings` says which line went
+where.  A case recorded twice (rerun with ``retry_errors``) counts by its last row.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+import os
 from dataclasses import asdict, fields
 from pathlib import Path
 
@@ -26,6 +31,7 @@ PARAMETER_COLUMNS = [f.name for f in fields(CaseParameters)]
 COLUMNS = ["case_id", *PARAMETER_COLUMNS, "gust_duration_s", "gust_length_m", *[f.name for f in fields(CaseResult)]]
 NUMERIC = {"payload_kg", "airspeed_m_s", "u_g_m_s", "t_g_s", "gradient_length_m", "gust_duration_s", "gust_length_m",
            "t_end_s", "settle_ratio", "wall_s", "cpu_s", "setup_s"} | {c for c in COLUMNS if c.startswith("peak_")}
+STATUSES = ("completed", "diverged", "error")
 
 
 def _text(value) -> str:
@@ -46,6 +52,34 @@ def _parsed(row: dict) -> dict:
     return out
 
 
+def _row(line: str) -> tuple[dict | None, str]:
+    """One line of the file as a parsed row, or (None, what is wrong with it)."""
+    try:
+        (fields_,) = list(csv.reader([line], strict=True))
+    except (csv.Error, ValueError):
+        return None, "cut short or an unclosed quote"
+    if len(fields_) != len(COLUMNS):
+        return None, f"{len(fields_)} fields instead of {len(COLUMNS)} (cut short?)"
+    row = dict(zip(COLUMNS, fields_))
+    if not row["case_id"]:
+        return None, "no case_id"
+    if row["status"] not in STATUSES:
+        return None, f"status {row['status'][:20]!r} is not one of {', '.join(STATUSES)}"
+    for key in NUMERIC:
+        try:
+            float(row[key] or "nan")
+        except ValueError:
+            return None, f"{key} = {row[key][:20]!r} is not a number"
+    return _parsed(row), ""
+
+
+def _free(path: Path) -> Path:
+    n = 1
+    while path.with_name(f"{path.name}.damaged-{n}").exists():
+        n += 1
+    return path.with_name(f"{path.name}.damaged-{n}")
+
+
 class ResultsFile:
     """The results file of a campaign folder.
 
@@ -54,27 +88,91 @@ class ResultsFile:
     path : Path
         ``DIR/results.csv``; created with its header on the first :meth:`append`.
 
+    Attributes
+    ----------
+    rows : dict
+        The recorded rows by ``case_id`` (numbers as floats, NaN for empty).
+    warnings : list of str
+        One line per damaged line moved aside when the file was opened (file, line, reason,
+        where it went).
+
     Raises
     ------
     InputError
         An existing file whose header is not :data:`COLUMNS` (another program's file, or
-        one of another flexase version): it is left as it is.
+        one of another flexase version): it is left as it is; a path that is not a
+        regular file, or a file that cannot be read or written.
     """
 
     def __init__(self, path):
         self.path = Path(path)
         self.rows: dict[str, dict] = {}
+        self.warnings: list[str] = []
         self._handle = None
+        if self.path.exists() and not self.path.is_file():
+            raise InputError(f"{self.path}: is not a regular file (a folder?); the campaign's results go there")
+        try:
+            data = self.path.read_bytes() if self.path.is_file() else b""
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot read it ({exc.strerror or exc})") from None
+        if not data:
+            return
+        text = data.decode("utf-8", errors="replace")
+        lines = [line + "\n" for line in text.split("\n")]  # only "\n" ends a row, not "\u2028"
+        lines[-1] = lines[-1][:-1]
+        header = next(csv.reader([lines[0]]), [])
+        if header != COLUMNS:
+            raise InputError(f"{self.path}: not a results file of this campaign format (columns "
+                             f"{header[:4]}...); use another --out folder")
+        kept, damaged = [lines[0]], []
+        for number, line in enumerate(lines[1:], start=2):
+            if not line.strip():
+                continue
+            row, reason = _row(line.rstrip("\r\n"))
+            if row is None or not line.endswith("\n"):
+                damaged.append((number, line, reason or "cut short (no end of line)"))
+            else:
+                self.rows[row["case_id"]] = row
+                kept.append(line)
+        if damaged:
+            self._quarantine(kept, damaged)
+
+    def _quarantine(self, kept: list, damaged: list) -> None:
+        """Move the damaged lines to ``results.csv.damaged-N`` and rewrite the file without them."""
+        aside = _free(self.path)
+        temporary = self.path.with_name(f".{self.path.name}.rewrite")
+        try:
+            with aside.open("x", newline="") as fh:
+                fh.writelines(line if line.endswith("\n") else line + "\r\n" for _, line, _ in damaged)
+            with temporary.open("w", newline="") as fh:
+                fh.writelines(kept)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(temporary, self.path)
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot move its damaged rows aside to {aside} "
+                             f"({exc.strerror or exc})") from None
+        shown = "; ".join(f"line {n}: {reason}" for n, _, reason in damaged[:3])
+        more = f" and {len(damaged) - 3} more" if len(damaged) > 3 else ""
+        self.warnings.append(f"{self.path}: {len(damaged)} damaged row{'s' if len(damaged) > 1 else ''} "
+                             f"({shown}{more}) moved to {aside}; those cases run again")
+
+    def start(self) -> None:
+        """Create the file with its header if it does not exist (before the first case, so
+        that an unwritable file is found before any compute).
+
+        Raises
+        ------
+        InputError
+            The file cannot be created.
+        """
         if self.path.is_file() and self.path.stat().st_size > 0:
-            with self.path.open(newline="") as fh:
-                reader = csv.reader(fh)
-                header = next(reader, [])
-                if header != COLUMNS:
-                    raise InputError(f"{self.path}: not a results file of this campaign format (columns "
-                                     f"{header[:4]}...); use another --out folder")
-                for values in reader:
-                    if len(values) == len(COLUMNS) and values[0]:
-                        self.rows[values[0]] = _parsed(dict(zip(COLUMNS, values)))
+            return
+        try:
+            with self.path.open("w", newline="") as fh:
+                csv.writer(fh).writerow(COLUMNS)
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot write it ({exc.strerror or exc})") from None
 
     def append(self, cid: str, case: CaseParameters, result: CaseResult) -> dict:
         """Write one row (flushed at once) and return it as a dict (numbers as floats)."""

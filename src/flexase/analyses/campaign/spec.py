@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass, field
 from itertools import product
 from pathlib import Path
 
+from flexase import limits as resource
 from flexase.analyses.campaign.case_data import SETTLE_WINDOW, CaseParameters, limits_option
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.errors import InputError, ModelError, SpecError
@@ -149,6 +150,9 @@ def load_spec(path) -> CampaignSpec:
     SpecError
         A missing or unreadable file, bad TOML, an unknown or missing key, a value out of
         range, a model or controller file that does not exist, a bad model file.
+    ResourceError
+        A grid of more cases than :data:`flexase.limits.POINTS`, a case of more steps than
+        :data:`flexase.limits.STEPS`, a basis beyond :data:`flexase.limits.MEMORY`.
     """
     path = Path(values.argument(path, "path", values.file_name))
     return spec_from_dict(read_document(path, SpecError), path)
@@ -187,6 +191,20 @@ def spec_from_dict(data: dict, path, base: Path | None = None) -> CampaignSpec:
         raise SpecError(path, exc.where, exc.reason) from None
 
 
+def _length(value) -> int:
+    return len(value) if isinstance(value, list) else 1
+
+
+def _check_grid(path: Path, grid: dict, entries: list) -> None:
+    """Refuse a grid of more cases than :data:`flexase.limits.POINTS` from the lengths of its
+    lists, before any list is validated or any case made."""
+    count = _length(grid.get("payload_kg", 0.0)) * _length(grid.get("airspeed_m_s", 0.0)) * sum(
+        _length(e.get("u_g_m_s", 0.0)) * _length(e.get("t_g_s", e.get("gradient_length_m", 0.0)))
+        for e in entries if isinstance(e, dict))
+    resource.check_count(resource.POINTS, count, f"{path}: grid: a campaign of payloads x airspeeds x gusts",
+                         "split the grid into several campaigns (or raise the limit)")
+
+
 def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     values.table(data, "", required=("campaign", "grid"), optional=("design", "fmu", "limits"))
     top = values.table(data["campaign"], "campaign", *SPEC_TABLES["campaign"])
@@ -209,9 +227,18 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
         except InputError as exc:
             raise values.Invalid("campaign.controller", str(exc)) from None
     route = values.choice(top.get("route", "in-process"), "campaign.route", ROUTES)
+    n_dof = 6 * model.n_nodes
     n_modes = values.integer(top["n_modes"], "campaign.n_modes", minimum=7) if "n_modes" in top else None
+    if n_modes is not None and n_modes > n_dof:
+        raise values.Invalid("campaign.n_modes", f"{n_modes} modes: the model has {model.n_nodes} nodes, at most "
+                                                 f"{n_dof} modes")
     step = values.number(top.get("step_s", 0.02), "campaign.step_s", minimum=0.0, exclusive=True)
     t_end = values.number(top["t_end_s"], "campaign.t_end_s", minimum=0.0, exclusive=True)
+    resource.check_run(t_end, step, what=f"{path}: campaign: every case, a run", advice="lengthen "
+                       "campaign.step_s or shorten campaign.t_end_s")
+    if n_modes is not None:
+        resource.check_memory(resource.basis_bytes(n_modes, model.n_nodes), f"{path}: campaign.n_modes = "
+                              f"{n_modes} on {model.n_nodes} nodes", "use fewer modes")
     limit = values.number(top.get("attitude_limit_deg", 45.0), "campaign.attitude_limit_deg", minimum=0.0,
                           exclusive=True)
     settle = values.number(top.get("settle_fraction", 0.2), "campaign.settle_fraction", minimum=0.0,
@@ -239,7 +266,9 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     airspeeds = _values(grid.get("airspeed_m_s", model.flight.airspeed), "grid.airspeed_m_s", minimum=0.0,
                         exclusive=True)
     gusts = []
-    for i, entry in enumerate(values.tables(grid["gust"], "grid.gust", nonempty=True)):
+    entries = values.tables(grid["gust"], "grid.gust", nonempty=True)
+    _check_grid(path, grid, entries)
+    for i, entry in enumerate(entries):
         where = f"grid.gust[{i}]"
         values.table(entry, where, *SPEC_TABLES["grid.gust"])
         kind = values.choice(entry["kind"], f"{where}.kind", GUST_KINDS)

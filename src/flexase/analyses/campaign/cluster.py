@@ -1,0 +1,148 @@
+"""The Dask side of a campaign with a bound on every wait: connecting to a scheduler, waiting
+for workers, waiting for the cases, and telling a failed case from a failed cluster.
+
+Every connect and wait here ends within its timeout with a
+:class:`flexase.errors.ClusterError` (one line, no Dask traceback): a silent listener at
+the scheduler's address, a service that is not a Dask scheduler, a scheduler without
+workers, a scheduler that goes away, a worker pool that goes away.  Such a fault is never
+a case's result: the cases it interrupted stay unrecorded and a rerun runs them.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from urllib.parse import urlsplit
+
+from flexase.errors import ClusterError, InputError
+
+__all__ = ["CONNECT_TIMEOUT_S", "WORKER_TIMEOUT_S", "check_address", "connect", "wait_any", "wait_for_workers"]
+
+CONNECT_TIMEOUT_S = 20.0
+"""Longest wait for a scheduler to answer a connection [s]."""
+WORKER_TIMEOUT_S = 120.0
+"""Longest wait for a first worker, or without any worker while cases are pending [s]."""
+POLL_S = 2.0
+"""How often a wait for cases looks at the cluster [s]."""
+
+
+def check_address(scheduler: str) -> str:
+    """``scheduler`` if it is a ``tcp://host:port`` (or ``host:port``) address.
+
+    Raises
+    ------
+    InputError
+        Another protocol (``ucx://``, ``inproc://``, ...), no host or no port.
+    """
+    text = scheduler if "://" in scheduler else f"tcp://{scheduler}"
+    parts = urlsplit(text)
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme != "tcp":
+        raise InputError(f"--scheduler {scheduler}: only tcp://host:port addresses are supported "
+                         f"(not {parts.scheme}://)")
+    if not parts.hostname or port is None or parts.path not in ("", "/"):
+        raise InputError(f"--scheduler {scheduler}: expected tcp://host:port")
+    return text
+
+
+def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S):
+    """A ``distributed.Client`` of the scheduler at ``scheduler``, connected within
+    ``timeout_s`` [s].
+
+    Raises
+    ------
+    InputError
+        A malformed address (:func:`check_address`).
+    ClusterError
+        Nothing answered as a Dask scheduler within ``timeout_s`` (refused, silent, or
+        another service).
+    """
+    from distributed import Client
+
+    address = check_address(scheduler)
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    box: dict = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(address, timeout=f"{timeout_s}s")
+        except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
+            box["error"] = exc
+
+    # Client() itself can wait forever on a listener that never answers the handshake: run
+    # it in a daemon thread and stop waiting for it at the deadline.
+    thread = threading.Thread(target=attempt, name="flexase-connect", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 5.0)
+    if "client" in box:
+        return box["client"]
+    if "error" in box and isinstance(box["error"], MemoryError):
+        reason = "it answered something that is not the Dask protocol"
+    elif "error" in box:
+        reason = f"{type(box['error']).__name__}: {' '.join(str(box['error']).split())[:200]}"
+    else:
+        reason = f"no Dask scheduler answered within {timeout_s:g} s"
+    raise ClusterError(f"--scheduler {scheduler}: cannot connect ({reason})")
+
+
+def _workers(client) -> int:
+    try:
+        return len(client.scheduler_info(n_workers=-1)["workers"])
+    except TypeError:  # older distributed: no n_workers
+        return len(client.scheduler_info()["workers"])
+
+
+def wait_for_workers(client, where: str, timeout_s: float = WORKER_TIMEOUT_S) -> None:
+    """Return once the scheduler has a worker; at most ``timeout_s`` [s].
+
+    Raises
+    ------
+    ClusterError
+        No worker within ``timeout_s``, or the scheduler went away.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            if _workers(client) > 0:
+                return
+        except Exception as exc:  # noqa: BLE001 - any failure to ask is the cluster's
+            raise ClusterError(f"{where}: the scheduler does not answer ({type(exc).__name__})") from None
+        if time.monotonic() > deadline:
+            raise ClusterError(f"{where}: no worker joined within {timeout_s:g} s; start workers "
+                               f"(dask worker ADDRESS) and run the campaign again")
+        time.sleep(0.5)
+
+
+def wait_any(client, futures, where: str, timeout_s: float = WORKER_TIMEOUT_S) -> set:
+    """The futures of ``futures`` that are done, waiting until one is.
+
+    Raises
+    ------
+    ClusterError
+        The client lost its scheduler, or the cluster had no worker for ``timeout_s`` [s]
+        while cases were pending.
+    """
+    from distributed import wait
+
+    idle_since = None
+    while True:
+        try:
+            done, _ = wait(list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            if done:
+                return set(done)
+        except TimeoutError:
+            pass
+        if client.status not in ("running", "connecting"):
+            raise ClusterError(f"{where}: lost the connection to the scheduler")
+        try:
+            workers = _workers(client)
+        except Exception:  # noqa: BLE001 - the scheduler did not answer
+            raise ClusterError(f"{where}: lost the connection to the scheduler") from None
+        now = time.monotonic()
+        idle_since = None if workers else (idle_since or now)
+        if idle_since is not None and now - idle_since > timeout_s:
+            raise ClusterError(f"{where}: no worker for {timeout_s:g} s while cases were pending")
