@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from flexase import settings
 from flexase.errors import ResourceError
 
-__all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "Limit", "basis_bytes", "check_count", "check_memory",
+__all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "MIN_TIME_S", "Limit", "basis_bytes", "check_count", "check_memory",
            "check_run", "history_bytes", "machine_memory_bytes", "run_steps", "structure_bytes"]
 
 _MIB = 2 ** 20
@@ -192,10 +192,17 @@ def run_steps(t_end: float, step: float) -> float:
     return float(max(steps, 1))
 
 
+MIN_TIME_S = 1e-6
+"""Shortest step or run length [s] of any run.  Flight dynamics has no time scale below a
+millisecond; below about 1e-16 t a step no longer advances the time t in floating point,
+and a subnormal step (5e-324 s) makes the integrator's iteration matrix the identity."""
+
+
 def check_run(t_end: float, step: float, n_values: int | None = None, *, what: str = "a run",
               advice: str = "lengthen the step or shorten the run") -> float:
     """Refuse a fixed-step run of ``t_end`` [s] at ``step`` [s] with more than :data:`STEPS`
-    steps, or whose stored history of ``n_values`` floats per step exceeds :data:`MEMORY`.
+    steps, or whose stored history of ``n_values`` floats per step exceeds :data:`MEMORY`,
+    or a ``step`` or ``t_end`` below :data:`MIN_TIME_S`.
 
     Returns
     -------
@@ -208,6 +215,10 @@ def check_run(t_end: float, step: float, n_values: int | None = None, *, what: s
     """
     steps = run_steps(t_end, step)
     text = f"{what} of t_end = {t_end:g} s at step = {step:g} s"
+    for name, value in (("step", step), ("t_end", t_end)):
+        if not value >= MIN_TIME_S:
+            raise ResourceError(f"{text}: {name} is below {MIN_TIME_S:g} s, the shortest time of a run; give a "
+                                f"longer {name}")
     check_count(STEPS, steps, text, advice)
     if n_values is not None:
         check_memory(history_bytes(steps + 1, n_values), f"{text} ({n_values} values per step)", advice)

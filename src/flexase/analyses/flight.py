@@ -143,7 +143,8 @@ def trim(model, *, payload_kg: float | None = None, n_modes: int | None = None,
 def _trimmed(model, payload_kg, n_modes, rigid) -> TrimReport:
     report = trim(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid)
     if not report.converged:
-        raise TrimFailed(f"trim did not converge: {report.message}")
+        message = report.message
+        raise TrimFailed(message if message.startswith("trim") else f"trim did not converge: {message}")
     return report
 
 

@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from flexase import limits
 from flexase.cli.common import UsageError, exit_status, finite_float
 from flexase.cli.options import renamed_option
 
@@ -16,13 +17,14 @@ def cmd_cosim(args) -> int:
     from flexase.fmi.cosim import cosimulate
     from flexase.params import Gust
 
+    if args.step <= 0 or args.t_end <= 0:
+        raise UsageError("--step and --t-end must be positive")
+    limits.check_run(args.t_end, args.step, what="a co-simulation", advice="lengthen --step or shorten --t-end")
     for label, path in (("--plant", args.plant), ("--controller", args.controller)):
         if not Path(path).is_file():
             raise UsageError(f"{label} {path}: no such FMU (build them with: python build_fmu.py)")
     if args.input is not None and not Path(args.input).is_file():
         raise UsageError(f"--input {args.input}: no such file")
-    if args.step <= 0 or args.t_end <= 0:
-        raise UsageError("--step and --t-end must be positive")
     gust = None
     if args.u_g_m_s is not None or args.t_g_s is not None:
         if args.u_g_m_s is None or args.t_g_s is None or args.t_g_s <= 0:

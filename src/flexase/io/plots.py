@@ -51,10 +51,20 @@ def drawable(values) -> np.ndarray:
 
 
 def _finish(fig, path, dpi: int = 120):
-    """Lay out ``fig`` and write it to ``path`` (PNG) if given; returns ``fig``."""
+    """Lay out ``fig`` and write it to ``path`` (PNG, at that very path: no ``.png`` added)
+    if given; returns ``fig``.
+
+    Raises
+    ------
+    OSError
+        The file cannot be written (``filename`` is ``path``).
+    """
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=dpi)
+        try:
+            fig.savefig(path, dpi=dpi, format="png")
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
     return fig
 
 

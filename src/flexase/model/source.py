@@ -83,4 +83,4 @@ def _read_text(path) -> str:
         data = fh.read(limit + 1)
     if len(data) > limit:
         raise too_large
-    return data.decode("utf-8")
+    return data.decode("utf-8-sig")  # a byte-order mark (some editors write one) is not TOML

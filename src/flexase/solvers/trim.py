@@ -15,16 +15,21 @@ equations vanish by symmetry).  Newton's method with the analytic Jacobian
 (system Jacobian + the derivative of the nodal orientations through the
 strain integration), a backtracking line search, and a continuation in
 gravity when a direct solve fails.  A trim that does not converge is
-reported as such, never returned as if it had.
+reported as such, never returned as if it had; nor is a solution outside the model's range
+of validity (:data:`flexase.dynamics.envelope.DEFAULT_ENVELOPE`: a strip's angle of attack
+beyond 15 deg, a pitch or roll beyond 60 deg), which the equations admit but which means
+nothing.  Angles are reported wrapped to (-180, 180] deg.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from flexase.dynamics import kinematics as kin
+from flexase.dynamics.envelope import DEFAULT_ENVELOPE, OUTSIDE, violation
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.errors import InputError, TrimFailed
 from flexase.solvers.newton import newton
@@ -312,7 +317,23 @@ def trim(system: AeroelasticSystem, *, tol: float = 1e-8, max_iterations: int = 
                 message = (f"trim did not converge: the aircraft is not symmetric (antisymmetric "
                            f"rigid-body rates up to {worst:.3g} at the symmetric trim: check the "
                            f"engine and control groups)")
+    if ok:
+        x, _, _, _ = problem.build(z, with_shape=False)
+        outside = violation(system, x, None, DEFAULT_ENVELOPE)
+        if outside is not None:
+            ok = False
+            message = f"trim failed: the solution is {OUTSIDE}: {outside}"
     return _result(problem, z, ok, message, total)
+
+
+def wrap_deg(angle_deg: float) -> float:
+    """``angle_deg`` [deg] wrapped to (-180, 180]."""
+    wrapped = math.fmod(float(angle_deg), 360.0)
+    if wrapped > 180.0:
+        wrapped -= 360.0
+    elif wrapped <= -180.0:
+        wrapped += 360.0
+    return wrapped
 
 
 def _result(problem: TrimProblem, z, converged, message, iterations) -> TrimResult:
@@ -333,8 +354,8 @@ def _result(problem: TrimProblem, z, converged, message, iterations) -> TrimResu
     engine_gains = sum(gain for _, gain in group.parts)
     return TrimResult(state=x, inputs=u, unknowns=np.array(z), converged=bool(converged), message=message,
                       iterations=iterations, alpha_deg=alpha_local,
-                      pitch_deg=float(np.degrees(z[-3])), thrust_per_engine_N=float(thrust),
-                      thrust_N=float(thrust * engine_gains), flap_deg=float(np.degrees(u[problem.flap_index])),
+                      pitch_deg=wrap_deg(np.degrees(z[-3])), thrust_per_engine_N=float(thrust),
+                      thrust_N=float(thrust * engine_gains), flap_deg=wrap_deg(np.degrees(u[problem.flap_index])),
                       tip_deflection_m=tip)
 
 

@@ -163,16 +163,20 @@ def _designed_controller(spec: CampaignSpec, client, out: Path, model_file: byte
     """The designed controller: ``out/controller.npz`` if it was designed from the same
     model and options, else designed now by a worker and written there."""
     path, source = out / "controller.npz", out / "controller.json"
-    wanted = {"model": digest(model_file), "n_modes": spec.n_modes, **_design(spec)}
-    data = owned_file(path, source, wanted)
+    data = owned_file(path, source, _controller_record(spec, model_file))
     if data is not None:
         return data
     data = _result(client, client.submit(design_controller, model_file, spec.model_path.name,
                                          spec.design_spec.read_bytes(), spec.design_spec.name, n_modes=spec.n_modes,
                                          pure=False, key=f"design-{uuid.uuid4().hex[:8]}", **spec.design),
                    "the controller design")
-    write_owned({path: data}, source, wanted)
+    write_owned({path: data}, source, _controller_record(spec, model_file))
     return data
+
+
+def _controller_record(spec: CampaignSpec, model_file: bytes) -> dict:
+    """What a designed ``controller.npz`` is made from (its record ``controller.json``)."""
+    return {"model": digest(model_file), "n_modes": spec.n_modes, **_design(spec)}
 
 
 def _result(client, future, what: str):
@@ -329,6 +333,8 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         else:
             warnings.warn(text, CampaignWarning, stacklevel=3)
     check_folder(out, spec, plots)
+    if controller_file is None:  # a controller.npz here must be this campaign's design (else refused now)
+        owned_file(out / "controller.npz", out / "controller.json", _controller_record(spec, model_file))
     results.start()
     recorded = {i for i in ids if i in results.rows
                 and not (retry_errors and results.rows[i]["status"] == "error")}

@@ -170,6 +170,8 @@ def _values(value, where: str, *, minimum=None, exclusive=False) -> tuple:
 def _file(value, where: str, base: Path) -> Path:
     target = Path(values.name(value, where))
     target = target if target.is_absolute() else base / target
+    if target.exists() and not target.is_file():
+        raise values.Invalid(where, f"{target}: is not a regular file (a folder, FIFO or device); give a file")
     if not target.is_file():
         raise values.Invalid(where, f"no such file: {target}")
     return target
