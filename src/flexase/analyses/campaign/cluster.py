@@ -49,9 +49,9 @@ def check_address(scheduler: str) -> str:
     return text
 
 
-def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S):
+def connect(scheduler: str, timeout_s: float | None = None):
     """A ``distributed.Client`` of the scheduler at ``scheduler``, connected within
-    ``timeout_s`` [s].
+    ``timeout_s`` [s] (default :data:`CONNECT_TIMEOUT_S`).
 
     Raises
     ------
@@ -64,6 +64,7 @@ def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S):
     from distributed import Client
 
     address = check_address(scheduler)
+    timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
     box: dict = {}
 
@@ -96,14 +97,16 @@ def _workers(client) -> int:
         return len(client.scheduler_info()["workers"])
 
 
-def wait_for_workers(client, where: str, timeout_s: float = WORKER_TIMEOUT_S) -> None:
-    """Return once the scheduler has a worker; at most ``timeout_s`` [s].
+def wait_for_workers(client, where: str, timeout_s: float | None = None) -> None:
+    """Return once the scheduler has a worker; at most ``timeout_s`` [s] (default
+    :data:`WORKER_TIMEOUT_S`).
 
     Raises
     ------
     ClusterError
         No worker within ``timeout_s``, or the scheduler went away.
     """
+    timeout_s = WORKER_TIMEOUT_S if timeout_s is None else timeout_s
     deadline = time.monotonic() + timeout_s
     while True:
         try:
@@ -117,8 +120,9 @@ def wait_for_workers(client, where: str, timeout_s: float = WORKER_TIMEOUT_S) ->
         time.sleep(0.5)
 
 
-def wait_any(client, futures, where: str, timeout_s: float = WORKER_TIMEOUT_S) -> set:
-    """The futures of ``futures`` that are done, waiting until one is.
+def wait_any(client, futures, where: str, timeout_s: float | None = None) -> set:
+    """The futures of ``futures`` that are done, waiting until one is (``timeout_s``
+    default :data:`WORKER_TIMEOUT_S`).
 
     Raises
     ------
@@ -128,6 +132,7 @@ def wait_any(client, futures, where: str, timeout_s: float = WORKER_TIMEOUT_S) -
     """
     from distributed import wait
 
+    timeout_s = WORKER_TIMEOUT_S if timeout_s is None else timeout_s
     idle_since = None
     while True:
         try:
