@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import logging
 import sys
 import time
 from pathlib import Path
 
 from flexase.analyses.campaign import load_spec, run_campaign
+from flexase.analyses.campaign.cluster import quiet_dask_logs
 from flexase.cli.common import note, positive_int, print_report
 from flexase.errors import ClusterError
 
@@ -69,8 +69,9 @@ def cmd_campaign(args) -> int:
     where = f"the scheduler at {args.scheduler}" if args.scheduler else \
         f"a local cluster of {args.workers or 'one worker per core'}{' workers' if args.workers else ''}"
     note(f"{bar.total} cases into {out} on {where}")
-    # Dask logs the faults of its own connections with tracebacks; a campaign reports them in one line
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    import distributed  # noqa: F401 - loaded (and its loggers configured) before they are silenced
+
+    quiet_dask_logs()
     try:
         r = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, on_case=bar,
                          retry_errors=args.retry_errors, on_warning=lambda text: note(f"warning: {text}"))

@@ -17,7 +17,8 @@ from urllib.parse import urlsplit
 
 from flexase.errors import ClusterError, InputError
 
-__all__ = ["CONNECT_TIMEOUT_S", "WORKER_TIMEOUT_S", "check_address", "connect", "wait_any", "wait_for_workers"]
+__all__ = ["CONNECT_TIMEOUT_S", "WORKER_TIMEOUT_S", "check_address", "connect", "quiet_dask_logs", "wait_any",
+           "wait_for_workers"]
 
 CONNECT_TIMEOUT_S = 20.0
 """Longest wait for a scheduler to answer a connection [s]."""
@@ -65,7 +66,6 @@ def connect(scheduler: str, timeout_s: float | None = None):
 
     address = check_address(scheduler)
     timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
     box: dict = {}
 
     def attempt():
@@ -78,7 +78,7 @@ def connect(scheduler: str, timeout_s: float | None = None):
     # it in a daemon thread and stop waiting for it at the deadline.
     thread = threading.Thread(target=attempt, name="flexase-connect", daemon=True)
     thread.start()
-    thread.join(timeout_s + 5.0)
+    thread.join(timeout_s + 2.0)
     if "client" in box:
         return box["client"]
     if "error" in box and isinstance(box["error"], MemoryError):
@@ -88,6 +88,15 @@ def connect(scheduler: str, timeout_s: float | None = None):
     else:
         reason = f"no Dask scheduler answered within {timeout_s:g} s"
     raise ClusterError(f"--scheduler {scheduler}: cannot connect ({reason})")
+
+
+def quiet_dask_logs() -> None:
+    """Silence Dask's own logging (its connection faults come with tracebacks), including
+    the loggers that Dask's configuration gave their own levels: a campaign reports a fault
+    of the cluster in one line."""
+    for name in ["distributed", *logging.root.manager.loggerDict]:
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _workers(client) -> int:
@@ -141,6 +150,10 @@ def wait_any(client, futures, where: str, timeout_s: float | None = None) -> set
                 return set(done)
         except TimeoutError:
             pass
+        except Exception as exc:  # noqa: BLE001 - cancelled by a lost scheduler, a closed connection
+            reason = " ".join(str(exc).split())[:160]
+            raise ClusterError(f"{where}: lost the connection to the scheduler ({type(exc).__name__}: "
+                               f"{reason}); the unfinished cases are left unrecorded, a rerun runs them") from None
         if client.status not in ("running", "connecting"):
             raise ClusterError(f"{where}: lost the connection to the scheduler")
         try:
