@@ -130,10 +130,10 @@ def _wait_rows(out: Path, run, n: int, timeout: float = 300.0) -> None:
 
 def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, controller16, tmp_path):
     spec = tmp_path / "faults.toml"
-    u_g = [round(0.2 * (i + 1), 1) for i in range(10)]
+    u_g = [round(0.1 * (i + 1), 1) for i in range(20)]
     spec.write_text(f"[campaign]\nmodel = '{models_dir / 'flying_wing.toml'}'\ncontroller = '{controller16}'\n"
-                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 4.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
-                    f"u_g_m_s = {u_g}\nt_g_s = [0.5, 1.0, 1.5, 2.0]\n")
+                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 2.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
+                    f"u_g_m_s = {u_g}\nt_g_s = [0.5, 1.0]\n")
     out = tmp_path / "out"
     cluster = Cluster(tmp_path)
     kills, stop = [], threading.Event()
@@ -192,7 +192,7 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
     assert len(rows) == 40 and len(set(ids)) == 40, (len(rows), len(set(ids)))
     assert all(r["status"] == "completed" for r in rows), [r["message"] for r in rows if r["status"] != "completed"]
     assert sorted((float(r["u_g_m_s"]), float(r["t_g_s"])) for r in rows) == \
-        sorted((u, t) for u in u_g for t in (0.5, 1.0, 1.5, 2.0))
+        sorted((u, t) for u in u_g for t in (0.5, 1.0))
     assert (summary["cases"], summary["completed"], summary["skipped"]) == (40, 40, lost)
     assert kills, "no worker was killed: the campaign ended within 20 s"
     print(f"\nfault test: 40 cases, {len(kills)} worker kills, parent and scheduler killed once: "
