@@ -10,7 +10,6 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
@@ -24,8 +23,6 @@ from flexase.analyses.campaign.folder import LOCK_NAME, FolderLock
 from flexase.analyses.campaign.results import COLUMNS, ResultsFile
 from flexase.cli import main
 from flexase.errors import ClusterError, InputError, ResourceError, SpecError
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _data(models_dir, controller, *, u_g=(1.0, 2.0, 3.0), t_end=3.0, **campaign):
@@ -139,8 +136,37 @@ def test_a_controller_npz_from_elsewhere_is_refused_not_overwritten(models_dir, 
     (out / "controller.json").write_text(json.dumps({**_controller_record(loaded, loaded.model_path.read_bytes()),
                                                     "sha256": {"controller.npz": "0" * 64}}))
     with pytest.raises(InputError, match="was not made from this campaign's files"):
-        run_campaign(loaded, out)
+        run_campaign(loaded, out, scheduler="tcp://127.0.0.1:9")  # refused before connecting
     assert (out / "controller.npz").read_bytes() == mine
+
+
+def test_an_fmu_from_elsewhere_is_refused(models_dir, controller16, tmp_path):
+    """Issue 20.3 for the fmu route: an FMU in DIR/fmu/ without its record, in a fresh
+    folder or beside results.csv, is refused before any case and left as it was."""
+    data = _data(models_dir, controller16, route="fmu")
+    spec = spec_from_dict(data, tmp_path / "spec.toml")
+    for name, results in (("fresh", False), ("resumed", True)):
+        out = tmp_path / name
+        (out / "fmu").mkdir(parents=True)
+        (out / "fmu" / "FlexibleAircraft.fmu").write_bytes(b"someone else's FMU")
+        if results:
+            ResultsFile(out / "results.csv").start()
+            (out / "fmu" / "source.json").write_text("{}")
+        with pytest.raises(InputError, match="FlexibleAircraft.fmu: exists"):  # not a ClusterError: no connect
+            run_campaign(spec, out, scheduler="tcp://127.0.0.1:9")
+        assert (out / "fmu" / "FlexibleAircraft.fmu").read_bytes() == b"someone else's FMU"
+
+
+def test_a_worker_pool_that_goes_away_is_a_cluster_fault_not_a_wait(monkeypatch):
+    """Issue 20.6: a wait for cases with no worker left ends after WORKER_TIMEOUT_S with a
+    ClusterError, the case unrecorded (here 2 s)."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=0, processes=False, protocol="tcp://", dashboard_address=None,
+                      host="127.0.0.1") as empty, Client(empty) as client:
+        future = client.submit(sum, [1, 2], pure=False)
+        with pytest.raises(ClusterError, match="no worker for 2 s while cases were pending"):
+            cluster.wait_any(client, [future], "the campaign", timeout_s=2.0)
 
 
 def test_one_campaign_per_folder_and_a_dead_owner_s_lock_is_taken_over(models_dir, controller16, tmp_path):

@@ -193,21 +193,28 @@ def _result(client, future, what: str):
 def _fmus(spec: CampaignSpec, client, out: Path, model_file: bytes, controller_file: bytes) -> tuple:
     """The FMUs of the fmu route: the spec's, ``out/fmu/`` if built from the same files, or
     built now by a worker and written there."""
-    # fmi.build (about 60 ms of imports, on every command if at module level) only when FMUs are used
-    from flexase.fmi.build import CONTROLLER_FMU_NAME, PLANT_FMU_NAME
-
     if spec.plant_fmu is not None:
         return spec.plant_fmu.read_bytes(), spec.controller_fmu.read_bytes()
-    folder = out / "fmu"
-    plant, controller, source = folder / PLANT_FMU_NAME, folder / CONTROLLER_FMU_NAME, folder / "source.json"
-    wanted = {"model": digest(model_file), "controller": digest(controller_file)}
-    found = owned_file(plant, source, wanted), owned_file(controller, source, wanted)
+    found, (plant, controller, source, wanted) = _owned_fmus(out, model_file, controller_file)
     if None not in found:
         return found
     data = _result(client, client.submit(build_fmus, model_file, spec.model_path.name, controller_file, pure=False,
                                          key=f"build-fmus-{uuid.uuid4().hex[:8]}"), "the FMU build")
     write_owned({plant: data[0], controller: data[1]}, source, wanted)
     return data
+
+
+def _owned_fmus(out: Path, model_file: bytes, controller_file: bytes) -> tuple:
+    """The FMUs of ``out/fmu/`` if built from these files (None where absent), and where they
+    and their record go; an FMU there built from anything else is refused (InputError)."""
+    # fmi.build (about 60 ms of imports, on every command if at module level) only when FMUs are used
+    from flexase.fmi.build import CONTROLLER_FMU_NAME, PLANT_FMU_NAME
+
+    folder = out / "fmu"
+    plant, controller, source = folder / PLANT_FMU_NAME, folder / CONTROLLER_FMU_NAME, folder / "source.json"
+    wanted = {"model": digest(model_file), "controller": digest(controller_file)}
+    return (owned_file(plant, source, wanted), owned_file(controller, source, wanted)), (plant, controller, source,
+                                                                                         wanted)
 
 
 def check_folder(out: Path, spec: CampaignSpec, plots: bool) -> None:
@@ -335,6 +342,8 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
     check_folder(out, spec, plots)
     if controller_file is None:  # a controller.npz here must be this campaign's design (else refused now)
         owned_file(out / "controller.npz", out / "controller.json", _controller_record(spec, model_file))
+    elif spec.route == "fmu" and spec.plant_fmu is None:  # and so must the FMUs of fmu/
+        _owned_fmus(out, model_file, controller_file)
     results.start()
     recorded = {i for i in ids if i in results.rows
                 and not (retry_errors and results.rows[i]["status"] == "error")}
