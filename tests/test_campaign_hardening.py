@@ -434,3 +434,17 @@ def test_trim_of_none_and_a_subnormal_response(models_dir, capsys):
     assert main(["response", str(models_dir / "flying_wing.toml"), "--n-modes", "16", "--t-end", "5e-324"]) == 2
     err = capsys.readouterr().err
     assert "t_end is below 1e-06 s" in err and "non-finite" not in err
+
+
+def test_a_case_beyond_the_memory_limit_is_refused_on_the_spec(models_dir, controller16, tmp_path, monkeypatch):
+    """Issue 20.7-8: memory, like steps, is bounded on the spec: a case keeps its closed
+    loop's trajectory, (4 n_modes + 7) values per step (71 for 16 modes: 900,001 rows of
+    71 x 8 + 150 bytes = 646 MB)."""
+    monkeypatch.setenv("FLEXASE_MEMORY_LIMIT_MB", "100")
+    data = _data(models_dir, controller16, t_end=9000.0)
+    data["campaign"]["step_s"] = 0.01
+    with pytest.raises(ResourceError, match=r"\(71 values per step\): needs about 646 MB of memory, beyond the "
+                                            r"limit of 105 MB \(FLEXASE_MEMORY_LIMIT_MB"):
+        spec_from_dict(data, tmp_path / "spec.toml")
+    monkeypatch.setenv("FLEXASE_MEMORY_LIMIT_MB", "1000")
+    assert len(spec_from_dict(data, tmp_path / "spec.toml").cases()) == 3

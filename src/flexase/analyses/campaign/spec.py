@@ -236,8 +236,10 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
                                                  f"{n_dof} modes")
     step = values.number(top.get("step_s", 0.02), "campaign.step_s", minimum=0.0, exclusive=True)
     t_end = values.number(top["t_end_s"], "campaign.t_end_s", minimum=0.0, exclusive=True)
-    resource.check_run(t_end, step, what=f"{path}: campaign: every case, a run", advice="lengthen "
-                       "campaign.step_s or shorten campaign.t_end_s")
+    # a case keeps its closed loop's trajectory: 4 n_modes + 7 plant states per step (and the controller's)
+    resource.check_run(t_end, step, None if n_modes is None else 4 * n_modes + 7,
+                       what=f"{path}: campaign: every case, a run", advice="lengthen campaign.step_s or shorten "
+                       "campaign.t_end_s")
     if n_modes is not None:
         resource.check_memory(resource.basis_bytes(n_modes, model.n_nodes), f"{path}: campaign.n_modes = "
                               f"{n_modes} on {model.n_nodes} nodes", "use fewer modes")
