@@ -10,7 +10,9 @@ fault-tolerant, with loads envelopes and the paper's Fig. 19 map (``flexase camp
 * :mod:`~flexase.analyses.campaign.fmu_route` -- one case through the built FMUs (fmpy);
 * :mod:`~flexase.analyses.campaign.preparation` -- the controller design and FMU build a
   worker does once per campaign;
-* :mod:`~flexase.analyses.campaign.results` -- ``results.csv``;
+* :mod:`~flexase.analyses.campaign.results` -- ``results.csv`` (damaged lines moved aside);
+* :mod:`~flexase.analyses.campaign.folder` -- the folder's lock and the files it owns;
+* :mod:`~flexase.analyses.campaign.cluster` -- bounded connects and waits, cluster faults;
 * :mod:`~flexase.analyses.campaign.engine` -- the Dask run: submission, resume, failures.
 """
 
