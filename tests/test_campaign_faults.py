@@ -17,6 +17,7 @@ At the end ``results.csv`` has exactly 40 rows, one per case id, each completed.
 import csv
 import json
 import os
+import resource
 import signal
 import socket
 import subprocess
@@ -138,6 +139,8 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
     cluster = Cluster(tmp_path)
     kills, stop = [], threading.Event()
     wall = time.monotonic()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_before = before.ru_utime + before.ru_stime
 
     def chaos():  # a worker SIGKILLed every 20 s, from the first case on
         while not stop.wait(20.0):
@@ -195,5 +198,7 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
         sorted((u, t) for u in u_g for t in (0.5, 1.0))
     assert (summary["cases"], summary["completed"], summary["skipped"]) == (40, 40, lost)
     assert kills, "no worker was killed: the campaign ended within 20 s"
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
     print(f"\nfault test: 40 cases, {len(kills)} worker kills, parent and scheduler killed once: "
-          f"{time.monotonic() - wall:.0f} s wall ({', '.join(f'{k} at {t:.0f} s' for k, t in phases)})")
+          f"{time.monotonic() - wall:.0f} s wall ({', '.join(f'{k} at {t:.0f} s' for k, t in phases)}); CPU "
+          f"{children.ru_utime + children.ru_stime - cpu_before:.0f} s in the processes it started and waited for")
