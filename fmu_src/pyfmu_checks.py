@@ -10,6 +10,11 @@ terminated) and rejects, with a logged ``fmi2Error`` message, what a host may no
   time of ``fmi2SetupExperiment`` for the first step; only ``fmi2SetFMUstate`` may move
   it);
 * a state from ``fmi2DeSerializeFMUstate`` that is not one of this FMU's states;
+* ``fmi2Get*``/``fmi2Set*`` with a value reference the FMU does not have, a variable of
+  another type (``fmi2GetReal`` on a Boolean), a variable that cannot be set (an output),
+  a value that does not convert, or a getter/setter that raises: the call logs one
+  ``fmi2Error`` message per bad reference, a getter returns NaN / 0 / false / "" for it,
+  a setter leaves it unchanged, and the other references of the call are served;
 * mode changes out of order (``fmi2EnterInitializationMode`` twice, ...).
 
 What the host sees (pythonfmu 0.7; see docs/fmus.md, "Using the FMUs from a non-Python
@@ -32,6 +37,7 @@ from abc import abstractmethod
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 INSTANTIATED = "instantiated"
 INITIALISATION = "initialisation mode"
@@ -40,6 +46,12 @@ TERMINATED = "terminated"
 INVALID_STATE_KEY = "invalid FMU state"
 """Key of the placeholder that :meth:`CheckedSlave._fmu_state_from_bytes` returns for bytes
 that are not a serialised state."""
+
+
+_ACCESS = {"Real": (Real, float, float("nan")), "Integer": (Integer, int, 0),
+           "Boolean": (Boolean, bool, False), "String": (String, str, "")}
+"""FMI type -> (pythonfmu variable class, conversion, value a getter returns for a bad reference)."""
+_NOT_SETTABLE = ("output", "calculatedParameter", "independent", "local")
 
 
 def _time_tolerance(t: float) -> float:
@@ -69,6 +81,74 @@ class CheckedSlave(Fmi2Slave):
 
     def _wrong_mode(self, call: str, allowed: str) -> None:
         self.error(f"{call} ignored: not allowed in {self._phase} (only {allowed})")
+
+    # ---- fmi2Get* / fmi2Set* (pythonfmu 0.7 makes any exception here fmi2Fatal) ----------
+    def _variable(self, call: str, kind: str, vr):
+        """The variable of value reference ``vr`` if it has FMI type ``kind``, else None
+        (logged)."""
+        var = self.vars.get(vr) if isinstance(vr, int) else None
+        if var is None:
+            self.error(f"{call}: no variable has value reference {vr!r} (this FMU has 0 to "
+                       f"{len(self.vars) - 1}); ignored")
+        elif not isinstance(var, _ACCESS[kind][0]):
+            self.error(f"{call}: value reference {vr} is '{var.name}', a {type(var).__name__}, "
+                       f"not a {kind}; ignored")
+            var = None
+        return var
+
+    def _get(self, kind: str, vrs) -> list:
+        call, (_, convert, fallback) = f"fmi2Get{kind}", _ACCESS[kind]
+        values = []
+        for vr in vrs:
+            var, value = self._variable(call, kind, vr), fallback
+            if var is not None:
+                try:
+                    value = convert(var.getter())
+                except Exception as exc:  # noqa: BLE001 - an exception would be fmi2Fatal
+                    self.error(f"{call}: '{var.name}' could not be read ({type(exc).__name__}: {exc}); "
+                               f"{fallback!r} returned")
+            values.append(value)
+        return values
+
+    def _set(self, kind: str, vrs, values) -> None:
+        call, convert = f"fmi2Set{kind}", _ACCESS[kind][1]
+        for vr, value in zip(vrs, values):
+            var = self._variable(call, kind, vr)
+            if var is None:
+                continue
+            causality = var.causality.name if var.causality is not None else "local"
+            if var.setter is None or causality in _NOT_SETTABLE:
+                self.error(f"{call}: '{var.name}' is {'an' if causality[0] in 'aeiou' else 'a'} "
+                           f"{causality}, which a host cannot set; ignored")
+                continue
+            try:
+                var.setter(convert(value))
+            except Exception as exc:  # noqa: BLE001 - an exception would be fmi2Fatal
+                self.error(f"{call}: '{var.name}' = {value!r} was not set ({type(exc).__name__}: {exc})")
+
+    def get_real(self, vrs):
+        return self._get("Real", vrs)
+
+    def get_integer(self, vrs):
+        return self._get("Integer", vrs)
+
+    def get_boolean(self, vrs):
+        return self._get("Boolean", vrs)
+
+    def get_string(self, vrs):
+        return self._get("String", vrs)
+
+    def set_real(self, vrs, values):
+        self._set("Real", vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._set("Integer", vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set("Boolean", vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set("String", vrs, values)
 
     # ---- mode changes -----------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):

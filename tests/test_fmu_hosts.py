@@ -172,6 +172,32 @@ def test_c_host_runs_the_closed_loop_like_fmpy(c_host, unpacked, dist, tmp_path)
     assert np.ptp(flap) > 1e-3  # the controller acts on the gust
 
 
+def test_c_host_survives_bad_references_and_steps_as_a_clean_run(c_host, unpacked, tmp_path):
+    """fmi2Get/Set Real/Integer/Boolean/String on reference 9999 and on a reference of
+    another type, on both FMUs, before and after initialisation: never fatal, each logged
+    as an error; the 100 steps after them equal a clean run bit for bit."""
+    plant, controller = unpacked
+    runs = {}
+    for mode in ("clean", "hostile"):
+        out = tmp_path / f"{mode}.csv"
+        extra = ["--hostile"] if mode == "hostile" else []
+        run = subprocess.run([str(c_host), "--step", "0.01", "--t-end", "1", "--csv", str(out), *extra,
+                              str(plant), str(controller)], capture_output=True, text=True,
+                             env=host_env(), timeout=600)
+        assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+        assert "closed loop done: 100 steps" in run.stdout
+        runs[mode] = (run.stdout, out.read_bytes())
+    log = runs["hostile"][0]
+    statuses = re.findall(r"^hostile (\w+) (\w+) (fmi2\w+)\(vr \d+\) -> (\w+)$", log, re.M)
+    assert len(statuses) == 2 * 2 * 2 * 8  # FMUs x phases x (unknown, other type) x calls
+    assert {s[-1] for s in statuses} == {"OK"}  # pythonfmu 0.7 gives OK or fatal; never fatal
+    errors = [line for line in log.splitlines() if line.startswith("[log ") and " Error " in line]
+    assert len(errors) == len(statuses)  # one logged error per bad call
+    assert sum("value reference 9999" in e for e in errors) == len(statuses) // 2
+    assert runs["hostile"][1] == runs["clean"][1]
+    assert not [line for line in runs["clean"][0].splitlines() if " Error " in line]
+
+
 def coarse_flying_wing(path: Path) -> Path:
     """The flying wing with a fifth of the elements (same names): a cheap plant that the
     designed controller connects to."""

@@ -8,9 +8,12 @@
  * flexase.cosim (plant first), frees both instances and unloads both binaries.
  *
  *   fmi_host [--step H] [--t-end T] [--logging on|off] [--csv FILE] [--set NAME=VALUE]...
- *            PLANT_DIR CONTROLLER_DIR
+ *            [--hostile] PLANT_DIR CONTROLLER_DIR
  *
  * --set gives plant parameters (Real, Integer or Boolean, by the model description).
+ * --hostile calls fmi2Get/Set Real/Integer/Boolean/String on value reference 9999 and on a
+ * reference of another type, on both instances, after instantiation and again after
+ * initialisation, prints "hostile <call> -> <status>" for each, and exits 3 if one is fatal.
  * --logging off instantiates with loggingOn = false and calls fmi2SetDebugLogging(false).
  * Writes the trajectory (time, plant outputs, controller outputs, diverged) to --csv with
  * 17 significant digits.  Exit status: 0 done, 1 usage or model-description problem,
@@ -58,6 +61,8 @@ typedef struct {
     fmi2Status (*setInteger)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[]);
     fmi2Status (*getBoolean)(fmi2Component, const fmi2ValueReference[], size_t, fmi2Boolean[]);
     fmi2Status (*setBoolean)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Boolean[]);
+    fmi2Status (*getString)(fmi2Component, const fmi2ValueReference[], size_t, fmi2String[]);
+    fmi2Status (*setString)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2String[]);
     fmi2Status (*doStep)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
 } Api;
 
@@ -209,6 +214,8 @@ static int load(Fmu *fmu) {
         {"fmi2SetInteger", (void **)&fmu->api.setInteger},
         {"fmi2GetBoolean", (void **)&fmu->api.getBoolean},
         {"fmi2SetBoolean", (void **)&fmu->api.setBoolean},
+        {"fmi2GetString", (void **)&fmu->api.getString},
+        {"fmi2SetString", (void **)&fmu->api.setString},
         {"fmi2DoStep", (void **)&fmu->api.doStep},
     };
     for (size_t i = 0; i < sizeof table / sizeof table[0]; i++) {
@@ -252,21 +259,60 @@ static int set_value(Fmu *fmu, const char *name, const char *value) {
     return 0;
 }
 
+/* ---- hostile calls: unknown references and type mismatches --------------------------- */
+static fmi2ValueReference first_of_type(const Fmu *fmu, const char *type) {
+    for (int i = 0; i < fmu->n_vars; i++)
+        if (strcmp(fmu->vars[i].type, type) == 0) return fmu->vars[i].vr;
+    return 9999;
+}
+
+static int hostile(Fmu *fmu, const char *when) {
+    static const char *names[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
+    fmi2ValueReference real = first_of_type(fmu, "Real"), boolean = first_of_type(fmu, "Boolean");
+    int fatal = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        /* pass 0: unknown reference 9999; pass 1: a reference of another type */
+        fmi2ValueReference r = pass ? boolean : 9999, o = pass ? real : 9999;
+        fmi2Real x = 1.5;
+        fmi2Integer n = 3;
+        fmi2Boolean b = 1;
+        fmi2String str = "x", got_str = NULL;
+        struct { const char *call; fmi2Status s; } calls[8] = {
+            {"fmi2GetReal", fmu->api.getReal(fmu->c, &r, 1, &x)},
+            {"fmi2SetReal", fmu->api.setReal(fmu->c, &r, 1, &x)},
+            {"fmi2GetInteger", fmu->api.getInteger(fmu->c, &o, 1, &n)},
+            {"fmi2SetInteger", fmu->api.setInteger(fmu->c, &o, 1, &n)},
+            {"fmi2GetBoolean", fmu->api.getBoolean(fmu->c, &o, 1, &b)},
+            {"fmi2SetBoolean", fmu->api.setBoolean(fmu->c, &o, 1, &b)},
+            {"fmi2GetString", fmu->api.getString(fmu->c, &o, 1, &got_str)},
+            {"fmi2SetString", fmu->api.setString(fmu->c, &o, 1, &str)},
+        };
+        for (int i = 0; i < 8; i++) {
+            printf("hostile %s %s %s(vr %u) -> %s\n", fmu->role, when, calls[i].call,
+                   (i < 2 ? r : o), (unsigned)calls[i].s < 6 ? names[calls[i].s] : "?");
+            fatal |= calls[i].s == fmi2Fatal;
+        }
+    }
+    fflush(stdout);
+    return fatal ? fail(3, "%s: a hostile call %s returned fmi2Fatal", fmu->role, when) : 0;
+}
+
 /* ---- the closed loop --------------------------------------------------------------------- */
 int main(int argc, char **argv) {
     double h = 0.01, t_end = 2.0;
-    int logging = 1, n_sets = 0, rc;
+    int logging = 1, n_sets = 0, rc, hostile_calls = 0;
     const char *csv = NULL, *sets[64], *dirs[2];
     int n_dirs = 0;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--step") == 0 && i + 1 < argc) h = strtod(argv[++i], NULL);
         else if (strcmp(argv[i], "--t-end") == 0 && i + 1 < argc) t_end = strtod(argv[++i], NULL);
         else if (strcmp(argv[i], "--logging") == 0 && i + 1 < argc) logging = strcmp(argv[++i], "off") != 0;
+        else if (strcmp(argv[i], "--hostile") == 0) hostile_calls = 1;
         else if (strcmp(argv[i], "--csv") == 0 && i + 1 < argc) csv = argv[++i];
         else if (strcmp(argv[i], "--set") == 0 && i + 1 < argc && n_sets < 64) sets[n_sets++] = argv[++i];
         else if (argv[i][0] != '-' && n_dirs < 2) dirs[n_dirs++] = argv[i];
         else return fail(1, "usage: fmi_host [--step H] [--t-end T] [--logging on|off] [--csv FILE] "
-                            "[--set NAME=VALUE]... PLANT_DIR CONTROLLER_DIR");
+                            "[--set NAME=VALUE]... [--hostile] PLANT_DIR CONTROLLER_DIR");
     }
     if (n_dirs != 2 || !(h > 0) || !(t_end > 0)) return fail(1, "need two FMU folders, H > 0 and T > 0");
 
@@ -311,6 +357,8 @@ int main(int argc, char **argv) {
 
     if ((rc = load(&plant)) || (rc = load(&ctrl))) return rc;
     if ((rc = instantiate(&plant, logging)) || (rc = instantiate(&ctrl, logging))) return rc;
+    if (hostile_calls && ((rc = hostile(&plant, "instantiated")) || (rc = hostile(&ctrl, "instantiated"))))
+        return rc;
     CHECK(&plant, plant.api.setupExperiment(plant.c, 0, 0.0, 0.0, 1, t_end));
     CHECK(&ctrl, ctrl.api.setupExperiment(ctrl.c, 0, 0.0, 0.0, 1, t_end));
 
@@ -350,6 +398,8 @@ int main(int argc, char **argv) {
     CHECK(&ctrl, ctrl.api.getReal(ctrl.c, c_out, (size_t)n_out, u));
     CHECK(&plant, plant.api.setReal(plant.c, c_out_dst, (size_t)n_out, u));
     if (diverged) CHECK(&plant, plant.api.getBoolean(plant.c, &diverged->vr, 1, &flag));
+    if (hostile_calls && ((rc = hostile(&plant, "initialised")) || (rc = hostile(&ctrl, "initialised"))))
+        return rc;
 
     FILE *out = csv ? fopen(csv, "w") : NULL;
     if (csv && !out) return fail(1, "cannot write %s", csv);
