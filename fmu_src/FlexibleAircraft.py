@@ -82,7 +82,7 @@ pyfmu_host.require(Path(__file__).resolve().parent, ("numpy", "scipy"), "Flexibl
 
 import math  # noqa: E402
 
-from pyfmu_checks import CheckedSlave  # noqa: E402
+from pyfmu_checks import CheckedSlave, unit_definitions  # noqa: E402
 from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
 from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
@@ -214,7 +214,10 @@ class FlexibleAircraft(CheckedSlave):
         self.register_variable(Boolean(
             "diverged", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
             initial=Fmi2Initial.exact,
-            description="true once the integration failed or an input was not finite",
+            description=("true once the integration failed, an input was not finite, or the state "
+                         "left the model's range of validity (flexase.dynamics.envelope: strip angle "
+                         "of attack within 15 deg, pitch and roll within 60 deg, rotation-induced "
+                         "speed at most the airspeed); every later doStep is then refused"),
             getter=lambda: bool(self._plant is not None and self._plant.diverged)))
         for name, (_, description) in self._limit_info.items():
             self.register_variable(Real(
@@ -447,17 +450,13 @@ class FlexibleAircraft(CheckedSlave):
     # ---- modelDescription.xml -------------------------------------------------------
     def to_xml(self, model_options=dict()):
         """pythonfmu's XML plus units, ranges, output dependencies, InitialUnknowns."""
-        from xml.etree.ElementTree import Element, SubElement
+        from xml.etree.ElementTree import SubElement
 
         root = super().to_xml(model_options)
         cosim = root.find("CoSimulation")
         cosim.set("canGetAndSetFMUstate", "true")
         cosim.set("canSerializeFMUstate", "true")
-        units = sorted({u for u in self._units.values() if u})
-        unit_defs = Element("UnitDefinitions")
-        for u in units:
-            SubElement(unit_defs, "Unit", {"name": u})
-        root.insert(list(root).index(cosim) + 1, unit_defs)
+        root.insert(list(root).index(cosim) + 1, unit_definitions(u for u in self._units.values() if u))
 
         # the inclusive ranges of flexase.params.FMU_PARAMETERS, the model's where it sets them
         ranges = {f.name: (f.minimum, f.maximum) for f in FMU_PARAMETERS

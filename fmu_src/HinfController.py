@@ -70,8 +70,9 @@ from pathlib import Path  # noqa: E402
 pyfmu_host.require(Path(__file__).resolve().parent, ("numpy",), "HinfController FMU")
 
 import numpy as np  # noqa: E402
-from pyfmu_checks import CheckedSlave  # noqa: E402
+from pyfmu_checks import CheckedSlave, unit_definitions  # noqa: E402
 from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
+from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
 from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 
@@ -80,6 +81,8 @@ CONTROLLER_FILE_ENV = "FLEXASE_CONTROLLER_NPZ"
 _RESERVED_NAMES = ("enabled", "nz")
 _RESERVED_PREFIXES = ("y0.", "u0.")
 _MAX_CACHED_STEPS = 32
+DEFAULT_EXPERIMENT_S = (0.0, 10.0, 0.01)
+"""(start, stop, communication step) [s] of the DefaultExperiment: the plant FMU's."""
 
 
 # --------------------------------------------------------------------------------------
@@ -258,6 +261,8 @@ class HinfController(CheckedSlave):
         data = read_controller_file(locate_controller_file(self.resources))
         self.description = data["description"] or (
             "Linear continuous-time state-space controller, exact ZOH per communication step")
+        start, stop, step = DEFAULT_EXPERIMENT_S
+        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop, step_size=step)
         self._A, self._B, self._C, self._D = data["A"], data["B"], data["C"], data["D"]
         self._input_names = data["input_names"]
         self._output_names = data["output_names"]
@@ -418,19 +423,16 @@ class HinfController(CheckedSlave):
     # ---- modelDescription.xml -------------------------------------------------------
     def to_xml(self, model_options=dict()):
         """pythonfmu's XML plus units, output dependencies, InitialUnknowns, state flags."""
-        from xml.etree.ElementTree import Element, SubElement
+        from xml.etree.ElementTree import SubElement
 
         root = super().to_xml(model_options)
         cosim = root.find("CoSimulation")
         cosim.set("canGetAndSetFMUstate", "true")
         cosim.set("canSerializeFMUstate", "true")
 
-        units = sorted({u for u in self._units.values() if u})
+        units = [u for u in self._units.values() if u]
         if units:
-            unit_defs = Element("UnitDefinitions")
-            for u in units:
-                SubElement(unit_defs, "Unit", {"name": u})
-            root.insert(list(root).index(cosim) + 1, unit_defs)
+            root.insert(list(root).index(cosim) + 1, unit_definitions(units))
 
         index = {}  # name -> 1-based index in ModelVariables
         for k, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):

@@ -33,6 +33,7 @@ FMU-state methods.  Standard library and pythonfmu only.
 
 import json
 import math
+import re
 from abc import abstractmethod
 
 from pythonfmu import Fmi2Slave
@@ -245,3 +246,52 @@ class CheckedSlave(Fmi2Slave):
         except (UnicodeDecodeError, ValueError, TypeError) as exc:
             return {INVALID_STATE_KEY: f"fmi2DeSerializeFMUstate was given {len(state)} bytes that "
                                        f"are not a serialised state of this FMU ({type(exc).__name__})"}
+
+
+# ---- modelDescription.xml: units -----------------------------------------------------------
+_BASE_NAMES = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_BASE = {"1": ({}, 1.0), "kg": ({"kg": 1}, 1.0), "g": ({"kg": 1}, 1e-3), "m": ({"m": 1}, 1.0),
+         "mm": ({"m": 1}, 1e-3), "km": ({"m": 1}, 1e3), "s": ({"s": 1}, 1.0), "A": ({"A": 1}, 1.0),
+         "K": ({"K": 1}, 1.0), "mol": ({"mol": 1}, 1.0), "cd": ({"cd": 1}, 1.0), "rad": ({"rad": 1}, 1.0),
+         "deg": ({"rad": 1}, math.pi / 180.0), "Hz": ({"s": -1}, 1.0),
+         "N": ({"kg": 1, "m": 1, "s": -2}, 1.0), "Pa": ({"kg": 1, "m": -1, "s": -2}, 1.0),
+         "J": ({"kg": 1, "m": 2, "s": -2}, 1.0), "W": ({"kg": 1, "m": 2, "s": -3}, 1.0)}
+"""Unit symbol -> (SI base exponents, factor to SI)."""
+
+
+def base_unit(unit: str):
+    """FMI 2.0 ``BaseUnit`` attributes of a unit symbol such as ``"N.m"``, ``"kg/m3"``,
+    ``"deg/s"`` (SI exponents and ``factor``), or None when the symbol is not understood."""
+    num, _, den = unit.partition("/")
+    exps, factor = dict.fromkeys(_BASE_NAMES, 0), 1.0
+    for part, sign in ((num, 1), (den, -1)):
+        if not part.strip() or (sign == 1 and part.strip() == "1"):
+            continue
+        for token in re.split(r"[.*]", part.strip()):
+            t = re.fullmatch(r"([A-Za-z]+)\^?(-?\d+)?", token.strip())
+            if not t or t.group(1) not in _BASE:
+                return None
+            power = sign * int(t.group(2) or 1)
+            base, f = _BASE[t.group(1)]
+            for n, c in base.items():
+                exps[n] += power * c
+            factor *= f ** power
+    attrs = {n: str(e) for n, e in exps.items() if e}
+    if factor != 1.0:
+        attrs["factor"] = repr(factor)
+    return attrs
+
+
+def unit_definitions(units):
+    """The ``UnitDefinitions`` element of ``units`` (sorted), each with its ``BaseUnit``
+    when :func:`base_unit` understands the symbol."""
+    from xml.etree.ElementTree import Element, SubElement
+
+    defs = Element("UnitDefinitions")
+    for u in sorted(set(units)):
+        unit = SubElement(defs, "Unit", {"name": u})
+        base = base_unit(u)
+        if base is not None:
+            SubElement(unit, "BaseUnit", base)
+    return defs
+

@@ -360,6 +360,49 @@ def test_ssp_structure_and_fmpy_simulation(plant_fmu, controller_fmu, tmp_path):
     assert not np.any(res["LinearPlant.diverged"])
 
 
+LIBCOSIM_RUN = """
+import sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+ex = CosimExecution.from_ssp_file(sys.argv[1])  # no step size: the SSP's own
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+assert ex.simulate_until(target_time=int(float(sys.argv[2]) * 1e9))
+print("t_ns", ex.status().current_time)
+slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
+plant = slaves["LinearPlant"]
+refs = {v.name.decode(): v.reference for v in ex.slave_variables(plant)}
+print("x1", obs.last_real_values(plant, [refs["x1"]])[0])
+"""
+
+
+def test_ssp_carries_its_experiment_and_runs_in_libcosim_without_a_step(plant_fmu, controller_fmu, tmp_path):
+    """SSP DefaultExperiment (start, stop) plus the OSP FixedStepAlgorithm annotation (the
+    step): libcosim's from_ssp_file runs it with no step size, to the x1 of fmpy's run."""
+    from xml.etree.ElementTree import fromstring
+
+    ssp = build_ssp(plant_fmu, controller_fmu, tmp_path / "ClosedLoop.ssp")
+    with zipfile.ZipFile(ssp) as zf:
+        ssd_text = zf.read("SystemStructure.ssd").decode()
+    assert '<osp:FixedStepAlgorithm baseStepSize="0.01"/>' in ssd_text
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    de = fromstring(ssd_text).find("ssd:DefaultExperiment", ns)
+    assert (de.get("startTime"), de.get("stopTime")) == ("0.0", "10.0")
+    pytest.importorskip("libcosimpy", reason="libcosimpy (pip install libcosimpy) is not installed")
+    t_end = 0.5
+    run = subprocess.run([sys.executable, "-c", LIBCOSIM_RUN, str(ssp), str(t_end)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    values = dict(line.split() for line in run.stdout.splitlines() if line.startswith(("t_ns", "x1")))
+    assert int(values["t_ns"]) == int(t_end * 1e9)
+    ref = simulate_ssp(str(ssp), stop_time=t_end, step_size=0.01)
+    assert np.isfinite(float(values["x1"]))
+    # the same loop and step; the two tools start their connectors differently (fmpy at 0,
+    # libcosim at the FMUs' initial values), a difference of order h in the transient
+    assert float(values["x1"]) == pytest.approx(ref["LinearPlant.x1"][-1], rel=2e-3)
+    assert abs(float(values["x1"])) > 0.01
+
+
 def test_connect_by_name_links(plant_fmu, controller_fmu):
     from fmpy import read_model_description
 

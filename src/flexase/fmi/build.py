@@ -225,6 +225,25 @@ def _with_pythonfmu(entries: dict[str, bytes], model_identifier: str) -> dict[st
     return out
 
 
+SHIPPED_PLATFORMS = ("linux64",)
+"""The binaries an FMU ships: the platforms flexase builds and tests for (pythonfmu also
+carries a win64 binary, which nothing here builds for or tests: it is left out)."""
+
+
+def release_entries(entries: Mapping[str, bytes]) -> dict[str, bytes]:
+    """The FMU entries without binaries for platforms outside :data:`SHIPPED_PLATFORMS`,
+    and with ``version`` = the flexase version on ``fmiModelDescription``."""
+    from flexase import __version__
+
+    out = {name: data for name, data in entries.items()
+           if not name.startswith("binaries/") or name.split("/")[1] in SHIPPED_PLATFORMS}
+    xml = out["modelDescription.xml"].decode("utf-8")
+    xml = re.sub(r'(<fmiModelDescription\b[^>]*?)\s+version="[^"]*"', r"\1", xml, count=1)
+    xml = xml.replace("<fmiModelDescription ", f'<fmiModelDescription version="{__version__}" ', 1)
+    out["modelDescription.xml"] = xml.encode("utf-8")
+    return out
+
+
 def _support_files() -> list[Path]:
     return [fmu_src_dir() / name for name in SUPPORT_MODULES]
 
@@ -296,6 +315,7 @@ def build_pythonfmu(
             raw = FmuBuilder.build_FMU(script, dest=tmp, project_files=files, **dict(options or {}))
             entries = _with_pythonfmu(read_fmu_entries(raw), Path(raw).stem)
             entries = prepare_fmu(entries, tuple(packages), link=not python_host_only)
+            entries = release_entries(entries)
             return normalise_fmu(raw, out_dir / Path(raw).name, entries)
     finally:
         sys.path[:] = saved_path

@@ -16,9 +16,12 @@ from flexase.errors import InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.connect import connect_by_name
 
-__all__ = ["SSP_NAME", "build_ssp"]
+__all__ = ["SSP_NAME", "build_ssp", "default_experiment"]
 
 SSP_NAME = "ClosedLoop.ssp"
+FALLBACK_EXPERIMENT = (0.0, 10.0, 0.01)
+"""(start, stop, step) [s] when neither FMU's DefaultExperiment gives them."""
+_OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 # SI exponents (kg, m, s, A, K, mol, cd, rad) and factor of the unit symbols understood.
 _SI = {
     "1": ((0, 0, 0, 0, 0, 0, 0, 0), 1.0), "kg": ((1, 0, 0, 0, 0, 0, 0, 0), 1.0),
@@ -54,6 +57,22 @@ def _si_unit(unit: str) -> tuple[tuple[int, ...], float] | None:
             exps = [e + power * b for e, b in zip(exps, base)]
             factor *= f ** power
     return tuple(exps), factor
+
+
+def default_experiment(plant_md, controller_md) -> tuple[float, float, float]:
+    """(start, stop, communication step) [s] of the closed loop: each from the plant's
+    DefaultExperiment, else the controller's, else :data:`FALLBACK_EXPERIMENT`.
+
+    Parameters
+    ----------
+    plant_md, controller_md : fmpy.model_description.ModelDescription
+    """
+    out = []
+    for attr, fallback in zip(("startTime", "stopTime", "stepSize"), FALLBACK_EXPERIMENT):
+        values = [getattr(md.defaultExperiment, attr, None) for md in (plant_md, controller_md)
+                  if md.defaultExperiment is not None]
+        out.append(next((float(v) for v in values if v is not None), fallback))
+    return out[0], out[1], out[2]
 
 
 def build_ssp(
@@ -110,7 +129,7 @@ def build_ssp(
     from flexase import __version__ as flexase_version  # noqa: PLC0415
 
     root = Element("ssd:SystemStructureDescription", {
-        "xmlns:ssd": ns_ssd, "xmlns:ssc": ns_ssc, "version": "1.0", "name": name,
+        "xmlns:ssd": ns_ssd, "xmlns:ssc": ns_ssc, "xmlns:osp": _OSP_NS, "version": "1.0", "name": name,
         "generationTool": f"flexase {flexase_version}",
     })
     system = SubElement(root, "ssd:System", {
@@ -165,11 +184,12 @@ def build_ssp(
             if factor != 1.0:
                 base["factor"] = repr(factor)
             SubElement(u, "ssc:BaseUnit", base)
-    de = pmd.defaultExperiment
-    if de is not None and (de.startTime is not None or de.stopTime is not None):
-        attrs = {k: str(float(v)) for k, v in (("startTime", de.startTime), ("stopTime", de.stopTime))
-                 if v is not None}
-        SubElement(root, "ssd:DefaultExperiment", attrs)
+    start_s, stop_s, step_s = default_experiment(pmd, cmd)
+    experiment = SubElement(root, "ssd:DefaultExperiment", {"startTime": repr(start_s), "stopTime": repr(stop_s)})
+    annotation = SubElement(SubElement(experiment, "ssd:Annotations"), "ssc:Annotation",
+                            {"type": "com.opensimulationplatform"})
+    algorithm = SubElement(annotation, "osp:Algorithm")  # no attributes: libcosim reads every child
+    SubElement(algorithm, "osp:FixedStepAlgorithm", {"baseStepSize": repr(step_s)})
 
     from xml.dom.minidom import parseString
 
