@@ -99,6 +99,9 @@ from flexase.modal.basis import default_n_modes  # noqa: E402
 from flexase.threads import limit_blas_threads  # noqa: E402
 
 MODEL_FILE_NAME = "model.toml"
+SHIPPED_KERNELS_DIR = "numba_kernels"
+"""Folder of ``resources/`` with the numba cache files of the kernels compiled for the
+generic x86-64 CPU at build time (``flexase.fmi.build.SHIPPED_KERNELS_DIR``)."""
 MODEL_FILE_ENV = "FLEXASE_PLANT_MODEL"
 GUST_CODES = (NO_GUST_CODE, *GUST_SHAPE_CODES.values())
 """The ``gust_shape`` parameter's values (:data:`flexase.params.GUST_SHAPE_CODES`, 0 none)."""
@@ -110,6 +113,36 @@ STATE_KEYS = ("params", "inputs", "calc", "plant", "sequence")
 
 _REAL_PARAMETERS = tuple(f.name for f in FMU_PARAMETERS if f.fmu_type == "Real")
 """The Real parameters of :data:`flexase.params.FMU_PARAMETERS` (checked finite)."""
+
+
+def compute_path(resources: str | None, *, prepare: bool) -> tuple[str, str | None]:
+    """Which right-hand side and step the plant will run, and why; with ``prepare``
+    (an FMU loaded by its binary) the shipped compiled kernels are made ready
+    (:func:`flexase.dynamics.kernel_cache.use_shipped`).  Returns (text, warning or None);
+    the warning (an unwritable kernel cache folder) once per process."""
+    import importlib.util
+
+    from flexase import settings
+    from flexase.dynamics import kernel_cache
+
+    if not settings.numba_enabled():
+        return "numpy (FLEXASE_NUMBA=0)", None
+    if importlib.util.find_spec("numba") is None:
+        return "numpy (numba is not installed in this Python: about 4x slower steps)", None
+    if not prepare or not resources:
+        return "compiled kernels (numba; compiled or loaded from the user cache at first use)", None
+    first = not kernel_cache.prepared()
+    shipped = kernel_cache.use_shipped(Path(resources) / SHIPPED_KERNELS_DIR, Path(resources) / "kernel_cache")
+    where = f"cache folder {shipped.folder}"
+    if shipped.portable and (shipped.seeded or any((shipped.folder / "__pycache__").glob("*.nbi"))):
+        text = f"compiled kernels (numba, generic x86-64 code shipped in the FMU; {where})"
+    elif shipped.portable:
+        text = (f"compiled kernels (numba; this FMU ships none: compiled at first use, about 30 s, "
+                f"then cached; {where})")
+    else:
+        text = (f"compiled kernels (numba, set up by the host before the FMU, so compiled for this CPU "
+                f"at first use, about 30 s, then cached; {where})")
+    return text, (shipped.warning if first else None)
 
 
 def locate_model_file(resources: str | None) -> Path:
@@ -146,8 +179,15 @@ class FlexibleAircraft(CheckedSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        pyfmu_host.register_clean_exit(self.resources, type(self).__name__)
+        in_binary = pyfmu_host.register_clean_exit(self.resources, type(self).__name__)
+        if in_binary:  # not at build time, where pythonfmu takes its own entry off sys.path
+            pyfmu_host.leave_host_path(self.resources)
         limit_blas_threads()  # one BLAS thread measures fastest (flexase.threads)
+        path, warning = compute_path(self.resources, prepare=in_binary)
+        if warning:
+            self.log(f"FlexibleAircraft: {warning}", Fmi2Status.warning)
+        self.log(f"FlexibleAircraft: {pyfmu_host.versions_line(('numpy', 'scipy', 'numba'))}; "
+                 f"compute path: {path}", Fmi2Status.ok)
         model = load_model(locate_model_file(self.resources))
         self._model = model
         self.description = (f"Nonlinear modal aeroelastic aircraft '{model.name}' "

@@ -257,7 +257,10 @@ class HinfController(CheckedSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        pyfmu_host.register_clean_exit(self.resources, type(self).__name__)
+        if pyfmu_host.register_clean_exit(self.resources, type(self).__name__):
+            pyfmu_host.leave_host_path(self.resources)  # not at build time: pythonfmu's own entry
+        self.log(f"HinfController: {pyfmu_host.versions_line(('numpy',))}; compute path: numpy "
+                 "(a linear state-space update)", Fmi2Status.ok)
         data = read_controller_file(locate_controller_file(self.resources))
         self.description = data["description"] or (
             "Linear continuous-time state-space controller, exact ZOH per communication step")

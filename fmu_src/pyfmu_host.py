@@ -201,15 +201,18 @@ def require(resources, modules, fmu_name="this FMU"):
     site-packages, ``PYTHONPATH``; an embedded interpreter takes the environment whose
     ``bin/python3`` is first on ``PATH`` as its own).  In an embedded interpreter with
     :data:`ENV_VARIABLE` set, that environment's site-packages replace the interpreter's
-    own and nothing else is tried.  Otherwise, only if a module is missing, the
-    site-packages folders the build recorded, when they exist and the Python version
-    matches.
+    own and nothing else is tried.  Otherwise, in an embedded interpreter only and only
+    if a module is missing, the site-packages folders the build recorded, when they
+    exist and the Python version matches.  A Python host (fmpy) is never given other
+    folders: its environment is its own.  Then the versions are checked
+    (:func:`versions_outside_range`): outside the supported range the FMU refuses.
 
     Raises
     ------
     ImportError
-        Naming the missing modules, the running Python, what the FMU was built with and
-        how to point the FMU at an environment.  The message also goes to stderr: a host
+        Naming the missing modules (or the versions outside the supported range), the
+        running Python, what the FMU was built with and how to point the FMU at an
+        environment.  The message also goes to stderr: a host
         that instantiated the FMU with logging off sees no log message, only the failure.
     """
     problem = _use_configured_environment()
@@ -218,7 +221,8 @@ def require(resources, modules, fmu_name="this FMU"):
         raise _environment_error(fmu_name, missing, [], problem, read_record(resources))
     record = read_record(resources)
     built = record.get("python", {}) if isinstance(record.get("python"), dict) else {}
-    if missing and not (os.environ.get(ENV_VARIABLE) and embedded()):
+    if missing and embedded() and not os.environ.get(ENV_VARIABLE):
+        # a C/C++ host only: a Python host's environment is its own, never mixed with the build's
         recorded = [d for d in record.get("site_packages", []) if isinstance(d, str) and os.path.isdir(d)]
         if recorded and str(built.get("version", "")).startswith(_version_tag() + "."):
             _add_site_dirs(recorded)
@@ -233,8 +237,67 @@ def require(resources, modules, fmu_name="this FMU"):
             except ImportError as exc:
                 broken.append(f"{name} ({exc})")
     if not missing and not broken:
-        return
+        outside = versions_outside_range(record)
+        if not outside:
+            return
+        raise _version_error(fmu_name, outside, record)
     raise _environment_error(fmu_name, missing, broken, problem, record)
+
+
+def _minor(version):
+    return ".".join(str(version).split(".")[:2])
+
+
+def installed_versions(names):
+    """name -> version of the installed distributions ``names`` (None: not installed),
+    read from their metadata (nothing is imported)."""
+    from importlib import metadata
+
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def versions_outside_range(record):
+    """The running Python and packages whose major.minor differs from the build's
+    (``resources/python_env.json``: ``python``, ``packages``, and ``optional`` packages
+    when installed), as "name running (built with built)" texts.  The supported range
+    of each is the major.minor version the FMU was built and tested with."""
+    built = record.get("python", {}) if isinstance(record.get("python"), dict) else {}
+    outside = []
+    if built.get("version") and _minor(built["version"]) != _version_tag():
+        outside.append(f"Python {sys.version.split()[0]} (built with {built['version']})")
+    wanted = {}
+    for key in ("packages", "optional"):
+        if isinstance(record.get(key), dict):
+            wanted.update(record[key])
+    running = installed_versions(sorted(wanted))
+    for name, version in sorted(wanted.items()):
+        have = running.get(name)
+        if have is None and name in record.get("optional", {}):
+            continue  # optional (numba): the FMU then takes the numpy path, and says so
+        if have is None or _minor(have) != _minor(version):
+            outside.append(f"{name} {have or 'unknown'} (built with {version})")
+    return outside
+
+
+def _version_error(fmu_name, outside, record):
+    tag = _version_tag()
+    message = (f"{fmu_name} refuses to run: {', '.join(outside)} "
+               f"{'is' if len(outside) == 1 else 'are'} outside the versions it supports (the "
+               "major.minor versions it was built and tested with; a different version could give "
+               f"different results). Run it in a Python {tag} environment with those versions: set "
+               f"{ENV_VARIABLE} to it in a C/C++ host, or use such an environment's Python host.")
+    try:
+        sys.stderr.write(message + "\n")
+        sys.stderr.flush()
+    except (AttributeError, OSError, ValueError):
+        pass
+    return ImportError(message)
 
 
 def _environment_error(fmu_name, missing, broken, problem, record):
@@ -265,6 +328,28 @@ def _environment_error(fmu_name, missing, broken, problem, record):
     except (AttributeError, OSError, ValueError):
         pass
     return ImportError(message)
+
+
+def versions_line(names):
+    """"Python 3.11.7, numpy 2.4.6, ..." for the running Python and the distributions
+    ``names`` (from their metadata; "not installed" for a missing one)."""
+    found = installed_versions(names)
+    return ", ".join([f"Python {sys.version.split()[0]}"]
+                     + [f"{n} {v or 'not installed'}" for n, v in found.items()])
+
+
+def leave_host_path(resources):
+    """In a Python host, take the FMU's ``resources`` folder (which pythonfmu put first
+    on ``sys.path`` to import the slave) off ``sys.path`` again: the slave's modules are
+    imported by then, and the host's imports must not find the FMU's files.  Returns
+    True when an entry was removed."""
+    if embedded():
+        return False
+    target = os.path.realpath(str(resources))
+    kept = [p for p in sys.path if not (isinstance(p, str) and p and os.path.realpath(p) == target)]
+    removed = len(kept) != len(sys.path)
+    sys.path[:] = kept
+    return removed
 
 
 # --------------------------------------------------------------------------------------

@@ -103,3 +103,176 @@ def test_getters_serve_the_good_references_of_a_mixed_call(wing_fmu):
     assert read_model_description(str(wing_fmu)).modelVariables[good].name == "alpha_deg"
     fmu.terminate()
     fmu.freeInstance()
+
+
+# ---------------------------------------------------------------- first use, environment
+FIRST_USE = """
+import json, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy import calloc, free
+from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE)
+path, n = sys.argv[1], int(sys.argv[2])
+md = read_model_description(path)
+messages = []
+cb = fmi2CallbackFunctions()
+cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: messages.append([status, msg.decode()]))
+cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+path_before, modules_before = list(sys.path), set(sys.modules)
+folders = []
+for i in range(n):
+    folder = extract(path)
+    folders.append(str(folder))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=f"p{i}")
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 0.01)
+    fmu.terminate()
+    fmu.freeInstance()
+new_modules = {m: str(getattr(sys.modules[m], "__file__", None) or "") for m in set(sys.modules) - modules_before}
+print(json.dumps({"messages": messages, "path_before": [str(p) for p in path_before],
+                  "path_after": [str(p) for p in sys.path],
+                  "new_modules": new_modules, "folders": folders, "prefix": sys.prefix,
+                  "base_prefix": sys.base_prefix}))
+"""
+
+
+def _first_use(fmu: Path, n: int = 1, **env) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    clean = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH", "FLEXASE_NUMBA_CACHE")
+             and not k.startswith("NUMBA_")}
+    run = subprocess.run([sys.executable, "-c", FIRST_USE, str(fmu), str(n)], capture_output=True, text=True,
+                         env={**clean, "OPENBLAS_NUM_THREADS": "1", **env}, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads(run.stdout.strip().splitlines()[-1])
+
+
+def _shipped(fmu: Path) -> dict[str, bytes]:
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as zf:
+        return {Path(n).name: zf.read(n) for n in zf.namelist() if n.startswith("resources/numba_kernels/")}
+
+
+def _cache_files(folder: Path) -> dict[str, bytes]:
+    return {f.name: f.read_bytes() for f in folder.rglob("*") if f.suffix in (".nbi", ".nbc")}
+
+
+def test_first_use_loads_the_shipped_kernels_and_logs_versions_and_path(wing_fmu, tmp_path):
+    """An empty user cache: the FMU seeds it with the generic kernels it ships and numba
+    loads them -- the cache files afterwards are exactly the shipped ones (a compile would
+    have rewritten the index and added code).  One log line names the versions and the
+    compute path."""
+    shipped = _shipped(wing_fmu)
+    assert any(n.endswith(".nbi") for n in shipped) and any(n.endswith(".nbc") for n in shipped)
+    xdg = tmp_path / "xdg"
+    xdg.mkdir()
+    out = _first_use(wing_fmu, XDG_CACHE_HOME=str(xdg))
+    assert _cache_files(xdg) == shipped
+    lines = [m for s, m in out["messages"] if "compute path" in m]
+    assert len(lines) == 1
+    import numba
+    import numpy
+    import scipy
+
+    assert f"numpy {numpy.__version__}, scipy {scipy.__version__}, numba {numba.__version__}" in lines[0]
+    assert "generic x86-64 code shipped in the FMU" in lines[0]
+    assert not [m for s, m in out["messages"] if s >= 1]  # no warning, no error
+
+
+def test_unwritable_cache_uses_the_fmu_folder_once_with_one_warning(wing_fmu, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")  # under a file no one can create a folder, root included
+    out = _first_use(wing_fmu, n=2, XDG_CACHE_HOME=str(blocker / "cache"))
+    warnings = [m for s, m in out["messages"] if s == 1]
+    assert len(warnings) == 1 and "cannot be written" in warnings[0]
+    assert not [m for s, m in out["messages"] if s >= 2]
+    first = Path(out["folders"][0]) / "resources" / "kernel_cache"
+    assert _cache_files(first) == _shipped(wing_fmu)  # loaded, not compiled
+    assert not (Path(out["folders"][1]) / "resources" / "kernel_cache").exists()  # once per process
+
+
+def test_a_python_host_keeps_its_own_path_and_modules(wing_fmu, small_controller_fmu, tmp_path):
+    """After the plant ran in fmpy, sys.path is as the host left it, and every module
+    imported since comes from the FMU's own folder or from the host's own Python."""
+    out = _first_use(wing_fmu, XDG_CACHE_HOME=str(tmp_path))
+    assert out["path_after"] == out["path_before"]
+    own = [out["prefix"], out["base_prefix"], *out["folders"], str(tmp_path)]  # tmp_path: the kernel copies
+    strays = {m: f for m, f in out["new_modules"].items()
+              if f and not any(str(Path(f).resolve()).startswith(str(Path(p).resolve())) for p in own)}
+    assert strays == {}
+    assert any(m.startswith("flexase") for m in out["new_modules"])
+
+
+def test_versions_outside_the_range_refuse_instantiation(small_controller_fmu, tmp_path):
+    """A build record of numpy 1.26 (the running numpy is 2.x): fmi2Instantiate refuses,
+    naming the version, instead of running on a numpy the FMU was not built with."""
+    import json
+    import zipfile
+
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    folder = Path(extract(str(small_controller_fmu)))
+    record_file = folder / "resources" / "python_env.json"
+    record = json.loads(record_file.read_text())
+    record["packages"]["numpy"] = "1.26.4"
+    record_file.write_text(json.dumps(record))
+    script = f"""
+import sys
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description({str(small_controller_fmu)!r})
+fmu = FMU2Slave(guid=md.guid, unzipDirectory={str(folder)!r}, modelIdentifier="HinfController", instanceName="c")
+try:
+    fmu.instantiate()
+except Exception as exc:
+    print("REFUSED", exc)
+"""
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert "REFUSED" in run.stdout, run.stdout + run.stderr
+    assert "numpy" in run.stderr and "1.26.4" in run.stderr and "outside the versions it supports" in run.stderr
+    assert zipfile.is_zipfile(small_controller_fmu)
+
+
+def test_a_python_host_is_never_given_the_build_environment(tmp_path):
+    """pyfmu_host.require in a Python host whose environment lacks a module that the
+    build's recorded site-packages have: ImportError naming it, and sys.path unchanged
+    (the build's folders are offered to embedded interpreters only)."""
+    import json
+    import subprocess
+    import sys
+
+    build_site = tmp_path / "build-site"
+    (build_site / "flexase_probe_pkg").mkdir(parents=True)
+    (build_site / "flexase_probe_pkg" / "__init__.py").write_text("")
+    resources = tmp_path / "resources"
+    resources.mkdir()
+    (resources / "python_env.json").write_text(json.dumps({
+        "python": {"version": ".".join(map(str, sys.version_info[:3]))}, "packages": {},
+        "site_packages": [str(build_site)]}))
+    script = f"""
+import sys
+sys.path.insert(0, {str(REPO / "fmu_src")!r})
+import pyfmu_host
+before = list(sys.path)
+try:
+    pyfmu_host.require({str(resources)!r}, ("flexase_probe_pkg",), "probe")
+except ImportError as exc:
+    print("REFUSED", "cannot import flexase_probe_pkg" in str(exc))
+print("PATH_SAME", sys.path == before)
+"""
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert "REFUSED True" in run.stdout and "PATH_SAME True" in run.stdout, run.stdout + run.stderr

@@ -20,6 +20,19 @@ caches next to them, or in its user-wide folder).  The package's modules
 functions (importing them costs no numba set-up).
 ``NUMBA_CACHE_DIR``, if set, wins as numba documents.
 
+Shipped code (the plant FMU).  numba keys a cached kernel by the CPU it was compiled
+for; code compiled for ``generic`` x86-64 (``NUMBA_CPU_NAME=generic``) runs on every
+x86-64 CPU, and numba's source stamps are content hashes (they survive a zip).  So
+the FMU build compiles the kernels once for ``generic`` (:func:`export_cache`) and
+ships numba's cache files; at instantiation the FMU calls :func:`use_shipped`, which
+makes this process's numba generate generic code (:func:`portable_code`; only when
+numba was not imported before, so a host's own numba set-up is never changed) and
+seeds the kernel folder's ``__pycache__`` with the shipped files.  A first use then
+loads them (about 0.1 s) instead of compiling (about 35 s CPU at 150 modes).  Where the
+user cache folder cannot be written, the kernel folder is one inside the FMU's unpacked
+resources (:func:`use_shipped`), so the process compiles at most once, with one
+warning.
+
 Not chosen: ``NUMBA_CACHE_DIR`` alone (numba names the sub-folder after the source's
 folder, fresh for each FMU run), and a locator class of our own (numba's
 ``NUMBA_CACHE_LOCATOR_CLASSES`` takes one, but only as a process-wide environment
@@ -41,7 +54,8 @@ from types import ModuleType
 
 from flexase import settings
 
-__all__ = ["SOURCES", "KEYED", "CompiledKernels", "cache_key", "cache_folder", "load"]
+__all__ = ["SOURCES", "KEYED", "CompiledKernels", "cache_key", "cache_folder", "load", "export_cache",
+           "portable_code", "prepared", "use_shipped", "Shipped"]
 
 _HERE = Path(__file__).resolve().parent
 SOURCES = ("trbdf2.py", "kernels.py", "step_kernel.py")
@@ -81,9 +95,135 @@ def cache_key(source_dir: Path | None = None) -> str:
     return digest.hexdigest()[:16]
 
 
+_chosen: dict[str, Path] = {}
+"""The kernel folder :func:`use_shipped` chose for this process (key ``"folder"``)."""
+
+
 def cache_folder() -> Path:
-    """The folder of the copied kernel sources (and of numba's cache of them)."""
-    return Path(settings.numba_cache_dir()) / cache_key() / PACKAGE
+    """The folder of the copied kernel sources (and of numba's cache of them): the one
+    :func:`use_shipped` chose, else ``<settings.numba_cache_dir()>/<digest>/flexase_kernels``
+    (``<digest>_generic`` when numba targets the generic CPU: such code is kept apart
+    from native code of the same kernels)."""
+    if "folder" in _chosen:
+        return _chosen["folder"]
+    return Path(settings.numba_cache_dir()) / (cache_key() + ("_generic" if _targets_generic() else "")) / PACKAGE
+
+
+def _targets_generic() -> bool:
+    """numba compiles (or will compile) for the ``generic`` CPU in this process."""
+    if "numba" in sys.modules:
+        try:
+            from numba.core import config
+        except ImportError:
+            return False
+        return str(config.CPU_NAME).lower() == "generic"
+    return os.environ.get("NUMBA_CPU_NAME", "").lower() == "generic"
+
+
+def portable_code() -> bool:
+    """Make this process's numba compile for (and look up cached code of) the
+    ``generic`` CPU, unless numba was imported before (a host's own set-up) or
+    ``NUMBA_CPU_NAME`` is set.  Returns True when numba now targets ``generic``."""
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        return str(config.CPU_NAME).lower() == "generic"
+    if os.environ.get("NUMBA_CPU_NAME"):
+        return os.environ["NUMBA_CPU_NAME"].lower() == "generic"
+    try:
+        from numba.core import config
+    except ImportError:
+        return False
+    config.CPU_NAME, config.CPU_FEATURES = "generic", ""  # numba keeps direct settings until NUMBA_* change
+    return True
+
+
+def _cache_files(folder: Path) -> list[Path]:
+    return sorted(f for f in folder.iterdir() if f.suffix in (".nbi", ".nbc")) if folder.is_dir() else []
+
+
+def export_cache(dest: str | os.PathLike) -> int:
+    """Copy numba's cache files of the kernels in :func:`cache_folder` (``*.nbi``,
+    ``*.nbc`` of its ``__pycache__``) to ``dest`` (created); returns how many."""
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    files = _cache_files(cache_folder() / "__pycache__")
+    for f in files:
+        (dest / f.name).write_bytes(f.read_bytes())
+    return len(files)
+
+
+@dataclass(frozen=True)
+class Shipped:
+    """What :func:`use_shipped` did.
+
+    Attributes
+    ----------
+    folder : Path
+        The kernel folder of this process.
+    seeded : int
+        Cache files copied from the shipped ones (0: none shipped, or already there).
+    portable : bool
+        numba targets the ``generic`` CPU (the shipped code can be used).
+    warning : str or None
+        Why the user cache folder is not used (it cannot be written), or None.
+    """
+
+    folder: Path
+    seeded: int
+    portable: bool
+    warning: str | None
+
+
+def prepared() -> bool:
+    """True once :func:`use_shipped` has run in this process."""
+    return "result" in _chosen
+
+
+def use_shipped(shipped: str | os.PathLike, fallback: str | os.PathLike) -> Shipped:
+    """Prepare this process to load the kernels from numba cache files shipped in
+    ``shipped`` (see the module docstring): :func:`portable_code`, then the kernel
+    folder's ``__pycache__`` seeded with the shipped files it lacks.  The kernel folder
+    is ``<settings.numba_cache_dir()>/<digest>_generic/flexase_kernels`` (without
+    ``_generic`` when numba cannot target the generic CPU) when it can be written, else
+    the same under ``fallback`` (a folder of the FMU's own).  Once per process: later calls return the first choice.
+    """
+    if "result" in _chosen:
+        return _chosen["result"]
+    portable = portable_code()
+    shipped = Path(shipped)
+    warning = None
+    folder = cache_folder()
+    try:
+        _copy_sources(folder)
+    except OSError as exc:
+        warning = (f"the kernel cache folder {folder} cannot be written ({exc.strerror or exc}); "
+                   "using a folder inside the FMU: kernels not shipped in the FMU are compiled "
+                   "once per process")
+        folder = Path(fallback) / folder.parent.name / PACKAGE
+        try:
+            _copy_sources(folder)
+        except OSError:
+            folder = _HERE  # load() imports the package's own files
+    seeded = 0
+    if portable and folder != _HERE:
+        pycache = folder / "__pycache__"
+        for f in _cache_files(shipped):
+            target = pycache / f.name
+            if not target.exists():
+                try:
+                    pycache.mkdir(exist_ok=True)
+                    handle, temporary = tempfile.mkstemp(dir=pycache, suffix=".tmp")
+                    with os.fdopen(handle, "wb") as out:
+                        out.write(f.read_bytes())
+                    os.replace(temporary, target)
+                    seeded += 1
+                except OSError:
+                    break
+    if folder != _HERE:
+        _chosen["folder"] = folder
+    _chosen["result"] = Shipped(folder, seeded, portable, warning)
+    return _chosen["result"]
 
 
 def _copy_sources(folder: Path) -> None:

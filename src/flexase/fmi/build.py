@@ -40,6 +40,7 @@ import hashlib
 import os
 import re
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -86,6 +87,8 @@ bundled into every flexase FMU: host-process support and FMI call-sequence check
 CONTROLLER_PACKAGES = ("numpy",)
 """Packages the controller slave imports (recorded in its FMU)."""
 PLANT_PACKAGES = ("numpy", "scipy")
+PLANT_OPTIONAL_PACKAGES = ("numba",)
+"""Used by the plant FMU when installed (the compiled kernels); its version is recorded."""
 """Packages the plant slave and its bundled flexase import (recorded in its FMU)."""
 _GUID_NAMESPACE = uuid.UUID("6f1c3b2e-5d0a-4c1e-9a57-0f1e2d3c4b5a")  # flexase FMU namespace
 
@@ -256,6 +259,7 @@ def build_pythonfmu(
     options: Mapping[str, bool] | None = None,
     packages: Iterable[str] = (),
     python_host_only: bool = False,
+    optional_packages: Iterable[str] = (),
 ) -> Path:
     """Build a pythonfmu FMU in-process, prepare it for non-Python hosts
     (:func:`flexase.fmi.pyhost.prepare_fmu`) and normalise it (:func:`normalise_fmu`).
@@ -277,6 +281,8 @@ def build_pythonfmu(
     python_host_only : bool
         Do not link the binary to libpython (the FMU then runs in Python hosts, or in a C
         host with libpython preloaded).
+    optional_packages : iterable of str
+        Packages the slave uses when installed (recorded with their versions too).
 
     Returns
     -------
@@ -314,7 +320,8 @@ def build_pythonfmu(
         with tempfile.TemporaryDirectory(prefix="flexase_fmu_") as tmp:
             raw = FmuBuilder.build_FMU(script, dest=tmp, project_files=files, **dict(options or {}))
             entries = _with_pythonfmu(read_fmu_entries(raw), Path(raw).stem)
-            entries = prepare_fmu(entries, tuple(packages), link=not python_host_only)
+            entries = prepare_fmu(entries, tuple(packages), link=not python_host_only,
+                                  optional=tuple(optional_packages))
             entries = release_entries(entries)
             return normalise_fmu(raw, out_dir / Path(raw).name, entries)
     finally:
@@ -396,6 +403,58 @@ def stage_plant_runtime(dest: str | PathLike) -> Path:
     return package
 
 
+SHIPPED_KERNELS_DIR = "numba_kernels"
+"""Folder in the plant FMU's ``resources/`` holding numba's cache files of the kernels,
+compiled for the generic x86-64 CPU at build time (:func:`compile_portable_kernels`)."""
+
+_WARM_UP = """
+import sys
+from flexase.dynamics import kernel_cache
+from flexase.model import load_model
+from flexase.modal.basis import default_n_modes
+from flexase.runtime.plant import AircraftPlant
+model = load_model(sys.argv[1])
+plant = AircraftPlant(model, n_modes=default_n_modes(model, "plant"))
+plant.initialize(model.boundary == "free")
+for k in range(2):
+    plant.do_step(0.01 * k, 0.01)
+if kernel_cache.load() is None:
+    sys.exit("numba is not available: no compiled kernels")
+print(kernel_cache.export_cache(sys.argv[2]))
+"""
+
+
+def compile_portable_kernels(model_path: str | PathLike, dest: str | PathLike) -> int:
+    """Compile the plant's numba kernels for the generic x86-64 CPU and copy numba's
+    cache files to ``dest`` (see :mod:`flexase.dynamics.kernel_cache`).
+
+    Runs a short plant of the model (trim, two steps) in a child process with
+    ``NUMBA_CPU_NAME=generic``; its cache is the user's (``<digest>_generic``), so a
+    second build with the same kernels loads instead of compiling.
+
+    Returns
+    -------
+    int
+        Number of cache files copied (0 when numba is not installed or disabled).
+
+    Raises
+    ------
+    RuntimeError
+        If the child process fails (its stderr in the message).
+    """
+    import importlib.util
+
+    if not settings.numba_enabled() or importlib.util.find_spec("numba") is None:
+        return 0
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env.update({"NUMBA_CPU_NAME": "generic", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
+    run = subprocess.run([sys.executable, "-c", _WARM_UP, str(model_path), str(dest)], env=env,
+                         capture_output=True, text=True)
+    if run.returncode != 0:
+        raise RuntimeError(f"compiling the portable kernels failed: {run.stderr.strip()[-2000:]}")
+    return int(run.stdout.strip().splitlines()[-1])
+
+
 def _user_path(text: str, bundled_name: str, user_path: Path) -> str:
     """``text`` with the temporary copies of a bundled file (pythonfmu's and ours) named by
     the user's own path."""
@@ -404,7 +463,7 @@ def _user_path(text: str, bundled_name: str, user_path: Path) -> str:
 
 
 def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
-                    python_host_only: bool = False) -> Path:
+                    python_host_only: bool = False, ship_kernels: bool = True) -> Path:
     """Build ``FlexibleAircraft.fmu`` for a model file.
 
     ``fmu_src/FlexibleAircraft.py`` is built with two project files: the runtime part of the
@@ -422,6 +481,10 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         Destination folder.
     python_host_only : bool
         See :func:`build_pythonfmu`.
+    ship_kernels : bool
+        Ship the numba kernels compiled for the generic x86-64 CPU
+        (``resources/numba_kernels``, :func:`compile_portable_kernels`), so that a first
+        use on any machine loads them instead of compiling for half a minute.
 
     Returns
     -------
@@ -443,11 +506,17 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         bundled = Path(stage) / PLANT_MODEL_FILE_NAME
         bundled.write_bytes(model_path.read_bytes())
         package = stage_plant_runtime(stage)
+        extra = []
+        if ship_kernels:
+            kernels = Path(stage) / SHIPPED_KERNELS_DIR
+            if compile_portable_kernels(model_path, kernels):
+                extra.append(kernels)
         try:
             fmu = build_pythonfmu(
-                fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *_support_files()],
+                fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *extra, *_support_files()],
                 options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
                 packages=PLANT_PACKAGES, python_host_only=python_host_only,
+                optional_packages=PLANT_OPTIONAL_PACKAGES,
             )
         except (FlexaseError, OSError) as exc:  # the slave refused the model when pythonfmu instantiated it
             raise InputError(_user_path(str(exc), PLANT_MODEL_FILE_NAME, model_path)) from None

@@ -155,7 +155,7 @@ def _package_info(name: str) -> tuple[str, str]:
     return version, str(origin.parent if origin.name == name else origin)
 
 
-def python_record(packages: Sequence[str], *, linked: bool) -> dict:
+def python_record(packages: Sequence[str], *, linked: bool, optional: Sequence[str] = ()) -> dict:
     """What ``resources/python_env.json`` holds for a slave needing ``packages``.
 
     Parameters
@@ -165,14 +165,26 @@ def python_record(packages: Sequence[str], *, linked: bool) -> dict:
         bundled files (e.g. ``["numpy", "scipy"]``).
     linked : bool
         Whether the binaries are linked to libpython.
+    optional : sequence of str
+        Packages the slave uses when installed (numba); recorded with the versions
+        installed here, which the FMU then requires when they are installed.
 
     Returns
     -------
     dict
         ``python`` {``implementation``, ``version``, ``library``}, ``packages`` {name:
-        version}, ``site_packages`` (folders the packages were imported from, in order),
-        ``linked``.
+        version}, ``optional`` {name: version} (those installed here),
+        ``site_packages`` (folders the packages were
+        imported from, in order), ``linked``.
     """
+    from importlib import metadata
+
+    found = {}
+    for name in optional:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
     versions, folders = {}, []
     for name in packages:
         version, folder = _package_info(name)
@@ -186,6 +198,7 @@ def python_record(packages: Sequence[str], *, linked: bool) -> dict:
         "python": {"implementation": platform.python_implementation(),
                    "version": platform.python_version(), "library": library},
         "packages": versions,
+        "optional": found,
         "site_packages": folders,
         "linked": bool(linked),
     }
@@ -197,8 +210,11 @@ def requirement_text(record: Mapping) -> str:
     minor = ".".join(python["version"].split(".")[:2])
     library = f" (shared library {Path(python['library']).name})" if python.get("library") else ""
     packages = ", ".join(f"{k} {v}" for k, v in record["packages"].items())
+    optional = ", ".join(f"{k} {v}" for k, v in record.get("optional", {}).items())
     return (f"Runs in {python['implementation']} {minor}{library}"
             + (f" with {packages} (versions it was built with)" if packages else "")
+            + (f", and uses {optional} when installed" if optional else "")
+            + "; it refuses to instantiate with other major.minor versions"
             + f"; see resources/{PYTHON_RECORD_FILE}.")
 
 
@@ -219,7 +235,8 @@ def _append_description(xml: str, sentence: str) -> str:
     return xml[:head.start()] + new_tag + xml[head.end():]
 
 
-def prepare_fmu(entries: Mapping[str, bytes], packages: Sequence[str], *, link: bool = True) -> dict:
+def prepare_fmu(entries: Mapping[str, bytes], packages: Sequence[str], *, link: bool = True,
+                optional: Sequence[str] = ()) -> dict:
     """Post-process the entries of a pythonfmu FMU for non-Python hosts (module docstring).
 
     Parameters
@@ -228,6 +245,8 @@ def prepare_fmu(entries: Mapping[str, bytes], packages: Sequence[str], *, link: 
         Archive member name -> content, as pythonfmu wrote them.
     packages : sequence of str
         Packages the slave needs (recorded with their versions).
+    optional : sequence of str
+        Packages the slave uses when installed (:func:`python_record`).
     link : bool
         Link the Linux binaries to libpython (False: record only; the FMU then needs a
         Python host, or ``LD_PRELOAD`` of libpython in a C host).
@@ -243,7 +262,7 @@ def prepare_fmu(entries: Mapping[str, bytes], packages: Sequence[str], *, link: 
         If ``link`` and this Python has no shared library or patchelf is missing.
     """
     out = dict(entries)
-    record = python_record(packages, linked=link)
+    record = python_record(packages, linked=link, optional=optional)
     if link:
         libpython, patchelf = find_libpython(), find_patchelf()
         for name in sorted(out):
