@@ -31,6 +31,7 @@ Subclasses implement :meth:`CheckedSlave.step` instead of ``do_step`` and call
 FMU-state methods.  Standard library and pythonfmu only.
 """
 
+import gc
 import json
 import math
 import re
@@ -65,6 +66,10 @@ class CheckedSlave(Fmi2Slave):
     """pythonfmu slave base with FMI 2.0 call-sequence checks (see the module doc)."""
 
     def __init__(self, **kwargs):
+        # A freed instance is garbage in reference cycles (its variables' getters refer to
+        # it), which Python's cyclic collector frees late -- with the plant's arrays it
+        # held (measured: VmRSS +2 to +4 MB per instantiate/free cycle).  Collect them now.
+        gc.collect()
         super().__init__(**kwargs)
         self._phase = INSTANTIATED
         self._time = 0.0                 # where the next doStep must start [s]

@@ -40,7 +40,6 @@ import hashlib
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -55,6 +54,7 @@ from flexase import settings
 from flexase.errors import FlexaseError, InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
+from flexase.fmi.portable import SHIPPED_KERNELS_DIR, compile_portable_kernels
 from flexase.fmi.pyhost import prepare_fmu
 from flexase.fmi.ssp import SSP_NAME, build_ssp
 
@@ -401,58 +401,6 @@ def stage_plant_runtime(dest: str | PathLike) -> Path:
         else:
             shutil.copyfile(src, dst)
     return package
-
-
-SHIPPED_KERNELS_DIR = "numba_kernels"
-"""Folder in the plant FMU's ``resources/`` holding numba's cache files of the kernels,
-compiled for the generic x86-64 CPU at build time (:func:`compile_portable_kernels`)."""
-
-_WARM_UP = """
-import sys
-from flexase.dynamics import kernel_cache
-from flexase.model import load_model
-from flexase.modal.basis import default_n_modes
-from flexase.runtime.plant import AircraftPlant
-model = load_model(sys.argv[1])
-plant = AircraftPlant(model, n_modes=default_n_modes(model, "plant"))
-plant.initialize(model.boundary == "free")
-for k in range(2):
-    plant.do_step(0.01 * k, 0.01)
-if kernel_cache.load() is None:
-    sys.exit("numba is not available: no compiled kernels")
-print(kernel_cache.export_cache(sys.argv[2]))
-"""
-
-
-def compile_portable_kernels(model_path: str | PathLike, dest: str | PathLike) -> int:
-    """Compile the plant's numba kernels for the generic x86-64 CPU and copy numba's
-    cache files to ``dest`` (see :mod:`flexase.dynamics.kernel_cache`).
-
-    Runs a short plant of the model (trim, two steps) in a child process with
-    ``NUMBA_CPU_NAME=generic``; its cache is the user's (``<digest>_generic``), so a
-    second build with the same kernels loads instead of compiling.
-
-    Returns
-    -------
-    int
-        Number of cache files copied (0 when numba is not installed or disabled).
-
-    Raises
-    ------
-    RuntimeError
-        If the child process fails (its stderr in the message).
-    """
-    import importlib.util
-
-    if not settings.numba_enabled() or importlib.util.find_spec("numba") is None:
-        return 0
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-    env.update({"NUMBA_CPU_NAME": "generic", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
-    run = subprocess.run([sys.executable, "-c", _WARM_UP, str(model_path), str(dest)], env=env,
-                         capture_output=True, text=True)
-    if run.returncode != 0:
-        raise RuntimeError(f"compiling the portable kernels failed: {run.stderr.strip()[-2000:]}")
-    return int(run.stdout.strip().splitlines()[-1])
 
 
 def _user_path(text: str, bundled_name: str, user_path: Path) -> str:
