@@ -100,12 +100,10 @@ _chosen: dict[str, Path] = {}
 
 
 def cache_folder() -> Path:
-    """The folder of the copied kernel sources (and of numba's cache of them): the one
-    :func:`use_shipped` chose, else ``<settings.numba_cache_dir()>/<digest>/flexase_kernels``
-    (``<digest>_generic`` when numba targets the generic CPU: such code is kept apart
-    from native code of the same kernels)."""
-    if "folder" in _chosen:
-        return _chosen["folder"]
+    """The folder of the copied kernel sources (and of numba's cache of them):
+    ``<settings.numba_cache_dir()>/<digest>/flexase_kernels`` (``<digest>_generic`` when
+    numba targets the generic CPU: such code is kept apart from native code of the same
+    kernels).  :func:`load` uses the folder :func:`use_shipped` chose, if it ran."""
     return Path(settings.numba_cache_dir()) / (cache_key() + ("_generic" if _targets_generic() else "")) / PACKAGE
 
 
@@ -275,7 +273,7 @@ def load() -> CompiledKernels | None:
     except ImportError:
         return None
     try:
-        folder = cache_folder()
+        folder = _chosen.get("folder") or cache_folder()
         _copy_sources(folder)
         kernels = _import_copy(folder, f"_{PACKAGE}_{folder.parent.name}")
     except OSError:  # the cache folder cannot be written: the package's files, numba's own places
