@@ -54,6 +54,7 @@ from flexase import settings
 from flexase.errors import FlexaseError, InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
+from flexase.fmi.portable import SHIPPED_KERNELS_DIR, compile_portable_kernels
 from flexase.fmi.pyhost import prepare_fmu
 from flexase.fmi.ssp import SSP_NAME, build_ssp
 
@@ -86,6 +87,8 @@ bundled into every flexase FMU: host-process support and FMI call-sequence check
 CONTROLLER_PACKAGES = ("numpy",)
 """Packages the controller slave imports (recorded in its FMU)."""
 PLANT_PACKAGES = ("numpy", "scipy")
+PLANT_OPTIONAL_PACKAGES = ("numba",)
+"""Used by the plant FMU when installed (the compiled kernels); its version is recorded."""
 """Packages the plant slave and its bundled flexase import (recorded in its FMU)."""
 _GUID_NAMESPACE = uuid.UUID("6f1c3b2e-5d0a-4c1e-9a57-0f1e2d3c4b5a")  # flexase FMU namespace
 
@@ -225,6 +228,25 @@ def _with_pythonfmu(entries: dict[str, bytes], model_identifier: str) -> dict[st
     return out
 
 
+SHIPPED_PLATFORMS = ("linux64",)
+"""The binaries an FMU ships: the platforms flexase builds and tests for (pythonfmu also
+carries a win64 binary, which nothing here builds for or tests: it is left out)."""
+
+
+def release_entries(entries: Mapping[str, bytes]) -> dict[str, bytes]:
+    """The FMU entries without binaries for platforms outside :data:`SHIPPED_PLATFORMS`,
+    and with ``version`` = the flexase version on ``fmiModelDescription``."""
+    from flexase import __version__
+
+    out = {name: data for name, data in entries.items()
+           if not name.startswith("binaries/") or name.split("/")[1] in SHIPPED_PLATFORMS}
+    xml = out["modelDescription.xml"].decode("utf-8")
+    xml = re.sub(r'(<fmiModelDescription\b[^>]*?)\s+version="[^"]*"', r"\1", xml, count=1)
+    xml = xml.replace("<fmiModelDescription ", f'<fmiModelDescription version="{__version__}" ', 1)
+    out["modelDescription.xml"] = xml.encode("utf-8")
+    return out
+
+
 def _support_files() -> list[Path]:
     return [fmu_src_dir() / name for name in SUPPORT_MODULES]
 
@@ -237,6 +259,7 @@ def build_pythonfmu(
     options: Mapping[str, bool] | None = None,
     packages: Iterable[str] = (),
     python_host_only: bool = False,
+    optional_packages: Iterable[str] = (),
 ) -> Path:
     """Build a pythonfmu FMU in-process, prepare it for non-Python hosts
     (:func:`flexase.fmi.pyhost.prepare_fmu`) and normalise it (:func:`normalise_fmu`).
@@ -258,6 +281,8 @@ def build_pythonfmu(
     python_host_only : bool
         Do not link the binary to libpython (the FMU then runs in Python hosts, or in a C
         host with libpython preloaded).
+    optional_packages : iterable of str
+        Packages the slave uses when installed (recorded with their versions too).
 
     Returns
     -------
@@ -295,7 +320,9 @@ def build_pythonfmu(
         with tempfile.TemporaryDirectory(prefix="flexase_fmu_") as tmp:
             raw = FmuBuilder.build_FMU(script, dest=tmp, project_files=files, **dict(options or {}))
             entries = _with_pythonfmu(read_fmu_entries(raw), Path(raw).stem)
-            entries = prepare_fmu(entries, tuple(packages), link=not python_host_only)
+            entries = prepare_fmu(entries, tuple(packages), link=not python_host_only,
+                                  optional=tuple(optional_packages))
+            entries = release_entries(entries)
             return normalise_fmu(raw, out_dir / Path(raw).name, entries)
     finally:
         sys.path[:] = saved_path
@@ -384,7 +411,7 @@ def _user_path(text: str, bundled_name: str, user_path: Path) -> str:
 
 
 def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
-                    python_host_only: bool = False) -> Path:
+                    python_host_only: bool = False, ship_kernels: bool = True) -> Path:
     """Build ``FlexibleAircraft.fmu`` for a model file.
 
     ``fmu_src/FlexibleAircraft.py`` is built with two project files: the runtime part of the
@@ -402,6 +429,10 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         Destination folder.
     python_host_only : bool
         See :func:`build_pythonfmu`.
+    ship_kernels : bool
+        Ship the numba kernels compiled for the generic x86-64 CPU
+        (``resources/numba_kernels``, :func:`compile_portable_kernels`), so that a first
+        use on any machine loads them instead of compiling for half a minute.
 
     Returns
     -------
@@ -423,11 +454,17 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         bundled = Path(stage) / PLANT_MODEL_FILE_NAME
         bundled.write_bytes(model_path.read_bytes())
         package = stage_plant_runtime(stage)
+        extra = []
+        if ship_kernels:
+            kernels = Path(stage) / SHIPPED_KERNELS_DIR
+            if compile_portable_kernels(model_path, kernels):
+                extra.append(kernels)
         try:
             fmu = build_pythonfmu(
-                fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *_support_files()],
+                fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *extra, *_support_files()],
                 options={"canGetAndSetFMUstate": True, "canSerializeFMUstate": True},
                 packages=PLANT_PACKAGES, python_host_only=python_host_only,
+                optional_packages=PLANT_OPTIONAL_PACKAGES,
             )
         except (FlexaseError, OSError) as exc:  # the slave refused the model when pythonfmu instantiated it
             raise InputError(_user_path(str(exc), PLANT_MODEL_FILE_NAME, model_path)) from None
