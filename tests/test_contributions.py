@@ -165,3 +165,45 @@ def test_a_response_that_stays_at_trim_has_no_contributions(goland):
     table = nonlinear_contributions(tensor, [0.0, 1.0], np.tile(x0, (2, 1)), np.zeros((2, tensor.n_inputs)),
                                     np.zeros((2, 0)), x0, np.zeros(tensor.n_inputs), ["q1_1", "q2_1"], top=3)
     assert table.pairs == [] and np.all(table.total_rms == 0.0) and np.all(table.other_rms == 0.0)
+
+
+def test_the_three_readings_of_a_pair_on_a_steady_state(models_dir):
+    """A state held at x1 away from the trim x0: the r.m.s. of a pair is the magnitude of
+    its term, (G_jkl + G_jlk) d_k d_l with d = x1 - x0 (deviation), with q = x1 (full) and
+    with q_k q_l - q0_k q0_l (increment), written out here from the tensors."""
+    structure = build_structure(load_model(models_dir / "goland.toml"))
+    tensor = TensorSystem(structure, structure.intrinsic(6), aerodynamics=False)
+    lay = tensor.layout
+    x0 = _deviations(tensor, tensor.initial_state(), 0.3, 1, 7)[0]
+    x1 = _deviations(tensor, x0, 0.2, 1, 8)[0]
+    states, u, w = np.tile(x1, (2, 1)), np.zeros((2, tensor.n_inputs)), np.zeros((2, 0))
+    q1, q10 = x1[lay.q1], x0[lay.q1]
+    q2, q20 = x1[lay.q2], x0[lay.q2]
+    g1, g2, g3 = tensor.tensors.gamma1, tensor.tensors.gamma2, tensor.tensors.gamma3
+    def largest(g, j, pairs):  # the pair (k, l) of the largest coupling of rate j
+        return max(pairs, key=lambda kl: abs(g[j, kl[0], kl[1]]))
+
+    n = lay.n_modes
+    upper = [(k, m) for k in range(n) for m in range(k + 1, n)]
+    k1, l1 = largest(g1 + np.swapaxes(g1, 1, 2), 1, upper)
+    (k2, _) = largest(g2, 5, [(k, k) for k in range(n)])  # (Gamma1_jkk vanishes, and Gamma2_2kk here)
+    k3, l3 = largest(g2 + np.swapaxes(g2, 1, 2), 1, upper)
+    k4, l4 = largest(g3, 0, [(k, m) for k in range(n) for m in range(g3.shape[2])])
+    expected = {  # (row, pair label) -> the term as a function of (q1, q2)
+        ("q1_2", f"q1_{k1 + 1}*q1_{l1 + 1}"): lambda a, b: -(g1[1, k1, l1] + g1[1, l1, k1]) * a[k1] * a[l1],
+        ("q1_6", f"q2_{k2 + 1}*q2_{k2 + 1}"): lambda a, b: -g2[5, k2, k2] * b[k2] ** 2,
+        ("q1_2", f"q2_{k3 + 1}*q2_{l3 + 1}"): lambda a, b: -(g2[1, k3, l3] + g2[1, l3, k3]) * b[k3] * b[l3],
+        ("q2_1", f"q1_{k4 + 1}*q2_{l4 + 1}"): lambda a, b: g3[0, k4, l4] * a[k4] * b[l4],
+    }
+    for reading, value in (("deviation", lambda f: f(q1 - q10, q2 - q20)), ("full", lambda f: f(q1, q2)),
+                           ("increment", lambda f: f(q1, q2) - f(q10, q20))):
+        table = nonlinear_contributions(tensor, [0.0, 1.0], states, u, w, x0, u[0], ["q1_2", "q1_6", "q2_1"],
+                                        reading=reading)
+        for (row, pair), term in expected.items():
+            got = table.rms[table.rows.index(row), table.pairs.index(pair)]
+            assert abs(value(term)) > 1e-8
+            np.testing.assert_allclose(got, abs(value(term)), rtol=1e-10, err_msg=f"{reading} {row} {pair}")
+        if reading != "deviation":  # the total is the sum of the terms: nothing is left over
+            assert np.all(table.other_rms <= 1e-12 * table.total_rms)
+    with pytest.raises(InputError, match="reading"):
+        nonlinear_contributions(tensor, [0.0, 1.0], states, u, w, x0, u[0], ["q1_2"], reading="trim")

@@ -43,6 +43,13 @@ from flexase.errors import InputError
 from flexase.io import interrupt
 
 
+READINGS = ("deviation", "full", "increment")
+"""Readings of "the contribution of a nonlinear coupling" (Table 5): for the pair (k, l)
+of a quadratic coupling G, ``(G_jkl + G_jlk) d_k d_l`` with d the deviations from the trim
+(``deviation``), ``(G_jkl + G_jlk) q_k q_l`` with the full amplitudes (``full``), or
+``(G_jkl + G_jlk) (q_k q_l - q0_k q0_l)`` (``increment``)."""
+
+
 def _time_weights(t: np.ndarray) -> np.ndarray:
     """Trapezoidal weights (m,) that turn a sum over samples into a time
     average over [t[0], t[-1]] (equal weights for a single sample)."""
@@ -225,10 +232,13 @@ def _parse_rows(system, rows):
 
 class _PairModel:
     """The exact nonlinear remainder of the chosen rates at one sample and
-    its split into pair terms (one array per family, rows x K x L)."""
+    its split into pair terms (one array per family, rows x K x L); with
+    another ``reading`` than ``"deviation"``, the quadratic terms of the full
+    amplitudes (``"full"``) or their change from the trim (``"increment"``)."""
 
-    def __init__(self, system: TensorSystem, exact, x0, u0, q1_rows, q2_rows):
+    def __init__(self, system: TensorSystem, exact, x0, u0, q1_rows, q2_rows, reading: str = "deviation"):
         lay = system.layout
+        self.reading = reading
         self.system, self.exact, self.lay = system, exact, lay
         self.q1_rows, self.q2_rows = q1_rows, q2_rows
         self.x0, self.u0 = x0, u0
@@ -249,6 +259,7 @@ class _PairModel:
         self.qa0 = x0[lay.qa].reshape(lay.n_lag, lay.n_aero)
         eta_g, deta_g = exact.gravity_terms(exact.shape(x0, derivatives=True), x0[lay.quat], jacobian=True)
         self.g_0, self.g_jac = eta_g[q1_rows], deta_g[q1_rows]
+        self.trim_family = self._products(x0, u0, self.w0) if reading == "increment" else None
 
     # The shape-dependent terms are taken from `exact`, whose right-hand side
     # at the same state has just computed (and kept) the deformed shape.
@@ -263,9 +274,31 @@ class _PairModel:
         q1g, _, _ = exact.gust_matrix(exact.shape(x), x[lay.quat])
         return exact.aero_amplitudes(x[lay.q1], q1g @ w)
 
-    def sample(self, x, u, w):
-        """(remainder (r1 + r2,), {family: (rows, K, L)})."""
+    def _products(self, x, u, w):
+        """{family: (rows, K, L)}: every quadratic term of the full amplitudes at
+        (x, u, w), trim values included; gravity as the whole modal load; the
+        control surfaces inside the aerodynamic pairs (h = H1 + sum_c u_c H3_c)."""
         lay, system = self.lay, self.system
+        a, q2 = system.aero_amplitudes(x[lay.q1]), x[lay.q2]
+        family = {"q1q1": _pair_terms(self.g1, a, a, True), "q2q2": _pair_terms(self.g2, q2, q2, True),
+                  "q1q2": _pair_terms(self.g3, a, q2, False), "gravity": self._gravity(x)[:, None, None]}
+        if self.aero:
+            s = self._star(x, w)
+            h = self.h1 + sum(uc * hc for uc, hc in zip(u, self.h3))
+            family["q1q1"] = family["q1q1"] + _pair_terms(h, s, s, True)
+            qa = x[lay.qa].reshape(lay.n_lag, lay.n_aero)
+            family["q1qa"] = system.airspeed * np.einsum("jklm,k,lm->jkm", self.h2, s, qa)
+        return family
+
+    def sample(self, x, u, w):
+        """(remainder (r1 + r2,), {family: (rows, K, L)}); in the ``"full"`` and
+        ``"increment"`` readings the remainder is the sum of every term."""
+        lay, system = self.lay, self.system
+        if self.reading != "deviation":
+            family = self._products(x, u, w)
+            if self.trim_family is not None:
+                family = {f: v - self.trim_family[f] for f, v in family.items()}
+            return _all_terms(family, len(self.q1_rows)), family
         full = self.exact.rhs(x, u, w) - self.f0 - self.jx @ (x - self.x0) - self.ju @ (u - self.u0) \
             - self.jw @ w
         remainder = np.concatenate([full[lay.q1][self.q1_rows], full[lay.q2][self.q2_rows]])
@@ -291,7 +324,7 @@ class _PairModel:
 def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndarray,
                             inputs: np.ndarray, gusts: np.ndarray, x_trim: np.ndarray,
                             u_trim: np.ndarray, rows: list[str], *, top: int | None = None,
-                            remainder_system=None) -> NonlinearContributions:
+                            remainder_system=None, reading: str = "deviation") -> NonlinearContributions:
     """Table 5 of a response.
 
     Parameters
@@ -319,6 +352,12 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
         remainder; by default ``system`` itself.  Pass the nodal system of the
         same modes to take the remainder by the independent nodal path (the
         pairs then account for it to the tensor/nodal agreement, 1e-12).
+    reading : {"deviation", "full", "increment"}
+        What a pair's contribution is (:data:`READINGS`, docs/paper.md): the product of
+        the deviations from the trim (the linearisation's remainder), the whole quadratic
+        term of the full amplitudes (trim values included), or that term's change from
+        its trim value (the remainder plus the linear cross terms).  Outside
+        ``"deviation"`` the total is the sum of every term and ``other`` the unlisted ones.
 
     Returns
     -------
@@ -332,12 +371,14 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     n1 = len(q1_rows)
     if top is not None and top < 1:
         raise InputError(f"top = {top}: must be at least 1")
+    if reading not in READINGS:
+        raise InputError(f"reading = {reading!r}: must be one of {', '.join(READINGS)}")
     t, states, inputs, gusts = _checked_samples(system, t, states, inputs, gusts)
     if remainder_system is not None and (remainder_system.layout != lay
                                          or len(remainder_system.gust_shapes) != len(system.gust_shapes)):
         raise InputError("remainder_system has another state layout or gust count than system")
     model = _PairModel(system, system if remainder_system is None else remainder_system,
-                       np.asarray(x_trim, float), np.asarray(u_trim, float), q1_rows, q2_rows)
+                       np.asarray(x_trim, float), np.asarray(u_trim, float), q1_rows, q2_rows, reading)
     weights = _time_weights(t)
 
     def each_sample():
