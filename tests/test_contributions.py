@@ -207,3 +207,12 @@ def test_the_three_readings_of_a_pair_on_a_steady_state(models_dir):
             assert np.all(table.other_rms <= 1e-12 * table.total_rms)
     with pytest.raises(InputError, match="reading"):
         nonlinear_contributions(tensor, [0.0, 1.0], states, u, w, x0, u[0], ["q1_2"], reading="trim")
+
+
+def test_contributions_reading_and_window_errors(capsys, models_dir):
+    fw = str(models_dir / "flying_wing.toml")
+    assert main(["contributions", fw, "--controller", "x.npz", "--t-end", "5", "--window-s", "6"]) == 2
+    assert "window_s = 6.0: must lie in" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["contributions", fw, "--reading", "trim"])
+    assert exc.value.code == 2

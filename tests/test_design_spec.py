@@ -15,6 +15,7 @@ from flexase.synthesis.spec import Weight, default_spec_path, load_design_spec
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = REPO / "models" / "flying_wing_hinf.toml"
 CONSTANT = REPO / "models" / "flying_wing_hinf_constant.toml"
+PAPER = REPO / "models" / "flying_wing_hinf_paper.toml"
 
 MINIMAL = """
 [design]
@@ -66,6 +67,17 @@ def test_the_shipped_design_files_load():
     assert all(m.performance.constant and m.noise.constant for m in constant.measurements)
     assert constant.decay_rate_1_s == 0.0 and math.isinf(constant.band_rad_s)
     assert default_spec_path(REPO / "models" / "flying_wing.toml") == SHIPPED
+
+
+def test_the_paper_design_file_is_the_papers_problem():
+    """Sec. IV.C: the four controls, the two disturbance channels (1 - cos and uniform
+    spanwise force) and nothing else, the four mid-span measurements, 20 states."""
+    spec = load_design_spec(PAPER)
+    assert [m.name for m in spec.measurements] == ["v2_mid", "v3_mid", "M2_mid", "Psi1_mid"]
+    assert [u.name for u in spec.controls] == ["flap_symmetric_deg", "flap_differential_deg",
+                                                "thrust_symmetric_N", "thrust_differential_N"]
+    assert [d.gust for d in spec.disturbances] == ["one_minus_cos", "uniform"]
+    assert spec.order == 20
 
 
 def test_a_minimal_file_and_its_defaults(tmp_path):

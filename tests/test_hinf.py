@@ -243,3 +243,54 @@ def test_the_design_gust_takes_full_flap_authority(designed, flying_wing):
     assert 5.0 <= peaks["peak_flap_deg"] <= 10.0
     assert 5.0 <= peaks["peak_differential_flap_deg"] <= 10.0
     assert peaks["peak_thrust_change_N"] < 1.0
+
+
+@pytest.fixture(scope="module")
+def paper_design(models_dir):
+    """The paper's design file (Sec. IV.C) designed on a 30-mode basis (its numbers in
+    docs/paper.md are on the FMU's 150)."""
+    from flexase.analyses.design import design_hinf
+
+    return design_hinf(models_dir / "flying_wing.toml", models_dir / "flying_wing_hinf_paper.toml",
+                       n_modes=N_MODES, checks=False)
+
+
+def test_the_paper_design_stabilises_the_phugoid_at_227_kg(paper_design):
+    report = paper_design
+    assert report.order == 20 and report.design.reduced_model.nstates == 20
+    assert np.any(report.open_loop_unstable.real > 0.05)  # the unstable phugoid, open loop
+    cl = report.closed_loop
+    assert cl["stable"] and cl["phugoid"].real < 0.0
+    assert cl["phugoid_damping_ratio"] >= REQUIRED_PHUGOID_DAMPING
+    assert report.gamma == pytest.approx(1.1 * report.gamma_opt, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_the_paper_design_gust_flaps_opposite_and_no_thrust(paper_design, flying_wing):
+    """Paper Sec. IV.D, on the nonlinear loop through the 5 m/s, t_g = 1 s design gust:
+    flaps unsaturated (< 10 deg), symmetric and differential opposite while the gust acts
+    (correlation < -0.9), thrust change < 2.5e-3 N (the paper's 1e-4 N at 0.2 m/s, linear)."""
+    import dataclasses
+
+    from flexase.analyses.design import controller_data
+    from flexase.analyses.design_checks import design_gust_peaks
+
+    r = paper_design
+    gust = dataclasses.replace(r.design.spec.checks.design_gust, t_end_s=8.0)
+    peaks = design_gust_peaks(flying_wing, N_MODES, controller_data(r.design, r.system, r.trim), gust)
+    assert peaks["status"] == "completed"
+    assert 5.0 <= peaks["peak_flap_deg"] <= 10.0 and 5.0 <= peaks["peak_differential_flap_deg"] <= 10.0
+    assert peaks["flap_correlation_gust"] < -0.9
+    assert peaks["peak_thrust_change_N"] < 2.5e-3
+
+
+def test_flap_correlation_is_the_pearson_coefficient_over_the_window():
+    from flexase.analyses.design_checks import flap_correlation
+
+    t = np.linspace(0.0, 4.0, 401)
+    a = np.sin(np.pi * t)  # one period over [0, 2], one more over [2, 4]
+    b = np.where(t <= 2.0, -3.0 * a, 0.5 * a)  # opposite over the first, same sign after
+    assert flap_correlation(t, a, b, until_s=2.0) == pytest.approx(-1.0, abs=1e-12)
+    assert flap_correlation(t, a, a + 1.0) == pytest.approx(1.0, abs=1e-12)
+    assert -1.0 < flap_correlation(t, a, b) < 0.0
+    assert flap_correlation(t, a, np.ones_like(t)) is None

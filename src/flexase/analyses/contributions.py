@@ -447,6 +447,10 @@ class ContributionsReport(Report):
     n_modes : int
     u_g_m_s, t_g_s : float
         DARPA gust strength [m/s] and duration [s].
+    reading : str
+        The reading of Table 5 (:data:`READINGS`).
+    window_s : float
+        The averaging window [0, window_s] [s].
     energy : list of dict
         Per mode: ``mode``, ``type``, ``omega_rad_s``, ``q1_rms_J``, ``q2_rms_J`` (Table 4).
     nonlinear : dict
@@ -463,6 +467,8 @@ class ContributionsReport(Report):
     n_modes: int
     u_g_m_s: float
     t_g_s: float
+    reading: str
+    window_s: float
     energy: list
     nonlinear: dict
     files: list
@@ -478,7 +484,8 @@ class ContributionsReport(Report):
 def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t_g_s: float = 1.0,
                               t_end: float = 20.0, step: float = 0.02, rows: list[str] | None = None,
                               top: int = 7, payload_kg: float | None = None, n_modes: int | None = None,
-                              spec=None, out=None) -> ContributionsReport:
+                              spec=None, out=None, reading: str = "deviation",
+                              window_s: float | None = None) -> ContributionsReport:
     """Modal energy (Table 4) and nonlinear-coupling (Table 5) contributions of the closed
     loop through a DARPA gust of strength ``u_g_m_s`` [m/s] and duration ``t_g_s`` [s],
     simulated over ``t_end`` [s] with the fixed ``step`` [s].
@@ -487,7 +494,9 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
     the design file ``spec``, default the model's, if None).
     ``rows``: the rates of Table 5 (e.g. ``["q1_2", "q2_7"]``; default the 3 most
     energetic q1 and the most energetic q2); ``top``: list the pairs among the ``top``
-    largest of each rate.  With ``out`` the tables go to ``energy_contributions.csv``,
+    largest of each rate; ``reading``: what a pair's contribution is (:data:`READINGS`);
+    ``window_s``: average both tables over [0, window_s] [s] of the run (default: all of
+    it).  With ``out`` the tables go to ``energy_contributions.csv``,
     ``nonlinear_contributions.csv`` and the two most energetic amplitudes to
     ``modal_amplitudes.png``.
 
@@ -503,6 +512,10 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
 
     if not (t_end > 0 and step > 0 and t_g_s > 0):
         raise InputError("t_end, step and t_g_s must be positive")
+    if reading not in READINGS:
+        raise InputError(f"reading = {reading!r}: must be one of {', '.join(READINGS)}")
+    if window_s is not None and not (step <= window_s <= t_end):
+        raise InputError(f"window_s = {window_s!r}: must lie in [step, t_end] = [{step:g}, {t_end:g}] s")
     limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
     with interrupt.deferred() as interrupted:
         loop, _ = darpa_gust_loop(model, controller, spec=spec, payload_kg=payload_kg, n_modes=n_modes,
@@ -516,13 +529,15 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
     if interrupted() and len(sim.t) < 2:
         raise KeyboardInterrupt  # stopped before the first step: nothing to analyse
     t, states = sim.t, sim.integration.x
+    keep = slice(None) if window_s is None else t <= window_s * (1.0 + 1e-12)
+    t, states, plant_inputs, gusts = t[keep], states[keep], sim.plant_inputs[keep], sim.gusts[keep]
     energy = energy_contributions(system, t, states, loop.x_trim)
     top1 = int(np.argmax(energy.q1_rms_J))
     top2 = int(np.nanargmax(energy.q2_rms_J))
     rows = rows or ([f"q1_{j + 1}" for j in sorted(np.argsort(-energy.q1_rms_J)[:3])] + [f"q2_{top2 + 1}"])
     tensor = TensorSystem(system.structure, system.modes, gust_shapes=system.gust_shapes)
-    table = nonlinear_contributions(tensor, t, states, sim.plant_inputs, sim.gusts, loop.x_trim, loop.u_trim,
-                                    rows, top=top, remainder_system=system)
+    table = nonlinear_contributions(tensor, t, states, plant_inputs, gusts, loop.x_trim, loop.u_trim,
+                                    rows, top=top, remainder_system=system, reading=reading)
     files = []
     if out is not None:
         from flexase.io import plots
@@ -540,7 +555,8 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
                   f"{n} modes", path=out / "modal_amplitudes.png")
         files = list(CONTRIBUTION_FILES)
     return ContributionsReport(
-        status=sim.integration.status, t_end_s=float(t[-1]), n_modes=n, u_g_m_s=u_g_m_s, t_g_s=t_g_s,
+        status=sim.integration.status, t_end_s=float(sim.t[-1]), n_modes=n, u_g_m_s=u_g_m_s, t_g_s=t_g_s,
+        reading=reading, window_s=float(t[-1]),
         energy=energy.rows(),
         nonlinear={"rows": table.rows, "pairs": table.pairs, "rms": table.rms, "other_rms": table.other_rms,
                    "total_rms": table.total_rms},

@@ -11,8 +11,8 @@ import numpy as np
 from flexase.errors import SolverError, TrimFailed
 from flexase.synthesis.hinf import HinfDesign, closed_loop_matrix, design_model
 
-__all__ = ["FLIGHT_BAND_RAD_S", "FORWARD_VELOCITY_STATE", "closed_loop_summary", "design_gust_peaks", "phugoid_pole",
-           "robustness"]
+__all__ = ["FLIGHT_BAND_RAD_S", "FORWARD_VELOCITY_STATE", "closed_loop_summary", "design_gust_peaks",
+           "flap_correlation", "phugoid_pole", "robustness"]
 
 FORWARD_VELOCITY_STATE = "q1_2"
 """The forward-translation rigid-body velocity (paper's mode 2): the phugoid's signature."""
@@ -74,6 +74,18 @@ def closed_loop_summary(design: HinfDesign) -> dict:
             "min_damping_ratio_below_2_rad_s": float((-low.real / np.abs(low)).min()) if len(low) else None}
 
 
+def flap_correlation(t: np.ndarray, symmetric: np.ndarray, differential: np.ndarray,
+                     until_s: float | None = None) -> float | None:
+    """Pearson correlation of two command histories (m,) sampled at ``t`` (m,) [s], over
+    ``t <= until_s`` (every sample if None): -1 when one is a positive multiple of the
+    other's negative (opposite inputs); None when either is constant there."""
+    keep = np.ones(len(t), bool) if until_s is None else np.asarray(t) <= until_s * (1.0 + 1e-12)
+    a, b = np.asarray(symmetric)[keep], np.asarray(differential)[keep]
+    a, b = a - a.mean(), b - b.mean()
+    scale = np.sqrt((a @ a) * (b @ b))
+    return float(a @ b / scale) if scale > 0.0 else None
+
+
 def design_gust_peaks(structure, n_modes: int, controller, gust) -> dict:
     """The nonlinear closed loop (:class:`flexase.synthesis.closed_loop.ClosedLoop`, no
     actuator limits) through the DARPA gust ``gust`` (:class:`flexase.synthesis.spec.
@@ -86,7 +98,10 @@ def design_gust_peaks(structure, n_modes: int, controller, gust) -> dict:
         |command - trim command|} (deg, N); ``peak_flap_deg`` (the ``flap_symmetric_deg``
         command, else the first ``_deg`` one), ``peak_differential_flap_deg``
         (``flap_differential_deg``, None without it) and ``peak_thrust_change_N`` (largest
-        over the ``_N`` commands, 0 without them).
+        over the ``_N`` commands, 0 without them); ``flap_correlation_gust`` and
+        ``flap_correlation_run``: the Pearson correlation of the symmetric and differential
+        flap command changes over the gust (0 <= t <= t_g) and over the whole run (-1:
+        opposite inputs, the paper's Sec. IV.D; None without both flaps).
     """
     from flexase.aero.gust import darpa_intensity
     from flexase.synthesis.closed_loop import darpa_closed_loop
@@ -96,7 +111,14 @@ def design_gust_peaks(structure, n_modes: int, controller, gust) -> dict:
     peaks = dict(zip(sim.command_names, map(float, np.abs(sim.commands - controller.u0).max(axis=0))))
     flaps = [n for n in peaks if n.endswith("_deg")]
     flap = "flap_symmetric_deg" if "flap_symmetric_deg" in peaks else (flaps[0] if flaps else None)
+    changes = sim.commands - controller.u0
+    names = list(sim.command_names)
+    corr = {"gust": None, "run": None}
+    if {"flap_symmetric_deg", "flap_differential_deg"} <= set(names):
+        sym, dif = changes[:, names.index("flap_symmetric_deg")], changes[:, names.index("flap_differential_deg")]
+        corr = {"gust": flap_correlation(sim.t, sym, dif, gust.t_g_s), "run": flap_correlation(sim.t, sym, dif)}
     return {"u_g_m_s": gust.u_g_m_s, "t_g_s": gust.t_g_s, "status": sim.integration.status,
+            "flap_correlation_gust": corr["gust"], "flap_correlation_run": corr["run"],
             "t_end_s": float(sim.t[-1]), "peak_commands": peaks,
             "peak_flap_deg": peaks.get(flap), "peak_differential_flap_deg": peaks.get("flap_differential_deg"),
             "peak_thrust_change_N": max([v for n, v in peaks.items() if n.endswith("_N")], default=0.0)}

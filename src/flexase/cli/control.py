@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flexase.analyses.contributions import closed_loop_contributions
+from flexase.analyses.contributions import READINGS, closed_loop_contributions
 from flexase.analyses.design import design_hinf
 from flexase.analyses.gust_boundary import OUTCOMES, gust_boundary
 from flexase.analyses.gust_response import closed_loop_gust_responses
@@ -55,8 +55,9 @@ def cmd_contributions(args) -> int:
     r = closed_loop_contributions(args.model, controller=args.controller, u_g_m_s=args.u_g_m_s,
                                   t_g_s=args.t_g_s, t_end=args.t_end, step=args.step, rows=args.rows,
                                   top=args.top, payload_kg=args.payload_kg, n_modes=args.n_modes, spec=args.spec,
-                                  out=args.out)
-    lines = [f"{r.status}; {r.n_modes} modes; largest energy changes (r.m.s., J):"]
+                                  out=args.out, reading=args.reading, window_s=args.window_s)
+    lines = [f"{r.status}; {r.n_modes} modes; averaged over [0, {r.window_s:g}] s; largest energy changes "
+             "(r.m.s., J):"]
     for row in sorted(r.energy, key=lambda row: -row["q1_rms_J"])[:5]:
         q2 = "-" if row["q2_rms_J"] is None else f"{row['q2_rms_J']:.3g}"
         lines.append(f"  mode {row['mode']:3d} {row['type']:16s} q1 {row['q1_rms_J']:.3g}  q2 {q2}")
@@ -127,6 +128,12 @@ def add_commands(sub) -> None:
                         "and the most energetic q2)")
     p.add_argument("--top", type=positive_int, default=7,
                    help="list the pairs among the K largest of each rate in Table 5")
+    p.add_argument("--reading", choices=READINGS, default="deviation",
+                   help="Table 5's contribution of a pair: products of the deviations from the trim (the "
+                        "linearisation's remainder), of the full amplitudes (trim included), or the change of "
+                        "the full product from the trim (docs/paper.md)")
+    p.add_argument("--window-s", type=positive_float, default=None,
+                   help="average Tables 4-5 over [0, WINDOW] s of the run (default: the whole run)")
     p.set_defaults(func=cmd_contributions)
 
     p = sub.add_parser("gust-response",
