@@ -135,9 +135,11 @@ def test_contributions_cli_on_a_darpa_gust(capsys, models_dir, tmp_path):
     bending mode carry the largest energy changes of the closed-loop gust
     response; the tables come out as JSON and CSV."""
     code = main(["contributions", str(models_dir / "flying_wing.toml"), "--n-modes", "16", "--t-end", "6",
-                 "--step", "0.05", "--u-g-m-s", "1.0", "--top", "3", "--out", str(tmp_path), "--json"])
+                 "--step", "0.05", "--u-g-m-s", "1.0", "--top", "3", "--out", str(tmp_path), "--json",
+                 "--window-s", "5", "--reading", "full"])
     assert code == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["reading"] == "full" and out["window_s"] == pytest.approx(5.0) and out["t_end_s"] == pytest.approx(6.0)
     energy = out["energy"]
     q1_top = sorted(energy, key=lambda r: -r["q1_rms_J"])[:3]
     assert {2, 3} <= {r["mode"] for r in q1_top}
