@@ -23,7 +23,10 @@ response can be taken apart mode by mode and coupling by coupling:
   change through H3).  Gravity through the deformed orientation is not
   quadratic; its whole nonlinear remainder is one column, ``gravity``.
   ``other`` is what the listed columns leave: the pairs not listed and the
-  gust field's dependence on the deformed shape.
+  gust field's dependence on the deformed shape.  That is the ``deviation``
+  reading; :data:`READINGS` also offers the terms of the full amplitudes,
+  trim values included (``full``, the reading whose magnitudes are the
+  paper's, docs/paper.md), and their change from the trim (``increment``).
 
 Modes are numbered from 1 as in the paper: the six rigid-body modes first
 (lateral, forward, vertical, pitch, roll, yaw), then the elastic ones.
