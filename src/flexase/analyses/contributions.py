@@ -23,7 +23,10 @@ response can be taken apart mode by mode and coupling by coupling:
   change through H3).  Gravity through the deformed orientation is not
   quadratic; its whole nonlinear remainder is one column, ``gravity``.
   ``other`` is what the listed columns leave: the pairs not listed and the
-  gust field's dependence on the deformed shape.
+  gust field's dependence on the deformed shape.  That is the ``deviation``
+  reading; :data:`READINGS` also offers the terms of the full amplitudes,
+  trim values included (``full``, the reading whose magnitudes are the
+  paper's, docs/paper.md), and their change from the trim (``increment``).
 
 Modes are numbered from 1 as in the paper: the six rigid-body modes first
 (lateral, forward, vertical, pitch, roll, yaw), then the elastic ones.
@@ -41,6 +44,13 @@ from flexase.analyses.report import Report, detail
 from flexase.dynamics.tensor_form import TensorSystem
 from flexase.errors import InputError
 from flexase.io import interrupt
+
+
+READINGS = ("deviation", "full", "increment")
+"""Readings of "the contribution of a nonlinear coupling" (Table 5): for the pair (k, l)
+of a quadratic coupling G, ``(G_jkl + G_jlk) d_k d_l`` with d the deviations from the trim
+(``deviation``), ``(G_jkl + G_jlk) q_k q_l`` with the full amplitudes (``full``), or
+``(G_jkl + G_jlk) (q_k q_l - q0_k q0_l)`` (``increment``)."""
 
 
 def _time_weights(t: np.ndarray) -> np.ndarray:
@@ -225,10 +235,13 @@ def _parse_rows(system, rows):
 
 class _PairModel:
     """The exact nonlinear remainder of the chosen rates at one sample and
-    its split into pair terms (one array per family, rows x K x L)."""
+    its split into pair terms (one array per family, rows x K x L); with
+    another ``reading`` than ``"deviation"``, the quadratic terms of the full
+    amplitudes (``"full"``) or their change from the trim (``"increment"``)."""
 
-    def __init__(self, system: TensorSystem, exact, x0, u0, q1_rows, q2_rows):
+    def __init__(self, system: TensorSystem, exact, x0, u0, q1_rows, q2_rows, reading: str = "deviation"):
         lay = system.layout
+        self.reading = reading
         self.system, self.exact, self.lay = system, exact, lay
         self.q1_rows, self.q2_rows = q1_rows, q2_rows
         self.x0, self.u0 = x0, u0
@@ -249,6 +262,7 @@ class _PairModel:
         self.qa0 = x0[lay.qa].reshape(lay.n_lag, lay.n_aero)
         eta_g, deta_g = exact.gravity_terms(exact.shape(x0, derivatives=True), x0[lay.quat], jacobian=True)
         self.g_0, self.g_jac = eta_g[q1_rows], deta_g[q1_rows]
+        self.trim_family = self._products(x0, u0, self.w0) if reading == "increment" else None
 
     # The shape-dependent terms are taken from `exact`, whose right-hand side
     # at the same state has just computed (and kept) the deformed shape.
@@ -263,9 +277,31 @@ class _PairModel:
         q1g, _, _ = exact.gust_matrix(exact.shape(x), x[lay.quat])
         return exact.aero_amplitudes(x[lay.q1], q1g @ w)
 
-    def sample(self, x, u, w):
-        """(remainder (r1 + r2,), {family: (rows, K, L)})."""
+    def _products(self, x, u, w):
+        """{family: (rows, K, L)}: every quadratic term of the full amplitudes at
+        (x, u, w), trim values included; gravity as the whole modal load; the
+        control surfaces inside the aerodynamic pairs (h = H1 + sum_c u_c H3_c)."""
         lay, system = self.lay, self.system
+        a, q2 = system.aero_amplitudes(x[lay.q1]), x[lay.q2]
+        family = {"q1q1": _pair_terms(self.g1, a, a, True), "q2q2": _pair_terms(self.g2, q2, q2, True),
+                  "q1q2": _pair_terms(self.g3, a, q2, False), "gravity": self._gravity(x)[:, None, None]}
+        if self.aero:
+            s = self._star(x, w)
+            h = self.h1 + sum(uc * hc for uc, hc in zip(u, self.h3))
+            family["q1q1"] = family["q1q1"] + _pair_terms(h, s, s, True)
+            qa = x[lay.qa].reshape(lay.n_lag, lay.n_aero)
+            family["q1qa"] = system.airspeed * np.einsum("jklm,k,lm->jkm", self.h2, s, qa)
+        return family
+
+    def sample(self, x, u, w):
+        """(remainder (r1 + r2,), {family: (rows, K, L)}); in the ``"full"`` and
+        ``"increment"`` readings the remainder is the sum of every term."""
+        lay, system = self.lay, self.system
+        if self.reading != "deviation":
+            family = self._products(x, u, w)
+            if self.trim_family is not None:
+                family = {f: v - self.trim_family[f] for f, v in family.items()}
+            return _all_terms(family, len(self.q1_rows)), family
         full = self.exact.rhs(x, u, w) - self.f0 - self.jx @ (x - self.x0) - self.ju @ (u - self.u0) \
             - self.jw @ w
         remainder = np.concatenate([full[lay.q1][self.q1_rows], full[lay.q2][self.q2_rows]])
@@ -291,7 +327,7 @@ class _PairModel:
 def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndarray,
                             inputs: np.ndarray, gusts: np.ndarray, x_trim: np.ndarray,
                             u_trim: np.ndarray, rows: list[str], *, top: int | None = None,
-                            remainder_system=None) -> NonlinearContributions:
+                            remainder_system=None, reading: str = "deviation") -> NonlinearContributions:
     """Table 5 of a response.
 
     Parameters
@@ -319,6 +355,12 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
         remainder; by default ``system`` itself.  Pass the nodal system of the
         same modes to take the remainder by the independent nodal path (the
         pairs then account for it to the tensor/nodal agreement, 1e-12).
+    reading : {"deviation", "full", "increment"}
+        What a pair's contribution is (:data:`READINGS`, docs/paper.md): the product of
+        the deviations from the trim (the linearisation's remainder), the whole quadratic
+        term of the full amplitudes (trim values included), or that term's change from
+        its trim value (the remainder plus the linear cross terms).  Outside
+        ``"deviation"`` the total is the sum of every term and ``other`` the unlisted ones.
 
     Returns
     -------
@@ -332,12 +374,14 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     n1 = len(q1_rows)
     if top is not None and top < 1:
         raise InputError(f"top = {top}: must be at least 1")
+    if reading not in READINGS:
+        raise InputError(f"reading = {reading!r}: must be one of {', '.join(READINGS)}")
     t, states, inputs, gusts = _checked_samples(system, t, states, inputs, gusts)
     if remainder_system is not None and (remainder_system.layout != lay
                                          or len(remainder_system.gust_shapes) != len(system.gust_shapes)):
         raise InputError("remainder_system has another state layout or gust count than system")
     model = _PairModel(system, system if remainder_system is None else remainder_system,
-                       np.asarray(x_trim, float), np.asarray(u_trim, float), q1_rows, q2_rows)
+                       np.asarray(x_trim, float), np.asarray(u_trim, float), q1_rows, q2_rows, reading)
     weights = _time_weights(t)
 
     def each_sample():
@@ -406,6 +450,10 @@ class ContributionsReport(Report):
     n_modes : int
     u_g_m_s, t_g_s : float
         DARPA gust strength [m/s] and duration [s].
+    reading : str
+        The reading of Table 5 (:data:`READINGS`).
+    window_s : float
+        The averaging window [0, window_s] [s].
     energy : list of dict
         Per mode: ``mode``, ``type``, ``omega_rad_s``, ``q1_rms_J``, ``q2_rms_J`` (Table 4).
     nonlinear : dict
@@ -422,6 +470,8 @@ class ContributionsReport(Report):
     n_modes: int
     u_g_m_s: float
     t_g_s: float
+    reading: str
+    window_s: float
     energy: list
     nonlinear: dict
     files: list
@@ -437,7 +487,8 @@ class ContributionsReport(Report):
 def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t_g_s: float = 1.0,
                               t_end: float = 20.0, step: float = 0.02, rows: list[str] | None = None,
                               top: int = 7, payload_kg: float | None = None, n_modes: int | None = None,
-                              spec=None, out=None) -> ContributionsReport:
+                              spec=None, out=None, reading: str = "deviation",
+                              window_s: float | None = None) -> ContributionsReport:
     """Modal energy (Table 4) and nonlinear-coupling (Table 5) contributions of the closed
     loop through a DARPA gust of strength ``u_g_m_s`` [m/s] and duration ``t_g_s`` [s],
     simulated over ``t_end`` [s] with the fixed ``step`` [s].
@@ -446,7 +497,9 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
     the design file ``spec``, default the model's, if None).
     ``rows``: the rates of Table 5 (e.g. ``["q1_2", "q2_7"]``; default the 3 most
     energetic q1 and the most energetic q2); ``top``: list the pairs among the ``top``
-    largest of each rate.  With ``out`` the tables go to ``energy_contributions.csv``,
+    largest of each rate; ``reading``: what a pair's contribution is (:data:`READINGS`);
+    ``window_s``: average both tables over [0, window_s] [s] of the run (default: all of
+    it).  With ``out`` the tables go to ``energy_contributions.csv``,
     ``nonlinear_contributions.csv`` and the two most energetic amplitudes to
     ``modal_amplitudes.png``.
 
@@ -462,6 +515,10 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
 
     if not (t_end > 0 and step > 0 and t_g_s > 0):
         raise InputError("t_end, step and t_g_s must be positive")
+    if reading not in READINGS:
+        raise InputError(f"reading = {reading!r}: must be one of {', '.join(READINGS)}")
+    if window_s is not None and not (step <= window_s <= t_end):
+        raise InputError(f"window_s = {window_s!r}: must lie in [step, t_end] = [{step:g}, {t_end:g}] s")
     limits.check_run(t_end, step, what="a closed-loop run", advice="lengthen --step or shorten --t-end")
     with interrupt.deferred() as interrupted:
         loop, _ = darpa_gust_loop(model, controller, spec=spec, payload_kg=payload_kg, n_modes=n_modes,
@@ -475,13 +532,15 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
     if interrupted() and len(sim.t) < 2:
         raise KeyboardInterrupt  # stopped before the first step: nothing to analyse
     t, states = sim.t, sim.integration.x
+    keep = slice(None) if window_s is None else t <= window_s * (1.0 + 1e-12)
+    t, states, plant_inputs, gusts = t[keep], states[keep], sim.plant_inputs[keep], sim.gusts[keep]
     energy = energy_contributions(system, t, states, loop.x_trim)
     top1 = int(np.argmax(energy.q1_rms_J))
     top2 = int(np.nanargmax(energy.q2_rms_J))
     rows = rows or ([f"q1_{j + 1}" for j in sorted(np.argsort(-energy.q1_rms_J)[:3])] + [f"q2_{top2 + 1}"])
     tensor = TensorSystem(system.structure, system.modes, gust_shapes=system.gust_shapes)
-    table = nonlinear_contributions(tensor, t, states, sim.plant_inputs, sim.gusts, loop.x_trim, loop.u_trim,
-                                    rows, top=top, remainder_system=system)
+    table = nonlinear_contributions(tensor, t, states, plant_inputs, gusts, loop.x_trim, loop.u_trim,
+                                    rows, top=top, remainder_system=system, reading=reading)
     files = []
     if out is not None:
         from flexase.io import plots
@@ -499,7 +558,8 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
                   f"{n} modes", path=out / "modal_amplitudes.png")
         files = list(CONTRIBUTION_FILES)
     return ContributionsReport(
-        status=sim.integration.status, t_end_s=float(t[-1]), n_modes=n, u_g_m_s=u_g_m_s, t_g_s=t_g_s,
+        status=sim.integration.status, t_end_s=float(sim.t[-1]), n_modes=n, u_g_m_s=u_g_m_s, t_g_s=t_g_s,
+        reading=reading, window_s=float(t[-1]),
         energy=energy.rows(),
         nonlinear={"rows": table.rows, "pairs": table.pairs, "rms": table.rms, "other_rms": table.other_rms,
                    "total_rms": table.total_rms},
