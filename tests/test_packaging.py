@@ -110,7 +110,7 @@ def test_fmu_src_dir_names_what_is_missing(monkeypatch, tmp_path, missing):
 
 LAYERS = {"errors": 0, "settings": 0, "params": 0, "limits": 0, "threads": 0, "model": 1, "structure": 2, "modal": 3,
           "aero": 3, "dynamics": 4, "solvers": 5, "synthesis": 6, "io": 6, "runtime": 6, "fmi": 7, "analyses": 8,
-          "cli": 9, "__main__": 9}
+          "reproduce": 9, "cli": 9, "__main__": 9}
 """The pipeline, bottom up: a module may import flexase modules of its own layer or below."""
 
 MAX_LINES = 600

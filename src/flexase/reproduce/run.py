@@ -1,0 +1,216 @@
+"""``flexase reproduce``: every quantitative result of the paper in one run.
+
+Each section of :data:`flexase.reproduce.sections.SECTIONS` writes its figures into
+``DIR/<section>/`` and its rows into ``DIR/<section>/rows.json``; a rerun with the same
+settings takes a section's rows from there instead of running it again, and the Fig. 19
+grid, a campaign, runs only the cases it has not recorded.  ``DIR/results.json`` holds
+every row, ``DIR/index.html`` the page.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from flexase.errors import InputError
+from flexase.reproduce.rows import VERDICTS
+from flexase.reproduce.sections import SECTIONS
+
+__all__ = ["DEFAULT_DESIGN_FILE", "ReproduceReport", "ReproduceSettings", "reproduce", "settings_for"]
+
+DEFAULT_DESIGN_FILE = "flying_wing_hinf.toml"
+"""The design file (in the models folder) of the paper's controller, Fig. 11-21."""
+
+
+def _models_folder() -> Path:
+    """The repository's ``models/`` beside ``src/``, else ``./models``."""
+    here = Path(__file__).resolve().parents[3] / "models"
+    return here if (here / "flying_wing.toml").is_file() else Path("models")
+
+
+@dataclass(frozen=True)
+class ReproduceSettings:
+    """What a reproduction runs.
+
+    Attributes
+    ----------
+    quick : bool
+    models : Path
+        Folder holding ``goland.toml``, ``flying_wing.toml`` and the design file.
+    spec : Path
+        The design file of the controller.
+    n_modes : int or None
+        Modes of the flying wing (None: the policy's, 150).
+    flutter_modes : int or None
+    payload_points : int
+        Payloads of Fig. 5-7, 0 to 227 kg.
+    durations_s, strengths_m_s : tuple of float
+        DARPA gusts of Fig. 14-15 (at 0.2 m/s) and Fig. 16-17 (at t_g = 0.5 s).
+    boundary_u_g_m_s, boundary_t_g_s : tuple of float
+        The Fig. 19 grid.
+    boundary_t_end_s : float
+        Length of each Fig. 19 run [s].
+    workers : int or None
+        Local Dask workers of the Fig. 19 grid (None: one per core).
+    scheduler : str or None
+        Address of a Dask scheduler instead.
+    """
+
+    quick: bool
+    models: Path
+    spec: Path
+    n_modes: int | None
+    flutter_modes: int | None
+    payload_points: int
+    durations_s: tuple
+    strengths_m_s: tuple
+    boundary_u_g_m_s: tuple
+    boundary_t_g_s: tuple
+    boundary_t_end_s: float
+    workers: int | None = None
+    scheduler: str | None = None
+
+    def key(self) -> dict:
+        """What a section's stored rows must have been computed with (not where they run)."""
+        data = dataclasses.asdict(self)
+        for name in ("workers", "scheduler"):
+            data.pop(name)
+        return json.loads(json.dumps(data, default=str))
+
+
+def settings_for(quick: bool = False, *, models=None, spec=None, workers: int | None = None,
+                 scheduler: str | None = None) -> ReproduceSettings:
+    """The settings of a full run (the paper's grids, the policy's 150 modes) or of a quick
+    one (20 modes, 3 payloads, a 2 x 2 Fig. 19 grid; every result still computed).
+
+    Raises
+    ------
+    InputError
+        A models folder without the paper's models, a missing design file, ``workers`` < 1.
+    """
+    folder = Path(models) if models is not None else _models_folder()
+    for name in ("goland.toml", "flying_wing.toml"):
+        if not (folder / name).is_file():
+            raise InputError(f"models folder {folder}: no {name} (give --models, the repository's models/)")
+    design = Path(spec) if spec is not None else folder / DEFAULT_DESIGN_FILE
+    if not design.is_file():
+        raise InputError(f"design file {design}: no such file")
+    if workers is not None and workers < 1:
+        raise InputError(f"workers = {workers}: must be >= 1")
+    common = {"models": folder, "spec": design, "workers": workers, "scheduler": scheduler}
+    if quick:
+        return ReproduceSettings(quick=True, n_modes=20, flutter_modes=None, payload_points=3,
+                                 durations_s=(0.5, 2.0), strengths_m_s=(0.2, 2.0), boundary_u_g_m_s=(1.0, 2.0),
+                                 boundary_t_g_s=(1.0, 5.0), boundary_t_end_s=30.0, **common)
+    return ReproduceSettings(quick=False, n_modes=None, flutter_modes=None, payload_points=11,
+                             durations_s=(0.5, 1.0, 2.0, 5.0), strengths_m_s=(0.2, 0.5, 1.0, 2.0),
+                             boundary_u_g_m_s=(0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+                             boundary_t_g_s=(1.0, 2.0, 3.0, 5.0, 7.0, 10.0), boundary_t_end_s=60.0, **common)
+
+
+@dataclass
+class ReproduceReport:
+    """The rows of a reproduction (:func:`reproduce`).
+
+    Attributes
+    ----------
+    rows : list of dict
+        Every result (keys :data:`flexase.reproduce.rows.ROW_KEYS`).
+    counts : dict
+        Rows per verdict.
+    reused : list of str
+        Sections taken from an earlier run.
+    files : list of str
+        ``results.json``, ``index.html``.
+    """
+
+    rows: list
+    counts: dict
+    reused: list
+    files: list
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class _Bar:
+    """Work done / total with elapsed time and an ETA on stderr (one line per step)."""
+
+    def __init__(self, total: int, stream=None, width: int = 30):
+        self.total, self.done, self.width = total, 0, width
+        self.stream = stream if stream is not None else sys.stderr
+        self.start = time.monotonic()
+
+    def step(self, what: str, amount: int = 1) -> None:
+        self.done = min(self.total, self.done + amount)
+        elapsed = time.monotonic() - self.start
+        eta = elapsed / self.done * (self.total - self.done) if self.done else 0.0
+        filled = int(self.width * self.done / self.total)
+        self.stream.write(f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total}  {what}  "
+                          f"elapsed {elapsed:.0f} s  ETA {eta:.0f} s\n")
+        self.stream.flush()
+
+
+# Rough cost of each section in units of one Fig. 19 case, for the bar.
+_WEIGHT = {"goland": 1, "modes": 1, "payload": 4, "open_loop": 2, "design": 4, "gust_responses": 6,
+           "contributions": 4}
+
+
+def reproduce(out, settings: ReproduceSettings | None = None, *, progress: bool = True) -> ReproduceReport:
+    """Run every section into the folder ``out`` (reusing what an earlier run with the same
+    settings left there) and write ``results.json`` and ``index.html``.
+
+    Raises
+    ------
+    InputError
+        Bad settings or models (:func:`settings_for`).
+    SolverError
+        A trim or design that fails.
+    """
+    from flexase.reproduce.page import write_page
+
+    settings = settings or settings_for()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = len(settings.boundary_u_g_m_s) * len(settings.boundary_t_g_s)
+    bar = _Bar(sum(_WEIGHT.values()) + cases, stream=None if progress else _Null())
+    rows, reused = [], []
+    for name, run in SECTIONS.items():
+        folder = out / name
+        stored = folder / "rows.json"
+        if stored.is_file():
+            saved = json.loads(stored.read_text())
+            if saved.get("settings") == settings.key():
+                rows += saved["rows"]
+                reused.append(name)
+                bar.step(f"{name} (from the earlier run)", _WEIGHT.get(name, cases))
+                continue
+        folder.mkdir(parents=True, exist_ok=True)
+        if name == "boundary":
+            section = run(settings, folder, on_case=lambda case: bar.step(
+                f"Fig. 19 u_g = {case.u_g_m_s:g} m/s, t_g = {case.t_g_s:g} s: {case.outcome}"))
+        else:
+            section = run(settings, folder)
+            bar.step(name, _WEIGHT[name])
+        for row in section:
+            if row["figure"] is not None:
+                row["figure"] = f"{name}/{row['figure']}"
+        stored.write_text(json.dumps({"settings": settings.key(), "rows": section}, indent=1))
+        rows += section
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
+    data = {"quick": settings.quick, "settings": settings.key(), "counts": counts, "rows": rows}
+    (out / "results.json").write_text(json.dumps(data, indent=1))
+    write_page(out / "index.html", data, out)
+    return ReproduceReport(rows=rows, counts=counts, reused=reused, files=["results.json", "index.html"])
+
+
+class _Null:
+    def write(self, text):
+        pass
+
+    def flush(self):
+        pass
