@@ -6,6 +6,7 @@ import base64
 import html
 from pathlib import Path
 
+from flexase.reproduce.paper import CAPTIONS
 from flexase.reproduce.rows import VERDICTS
 
 __all__ = ["write_page"]
@@ -19,8 +20,10 @@ th { background: #f0f0f0; }
 .matches { background: #d9f2d9; } .close { background: #fff3c4; } .off { background: #f8d0d0; }
 .nonumber { background: #eeeeee; }
 .section { display: flex; gap: 1.5em; align-items: flex-start; margin-top: 1em; }
-.section img { max-width: 560px; width: 48%; border: 1px solid #ddd; }
-.caption { flex: 1; font-style: italic; }
+.figures { flex: 2; display: flex; flex-wrap: wrap; gap: 0.5em; }
+.figures img { width: 100%; max-width: 520px; border: 1px solid #ddd; }
+.figures.many img { max-width: 380px; }
+.caption { flex: 1; min-width: 260px; font-style: italic; }
 .why { font-size: 0.85em; color: #555; }
 """
 
@@ -65,15 +68,16 @@ def write_page(path, data: dict, folder) -> None:
            '<table class="summary"><tr><th>verdict</th><th>results</th></tr>']
     out += [f'<tr class="{_css(v)}"><td>{v}</td><td>{counts.get(v, 0)}</td></tr>' for v in VERDICTS]
     out.append(f"<tr><td><b>total</b></td><td><b>{len(rows)}</b></td></tr></table>")
-    groups: dict[str, list] = {}
+    groups: dict[str, list] = {ref: [] for ref in CAPTIONS}  # the paper's order
     for row in rows:
         groups.setdefault(row["figure_ref"], []).append(row)
+    groups = {ref: group for ref, group in groups.items() if group}
     for ref, group in groups.items():
         out.append(f"<h2>{html.escape(ref)}</h2>")
         figures = list(dict.fromkeys(r["figure"] for r in group if r["figure"]))
-        out.append('<div class="section">')
+        out.append(f'<div class="section"><div class="figures{" many" if len(figures) > 1 else ""}">')
         out += [_image(folder, name) for name in figures]
-        out.append(f'<div class="caption">Paper: {html.escape(group[0]["caption"])}</div></div>')
+        out.append(f'</div><div class="caption">Paper: {html.escape(group[0]["caption"])}</div></div>')
         out.append("<table><tr><th>result</th><th>paper</th><th>where</th><th>flexase</th><th>unit</th>"
                    "<th>tolerance</th><th>verdict</th></tr>")
         for r in group:

@@ -73,6 +73,10 @@ PAPER = {
     "rigid_phugoid_stable": PaperValue(True, "Sec. IV.B.3 text ('in the rigid airframe ... always stable')",
                                        "equal"),
     # IV.B.4, open-loop flap pulse at full payload
+    "trim_alpha_deg_227kg": "The full-payload trim converges slowly with modes (alpha 4.55 deg at 56 modes, "
+                            "4.97 at 150, docs/paper.md): fewer modes (--quick) sit lower.",
+    "trim_thrust_per_engine_N_227kg": "The full-payload trim converges slowly with modes (docs/paper.md): fewer "
+                                      "modes (--quick) sit further off.",
     "open_loop_valid_time_s": PaperValue(20.0, "Sec. IV.B.4 text ('large angles of attack after 20 seconds')",
                                          "min", 0.0),
     "open_loop_max_pitch_deg": NO_NUMBER,
@@ -151,11 +155,11 @@ _TABLE45 = ("The energies depend on the controller, and the paper's is not publi
             "first, constant-weight design gave q1_2 786 J, the shipped one 5271 J): the gap is put down to "
             "the controller, not confirmed.")
 WHY = {
-    "trim_flap_deg_227kg": "flexase's flap sits 0.3-0.6 deg below Patil's at every payload, in the rigid model "
-                           "too; a payload-independent nose-up moment of about 45 N m, which Table 3 does not "
-                           "give, would close the gap (docs/paper.md).",
+    "trim_flap_deg_227kg": "On 150 modes flexase's flap sits 0.3-0.6 deg below Patil's at every payload, in the "
+                           "rigid model too, which a nose-up moment of about 45 N m not given in Table 3 would "
+                           "close (docs/paper.md); on fewer modes (--quick) the full-payload trim is unconverged.",
     "trim_flap_deg_0kg": "flexase's flap sits 0.3-0.6 deg below Patil's at every payload, in the rigid model "
-                         "too; a nose-up moment of about 45 N m not given in Table 3 would close the gap.",
+                         "too, which a nose-up moment of about 45 N m not given in Table 3 would close.",
     "phugoid_boundary_fraction": "The boundary follows the flap offset of Fig. 5 and the mode count; a coarse "
                                  "payload grid (--quick) moves it by the interpolation.",
     "full_order_states": "flexase linearises the symmetric modes only (the controller acts on symmetric "
@@ -168,6 +172,10 @@ WHY = {
                                               "paper's are not published in full.",
     "gusts_peak_thrust_change_N": "Not known for certain: the thrust command follows the design file's "
                                   "weights on the thrust channels, and the paper's are not published in full.",
+    "trim_alpha_deg_227kg": "The full-payload trim converges slowly with modes (alpha 4.55 deg at 56 modes, "
+                            "4.97 at 150, docs/paper.md): fewer modes (--quick) sit lower.",
+    "trim_thrust_per_engine_N_227kg": "The full-payload trim converges slowly with modes (docs/paper.md): fewer "
+                                      "modes (--quick) sit further off.",
     "open_loop_valid_time_s": "The unstable phugoid diverges faster with fewer modes (--quick).",
     "fig18_case_outcome": "The boundary depends on the controller and the modes: the shipped design on 150 "
                           "modes diverges here (docs/paper.md), with the fewer modes of --quick it may return.",

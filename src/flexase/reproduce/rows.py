@@ -28,8 +28,8 @@ def verdict(paper: PaperValue, value) -> str:
 
     Examples
     --------
-    >>> from flexase.analyses.report import jsonable
-from flexase.reproduce.paper import PaperValue
+    >>> from flexase.reproduce.paper import PaperValue
+    >>> from flexase.reproduce.rows import verdict
     >>> verdict(PaperValue(139.0, "Table 2", "rel", 0.01), 139.46)
     'matches'
     >>> verdict(PaperValue(2.83e4, "Table 4", "factor", 2.0), 5271.0)

@@ -50,19 +50,36 @@ def _mode_classes(structure, payload_kg):
     return classes
 
 
+def _plot_modes(report, classes, path: Path, count: int = 16) -> None:
+    """The first ``count`` elastic frequencies of a modes report, marked by type."""
+    import matplotlib.pyplot as plt
+
+    omega = [w for w, kind in zip(report.frequencies_rad_s, report.mode_types) if not kind.startswith("rigid")]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    styles = {("S", "O"): ("o", "symmetric out-of-plane"), ("A", "O"): ("s", "antisymmetric out-of-plane"),
+              ("S", "I"): ("^", "symmetric in-plane"), ("A", "I"): ("v", "antisymmetric in-plane")}
+    for key, (marker, label) in styles.items():
+        picked = [(i + 1, w) for i, (w, c) in enumerate(zip(omega[:count], classes)) if c == key]
+        if picked:
+            ax.plot(*zip(*picked), marker, label=label)
+    ax.set(xlabel="elastic mode, in order of frequency", ylabel="frequency [rad/s]",
+           title=f"{report.model}: elastic modes, 0 kg payload")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def mode_sequence(settings, out: Path) -> list[dict]:
     """Fig. 4 and Table 4's mode types: the order of the flying wing's elastic modes."""
-    from flexase.io.plots import plot_time_series
-
     model = settings.models / WING
     empty = flexase.modes(model, payload_kg=0.0, n_modes=60)
     full = flexase.modes(model, n_modes=80)
     first = [f"{s} {'in-plane' if t == 'I' else 'out-of-plane'}"
              for s, t in _mode_classes(empty.structure, 0.0)[:4]]
     symmetric = [t for s, t in _mode_classes(full.structure, None) if s == "S"][:14]
-    omega = [w for w, kind in zip(empty.frequencies_rad_s, empty.mode_types) if not kind.startswith("rigid")][:12]
-    plot_time_series(np.arange(1, len(omega) + 1), {"elastic mode frequency [rad/s], 0 kg": np.array(omega)},
-                     title="flying wing: elastic modes in order (x: mode number)", path=out / "modes.png")
+    _plot_modes(empty, _mode_classes(empty.structure, 0.0), out / "modes.png")
     return [
         result_row("first_four_modes", "first four elastic modes at 0 kg (symmetry, plane)", "Fig. 4", first,
                    "", "modes.png"),
