@@ -195,6 +195,13 @@ class Gust:
     ------
     flexase.errors.InputError
         A field of the wrong type or out of range (the message names it).
+
+    Examples
+    --------
+    >>> import flexase
+    >>> gust = flexase.Gust(u_g_m_s=0.2, t_g_s=1.0)
+    >>> gust.kind, gust.shape, gust.gust_start_s
+    ('darpa', 'cosine', 0.0)
     """
 
     u_g_m_s: float = 0.0
@@ -302,12 +309,19 @@ class PlantParameters:
     max_step_s : float
         Largest internal integration step [s], > 0.
     modal_bound : float
-        |q1|, |q2|, |qa| beyond this mark the run as diverged, > 0.
+        ``|q1|``, ``|q2|``, ``|qa|`` beyond this mark the run as diverged, > 0.
 
     Raises
     ------
     flexase.errors.PlantError
         A field of the wrong type or out of range (the message names it).
+
+    Examples
+    --------
+    >>> import flexase
+    >>> p = flexase.PlantParameters(airspeed_m_s=12.2, air_density_kg_m3=0.0889, payload_kg=227.0, n_modes=30)
+    >>> p.gust_shape, p.fmu_values()["n_modes"]
+    ('cosine', 30)
     """
 
     airspeed_m_s: float

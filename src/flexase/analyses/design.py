@@ -260,6 +260,13 @@ def design_hinf(model, spec=None, *, payload_kg: float | None = None, n_modes: i
     TrimFailed, DesignFailed
         The trim does not converge; the synthesis fails or the controller does not
         stabilise the full-order model.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> design = flexase.design_hinf("models/flying_wing.toml", n_modes=16, checks=False)
+    >>> design.stable, design.n_modes
+    (True, 16)
     """
     from flexase.analyses import design_checks
 

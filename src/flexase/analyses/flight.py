@@ -135,7 +135,15 @@ def trim(model, *, payload_kg: float | None = None, n_modes: int | None = None,
          rigid: bool = False) -> TrimReport:
     """Trim a free-flying model in steady level flight at its airspeed
     (:func:`flexase.solvers.trim.trim`).  A trim that does not converge is returned with
-    ``converged`` False and the reason in ``message``."""
+    ``converged`` False and the reason in ``message``.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> report = flexase.trim("models/flying_wing.toml", payload_kg=0.0, rigid=True)
+    >>> report.converged, round(report.alpha_deg, 2), round(report.flap_deg, 2)
+    (True, 3.12, 5.66)
+    """
     system = aircraft(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid)
     return TrimReport.of(system, _trim(system))
 
@@ -186,6 +194,13 @@ def stability(model, *, payload_kg: float | None = None, n_modes: int | None = N
     ------
     TrimFailed
         If the trim does not converge.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> report = flexase.stability("models/flying_wing.toml", payload_kg=0.0, rigid=True)
+    >>> report.unstable, round(report.phugoid["damping_ratio"], 2)
+    (False, 0.42)
     """
     trimmed = _trimmed(model, payload_kg, n_modes, rigid)
     system = trimmed.system
@@ -237,6 +252,13 @@ def linearise(model, *, payload_kg: float | None = None, n_modes: int | None = N
         If the trim does not converge.
     InputError
         Bad arguments (:func:`aircraft`), ``rotations`` not a boolean.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> lin = flexase.linearise("models/flying_wing.toml", rigid=True)
+    >>> lin.statespace().nstates, lin.input_names[:2]
+    (21, ['flap_symmetric_rad', 'flap_differential_rad'])
     """
     val.argument(rotations, "rotations", val.boolean)
     system = aircraft(model, payload_kg=payload_kg, n_modes=n_modes, rigid=rigid, gust_shapes=gust_shapes)
@@ -315,6 +337,13 @@ def simulate(model, *, t_end: float = 25.0, step: float = 0.02, flap_pulse_deg: 
         More steps than :data:`flexase.limits.STEPS`, or a history beyond :data:`flexase.limits.MEMORY`.
     TrimFailed
         If the trim does not converge.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> run = flexase.simulate("models/flying_wing.toml", rigid=True, t_end=2.0)
+    >>> run.status, round(run.max_pitch_deg, 1)
+    ('completed', 4.6)
     """
     t_end = val.argument(t_end, "t_end", val.number, minimum=0.0, exclusive=True)
     step = val.argument(step, "step", val.number, minimum=0.0, exclusive=True)

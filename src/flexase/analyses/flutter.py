@@ -172,6 +172,13 @@ def flutter(model, *, v_min: float = 50.0, v_max: float = 250.0, n_modes: int | 
         ``n_modes`` out of range, a model without aerodynamic surfaces.
     flexase.errors.ResourceError
         More ``points`` than :data:`flexase.limits.POINTS`.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> report = flexase.flutter("models/goland.toml", n_modes=8, v_min=100.0, v_max=180.0, points=17)
+    >>> round(report.flutter_speed_m_s, 1), round(report.flutter_frequency_rad_s, 1)
+    (139.5, 69.7)
     """
     v_min = val.argument(v_min, "v_min", val.number)
     v_max = val.argument(v_max, "v_max", val.number)

@@ -59,6 +59,13 @@ def modes(model, *, n_modes: int | None = None, payload_kg: float | None = None)
     ------
     InputError
         ``n_modes`` not an integer or beyond the modes of the model (or a bad model file).
+
+    Examples
+    --------
+    >>> import flexase
+    >>> report = flexase.modes("models/goland.toml", n_modes=2)
+    >>> [round(f, 2) for f in report.frequencies_hz]  # 1st bending, 1st torsion [Hz]
+    [7.66, 15.25]
     """
     val.argument(n_modes, "n_modes", val.integer, minimum=1, optional=True)
     loaded = as_model(model, payload_kg=payload_kg)
@@ -116,6 +123,13 @@ def static(model, *, n_modes: int | None = None, load_scale: float = 1.0) -> Sta
     InputError
         A free-flying model, no node set ``tip``, ``n_modes`` out of range, ``load_scale``
         not a finite number.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> report = flexase.static("models/elastica.toml", n_modes=20)
+    >>> report.converged, [round(x, 3) for x in report.tip_position_m]  # [m]
+    (True, [0.947, 0.0, -0.293])
     """
     load_scale = val.argument(load_scale, "load_scale", val.number)
     loaded = as_model(model)

@@ -318,6 +318,21 @@ def cosimulate(
     flexase.errors.InputError
         An argument of the wrong type, bad step/t_end, names that do not connect, or bad
         ``gust``/``input_csv`` entries.
+
+    Examples
+    --------
+    Build the two FMUs (a controller designed on 16 modes) and fly them 0.05 s:
+
+    >>> import tempfile, flexase
+    >>> from flexase.fmi.build import build_controller_fmu, build_plant_fmu
+    >>> folder = tempfile.mkdtemp()
+    >>> _ = flexase.design_hinf("models/flying_wing.toml", n_modes=16, checks=False, out=folder)
+    >>> plant = build_plant_fmu("models/flying_wing.toml", folder)
+    >>> controller = build_controller_fmu(f"{folder}/controller.npz", folder)
+    >>> result = flexase.cosimulate(plant, controller, step=0.01, t_end=0.05,
+    ...                             gust=flexase.Gust(u_g_m_s=0.2, t_g_s=1.0))
+    >>> result.status, len(result.data), float(result.data["time"][-1])
+    ('completed', 6, 0.05)
     """
     val.argument(plant_fmu, "plant_fmu", val.file_name)
     val.argument(controller_fmu, "controller_fmu", val.file_name)

@@ -59,6 +59,13 @@ def load_model(path) -> Model:
         On any malformed, missing, mistyped, unknown or non-physical entry, or a
         reference to a node, beam, segment, section, surface, rigid element,
         engine or node set that does not exist.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> wing = flexase.load_model("models/goland.toml")
+    >>> wing.name, wing.boundary
+    ('goland', 'clamped')
     """
     path_str = str(path)
     raw = read_document(path)

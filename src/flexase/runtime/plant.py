@@ -149,7 +149,7 @@ class AircraftPlant:
         Largest internal integration step [s] (> 0); each ``do_step(t, h)`` takes
         ``ceil(h / max_step_s)`` equal TR-BDF2 steps.
     modal_bound : float
-        |q1|, |q2|, |qa| beyond this mark the run as diverged.
+        ``|q1|``, ``|q2|``, ``|qa|`` beyond this mark the run as diverged.
     envelope : flexase.dynamics.envelope.Envelope or None
         The model's range of validity (angle of attack, attitude, rates): a state
         outside it marks the run as diverged (None: no envelope).
@@ -165,6 +165,17 @@ class AircraftPlant:
         A parameter of the wrong type or out of range (the message names it).
     flexase.model.ModelError
         A bad model file.
+
+    Examples
+    --------
+    >>> import flexase
+    >>> plant = flexase.AircraftPlant("models/flying_wing.toml", n_modes=12,
+    ...                               gust=flexase.Gust(u_g_m_s=0.2, t_g_s=1.0))
+    >>> plant.initialize(start_at_trim=True)
+    >>> plant.do_step(0.0, 0.01)
+    True
+    >>> "alpha_ref_deg" in plant.outputs()
+    True
     """
 
     def __init__(self, model: str | PathLike | Model, *, airspeed_m_s: float | None = None,
