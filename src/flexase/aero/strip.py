@@ -1,76 +1,17 @@
-"""Two-dimensional unsteady strip aerodynamics in the local section frame.
+"""Two-dimensional unsteady strip aerodynamics in the local section frame (paper Sec.
+II.B, eqs. 6-19): Theodorsen's circulatory lift with R. T. Jones' two-lag rational
+approximation, no apparent mass, vectorised over strips (leading batch dimensions
+``...`` wherever an ``x1`` array is taken).
 
-Implements Section II.B of Wang, Wynn & Palacios (eqs. 6-19): Theodorsen's
-circulatory lift with an ``N_AE``-lag rational-function approximation
-(R. T. Jones, two lags), no apparent mass, written in the velocities of the
-structural (reference) axis expressed in the local beam frame.  Everything is
-pointwise and vectorised over strips (leading batch dimensions ``...`` are
-allowed wherever an ``x1`` array is taken).
-
-Frames and signs
-----------------
-Local section frame at the structural axis: ``b1`` spanwise, ``b2`` forward
-along the zero-lift line (towards the leading edge), ``b3`` up.
-
-``x1 = [v1, v2, v3, w1, w2, w3]`` is the velocity and angular velocity of the
-section *relative to the air*, in that frame [m/s, rad/s].  Steady flight at
-airspeed ``V`` and angle of attack ``alpha`` (nose up above the flight path,
-positive alpha = positive lift) is
-
-    v2 = V cos(alpha),   v3 = -V sin(alpha),   w1 = 0,
-
-i.e. the section's velocity points below its chord line, equivalently the air
-approaches it from ahead *and below* (relative wind ``-v`` has ``+b3``
-component ``V sin(alpha)``).  ``w1`` is the pitch rate, positive nose up.
-
-Loads per unit span at the structural axis (eq. 15):
-``f_a = [0, F2, F3, M1, 0, 0]`` -- ``F2`` along ``b2`` (forward), ``F3`` along
-``b3`` (up), ``M1`` about ``b1`` (nose up) [N/m, N m/m].
-
-Handedness: ``(b1, b2, b3)`` right-handed with ``b2`` forward and ``b3`` up
-makes ``b1 = b2 x b3`` point to starboard (global x forward, z up, y to port).
-A beam whose ``b1`` runs outboard on the port wing has ``b2`` aft there; the
-caller must map such sections onto this convention (e.g. run ``b1`` inboard,
-or mirror the chordwise components).
-
-``a`` is the distance of the structural axis *aft of the aerodynamic centre*
-divided by the semi-chord ``b`` (paper's definition below eq. 12, not
-Theodorsen's mid-chord ``a``): the a.c. is at ``a*b`` ahead of the axis.
-
-The model (eq. 16)
-------------------
-    f_a = rho b ( A1(x1) x1 + V_inf A2 x1 * sum_j 2 A_j b_j lam_j
-                  + A3(x1) x1 * delta ),
-    lam_j' = kappa^T x1 - (b_j V_inf / b) lam_j,
-    kappa  = [0, 0, -1/b, 1 - a, 0, 0].
-
-``A1`` and ``A3`` are linear in their argument, so the instantaneous and the
-control parts are bilinear forms in ``x1``; ``A1_tensor``/``A3_tensor`` hold
-their coefficients, ``T[n, i, m, k]`` with ``A(x)_{im} = T_{imk} x_k``.
-
-Relation to eqs. 12-14 (checked in the tests)
----------------------------------------------
-Eqs. 16-19 are eqs. 12-14 with the dynamic-pressure speed ``V_inf`` replaced
-by the local ``v2`` (eq. 13a, ``V_2 = V_inf = v2``) everywhere except in the
-lag term, where the paper keeps the reference ``V_inf`` (one factor ``V_inf``
-in ``V_inf A2 x1 ...`` and the time scale of eq. 16b).  With that reading
-every entry of ``A1`` and ``A3`` follows from eqs. 12-14 (including the
-``C_L0`` terms, which come from the ``V_inf C_L0`` term of eq. 12a rotated by
-eq. 14).  One entry does not: the paper prints ``A2`` without the factor
-``C_La/2``; eqs. 10a and 12a give the lag lift
-``rho b V_inf^2 (C_La/2) sum 2 A_j b_j lam_j``, so ``A2`` must carry
-``C_La/2`` (= pi for a flat plate).  Without it the steady lift would be
-``rho b V^2 (C_La/2 + 1) alpha`` rather than ``rho b V^2 C_La alpha`` and the
-lag part would not be the "exactly one-half" the paper states in Sec. IV.B.
-We follow eqs. 10-14: ``A2_matrix`` includes ``C_La/2``.
-
-Also note: the text below eq. 13 swaps the words "normal"/"parallel" for
-``F_a2``/``F_a3``; eq. 14 (used here) has ``F2`` chordwise and ``F3`` normal.
-The pitch-damping moment of eqs. 7b/10b/12c, ``-(C_La/4) rho V b^3 w1`` about
-the a.c., is half of Theodorsen's ``-pi rho V b^3 w1`` about the quarter
-chord; the other half is the moment of the non-circulatory lift
-``pi rho b^2 V w1`` that the paper drops together with apparent mass.  We
-follow the paper.
+``x1 = [v1, v2, v3, w1, w2, w3]`` is the section's velocity and angular velocity
+relative to the air in the local frame [m/s, rad/s]: ``b1`` spanwise (starboard),
+``b2`` forward along the zero-lift line, ``b3`` up; steady flight is ``v2 = V cos(alpha)``,
+``v3 = -V sin(alpha)``.  The loads per unit span at the structural axis are
+``f_a = [0, F2, F3, M1, 0, 0]`` [N/m, N m/m].  ``a`` is the structural axis' distance aft
+of the aerodynamic centre over the semi-chord ``b`` (the paper's ``a``).  The model,
+eq. 16, and its bilinear coefficient tensors ``A1_tensor``/``A3_tensor``
+(``A(x)_{im} = T_{imk} x_k``) are derived in docs/method.md ("Strip aerodynamics"),
+with the paper's missing ``C_La/2`` in ``A2`` restored.
 """
 
 from __future__ import annotations

@@ -347,40 +347,24 @@ def integrate(
     scheme : {"trbdf2", "trapezoidal"}
         ``"trapezoidal"`` is fixed-step only.
     adaptive : bool
-        Step-size control with the embedded TR-BDF2 error estimate (error
-        per step <= 1 in the weighted RMS norm with scale ``atol + rtol|x|``).
+        Step-size control with the embedded error estimate.
     rtol, atol : float
-        Tolerances: Newton convergence scale (both modes) and local error
-        (adaptive mode).
+        Newton convergence scale (both modes) and local error (adaptive mode).
     h_min, h_max : float, optional
-        Step limits in adaptive mode (defaults ``1e-12 (tf - t0)`` and
-        ``tf - t0``).
+        Step limits in adaptive mode.
     max_halvings : int
-        Fixed mode: how many times a failing step may be halved (then
-        sub-stepped) before the run is declared diverged.
+        Fixed mode: halvings of a failing step before the run is declared diverged.
     max_newton_iter, newton_kappa, theta_refresh : see module notes.
     save_every : int
         Store every ``save_every``-th accepted step (the last one is always
         stored).
     jacobian_cache : dict, optional
-        Carries the Jacobian and its factorisation from one call to the next
-        (a co-simulation step after step): read at the start, written at the
-        end.  A stale cached Jacobian only slows Newton down; a failing step is
-        retried with a fresh one.
+        Carries the Jacobian and its factorisation from one call to the next.
     condense : slice, optional
-        States whose block of the Jacobian is diagonal (e.g. aerodynamic lag
-        states): the dense iteration matrix is then solved by eliminating
-        them (a Schur complement of the other states), which reads about
-        half the memory of a full LU per solution.  Falls back to the full LU
-        when that block of J is not diagonal.
+        States whose Jacobian block is diagonal (the lag states), eliminated in the solves.
     fast_step : callable, optional
-        A compiled fixed TR-BDF2 step of this ``rhs`` (no error estimate):
-        ``fast_step(t, x, fx, h, solve, eta, newton_kappa, max_newton_iter, rtol, atol)``
-        with ``solve`` the factorised iteration matrix ``I - d h J`` and ``eta`` the
-        Newton rate estimate, returning ``(x_new, theta_max, eta_new, (n_rhs, n_newton,
-        n_solves))`` after the same stages and Newton iterations as this module's
-        step, or None to decline (or on any failure: the step is then taken here,
-        which reports the failure).  See :mod:`flexase.dynamics.step_kernel`.
+        A compiled fixed TR-BDF2 step of this ``rhs`` (:mod:`flexase.dynamics.step_kernel`),
+        or None.  These three are detailed in docs/method.md ("Time integration").
 
     Returns
     -------
