@@ -122,3 +122,9 @@ def test_bad_design_file(tmp_path, capsys):
     assert main(["reproduce", "--spec", str(tmp_path / "none.toml"), "--models", str(models),
                  "--out", str(tmp_path / "o")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_the_paper_table_is_well_formed():
+    kinds = {"rel", "abs", "factor", "max", "min", "equal"}
+    for key, paper in PAPER.items():
+        assert paper == NO_NUMBER or (isinstance(paper, PaperValue) and paper.kind in kinds and paper.where), key

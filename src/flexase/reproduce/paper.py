@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["CAPTIONS", "NO_NUMBER", "PAPER", "PaperValue", "WHY"]
+__all__ = ["CAPTIONS", "NO_NUMBER", "PAPER", "PaperValue", "WHY", "WHY_MISSING"]
 
 NO_NUMBER = "no number in the paper"
 
@@ -73,10 +73,6 @@ PAPER = {
     "rigid_phugoid_stable": PaperValue(True, "Sec. IV.B.3 text ('in the rigid airframe ... always stable')",
                                        "equal"),
     # IV.B.4, open-loop flap pulse at full payload
-    "trim_alpha_deg_227kg": "The full-payload trim converges slowly with modes (alpha 4.55 deg at 56 modes, "
-                            "4.97 at 150, docs/paper.md): fewer modes (--quick) sit lower.",
-    "trim_thrust_per_engine_N_227kg": "The full-payload trim converges slowly with modes (docs/paper.md): fewer "
-                                      "modes (--quick) sit further off.",
     "open_loop_valid_time_s": PaperValue(20.0, "Sec. IV.B.4 text ('large angles of attack after 20 seconds')",
                                          "min", 0.0),
     "open_loop_max_pitch_deg": NO_NUMBER,
@@ -187,3 +183,10 @@ for _key in PAPER:
                        "3-15x above; a different scaling of the terms in the paper is suspected, not confirmed.")
 WHY["table4_q2_14_J"] = WHY["table4_q2_11_J"] = _TABLE45
 """Result id -> one sentence on why flexase is off, as far as it is known."""
+
+WHY_MISSING = {
+    "table5_": "flexase's term is not among the largest pairs of this rate it lists (sections.TABLE5_TOP of "
+               "each rate): it is smaller than those and counted in 'other'.",
+    "": "flexase computed no value here (see the result's description).",
+}
+"""Result id prefix -> why flexase's value is missing (the longest matching prefix applies)."""

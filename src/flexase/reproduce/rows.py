@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 from flexase.analyses.report import jsonable
-from flexase.reproduce.paper import CAPTIONS, NO_NUMBER, PAPER, WHY, PaperValue
+from flexase.reproduce.paper import CAPTIONS, NO_NUMBER, PAPER, WHY, WHY_MISSING, PaperValue
 
-__all__ = ["ROW_KEYS", "VERDICTS", "result_row", "verdict"]
+__all__ = ["ROW_KEYS", "VERDICTS", "rejudged", "result_row", "verdict"]
 
 VERDICTS = ("matches", "close", "off", "no paper number")
 ROW_KEYS = ("id", "result", "figure_ref", "caption", "figure", "paper_value", "paper_where", "flexase_value",
@@ -89,7 +89,15 @@ def result_row(row_id: str, result: str, figure_ref: str, value, unit: str = "",
     else:
         given = list(paper.value) if isinstance(paper.value, tuple) else paper.value
         where, tolerance, judged = paper.where, _tolerance_text(paper), verdict(paper, value)
+    why = None
+    if judged == "off":
+        missing = max((k for k in WHY_MISSING if row_id.startswith(k)), key=len)
+        why = WHY_MISSING[missing] if value is None else WHY.get(row_id, "Not known.")
     return {"id": row_id, "result": result, "figure_ref": figure_ref, "caption": CAPTIONS[figure_ref],
             "figure": figure, "paper_value": given, "paper_where": where, "flexase_value": value, "unit": unit,
-            "tolerance": tolerance, "verdict": judged,
-            "why": WHY.get(row_id, "Not known.") if judged == "off" else None}
+            "tolerance": tolerance, "verdict": judged, "why": why}
+
+
+def rejudged(row: dict) -> dict:
+    """A stored row judged again against the current paper table (its flexase value kept)."""
+    return result_row(row["id"], row["result"], row["figure_ref"], row["flexase_value"], row["unit"], row["figure"])

@@ -2,7 +2,8 @@
 
 Each section of :data:`flexase.reproduce.sections.SECTIONS` writes its figures into
 ``DIR/<section>/`` and its rows into ``DIR/<section>/rows.json``; a rerun with the same
-settings takes a section's rows from there instead of running it again, and the Fig. 19
+settings takes a section's rows from there instead of running it again (judged anew
+against the current paper table), and the Fig. 19
 grid, a campaign, runs only the cases it has not recorded.  ``DIR/results.json`` holds
 every row, ``DIR/index.html`` the page.
 """
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flexase.errors import InputError
-from flexase.reproduce.rows import VERDICTS
+from flexase.reproduce.rows import VERDICTS, rejudged
 from flexase.reproduce.sections import SECTIONS
 
 __all__ = ["DEFAULT_DESIGN_FILE", "ReproduceReport", "ReproduceSettings", "reproduce", "settings_for"]
@@ -185,7 +186,7 @@ def reproduce(out, settings: ReproduceSettings | None = None, *, progress: bool 
         if stored.is_file():
             saved = json.loads(stored.read_text())
             if saved.get("settings") == settings.key():
-                rows += saved["rows"]
+                rows += [rejudged(row) for row in saved["rows"]]
                 reused.append(name)
                 bar.step(f"{name} (from the earlier run)", _WEIGHT.get(name, cases))
                 continue

@@ -243,12 +243,8 @@ def contributions(settings, out: Path) -> list[dict]:
             value = table["other_rms"][i]
         else:
             value = table["rms"][i][table["pairs"].index(column)] if column in table["pairs"] else None
-        row = result_row(key, f"r.m.s. of {column} in the rate of {rate}", "Table 5",
-                         None if value is None else float(value), "", "modal_amplitudes.png")
-        if value is None:
-            row["why"] = (f"flexase's {column} is not among the {TABLE5_TOP} largest pairs of this rate: it is "
-                          "smaller than those and counted in 'other'.")
-        rows.append(row)
+        rows.append(result_row(key, f"r.m.s. of {column} in the rate of {rate}", "Table 5",
+                               None if value is None else float(value), "", "modal_amplitudes.png"))
     return rows
 
 
