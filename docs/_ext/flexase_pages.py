@@ -21,7 +21,7 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 
 def _cell(value) -> str:
     if value is None:
-        return "-"
+        return ""
     if isinstance(value, float):
         return f"{value:.4g}"
     if isinstance(value, list):
@@ -88,10 +88,12 @@ class Reproduction(_Rendered):
         quick = " with ``--quick`` (fewer modes, coarser grids)" if data["quick"] else ""
         out = [f"From the latest run{quick}: {len(data['rows'])} results.", ""]
         out += _table(["verdict", "results"], [[k, v] for k, v in data["counts"].items()])
-        groups: dict[str, list] = {}
+        from flexase.reproduce.paper import CAPTIONS
+
+        groups: dict[str, list] = {ref: [] for ref in CAPTIONS}  # the paper's order
         for row in data["rows"]:
             groups.setdefault(row["figure_ref"], []).append(row)
-        for ref, rows in groups.items():
+        for ref, rows in ((ref, rows) for ref, rows in groups.items() if rows):
             out += [ref, "~" * len(ref), "", f"*Paper:* {rows[0]['caption']}", ""]
             out += _table(["result", "paper", "where", "flexase", "unit", "verdict"],
                           [[r["result"], r["paper_value"], r["paper_where"], r["flexase_value"], r["unit"],
