@@ -1,0 +1,139 @@
+"""The loads process (flexase.analyses.loads): stations, correlated loads, tuned gusts,
+the worst-case search and the linear PSD answer."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flexase.analyses.loads.monitor import case_loads, flat_columns
+from flexase.analyses.loads.runner import build_plant, run_case, run_cases
+from flexase.analyses.loads.spectral import covariance_loads, linear_load_system, spectral_loads
+from flexase.analyses.loads.stations import stations_of, with_extra_stations
+from flexase.analyses.loads.tuned import TunedGustFamily, worst_case_search
+from flexase.errors import InputError
+from flexase.model import load_model
+
+MODES = 16
+EXTRA = [{"name": f"s{i}", "beam": "wing", "index": i, "quantities": ["f3", "M1", "M2", "M3"]} for i in (70, 90, 110)]
+
+
+@pytest.fixture(scope="module")
+def plant(models_dir, controller16):
+    return build_plant(models_dir / "flying_wing.toml", controller=controller16, n_modes=MODES, extra_stations=EXTRA)
+
+
+def test_stations_group_the_load_measurements(models_dir):
+    model = with_extra_stations(load_model(models_dir / "flying_wing.toml"), EXTRA)
+    stations = stations_of(model)
+    assert [s.name for s in stations] == ["midspan", "s70", "s90", "s110"]
+    assert stations[0].loads == ("M2_mid",)  # v2_mid, v3_mid, Psi1_mid are not loads
+    assert stations[1].quantities == ("f3", "M1", "M2", "M3")
+    assert stations[0].y_m == pytest.approx(0.0, abs=1e-9) and stations[3].y_m < stations[1].y_m < 0
+    with pytest.raises(InputError, match=r"stations: \['nowhere'\]"):
+        stations_of(model, ["nowhere"])
+
+
+@pytest.mark.parametrize("entry, key", [
+    ({"name": "a", "beam": "tail", "index": 3}, "beam"),
+    ({"name": "a", "beam": "wing", "index": 500}, "index"),
+    ({"name": "a", "beam": "wing", "index": 3, "quantities": ["v3"]}, "quantities"),
+    ({"name": "midspan", "beam": "wing", "index": 3}, "name"),
+    ({"name": "a", "beam": "wing", "index": 3, "where": 1}, "unknown keys"),
+    ({"beam": "wing", "index": 3}, "name"),
+])
+def test_bad_extra_stations_are_named(models_dir, entry, key):
+    with pytest.raises(InputError, match=key):
+        with_extra_stations(load_model(models_dir / "flying_wing.toml"), [entry])
+
+
+def test_load_operator_matches_the_measurements(plant):
+    """Two paths: the operator's rows on q2 and MeasurementSet.evaluate of the same model."""
+    from flexase.dynamics.measurements import MeasurementSet
+
+    loop = plant.loop
+    rng = np.random.default_rng(0)
+    x = loop.x_trim.copy()
+    x[loop.system.layout.q2] += rng.normal(size=loop.system.layout.n_elastic)
+    values = MeasurementSet(loop.system).evaluate(x, loop.x_trim)
+    mine = plant.operator.history(x[None])[0]
+    assert np.allclose(mine, [values[n] for n in plant.operator.names], rtol=1e-12, atol=1e-9)
+
+
+def test_peaks_minima_and_correlated_loads():
+    t = np.linspace(0.0, 2.0, 201)
+    loads = np.column_stack([np.sin(np.pi * t), np.cos(np.pi * t), t])
+    res = case_loads(t, loads, ["a_M1", "a_M2", "b_M2"], ["a", "a", "b"], np.zeros(3))
+    assert res.peak[0] == pytest.approx(1.0) and res.t_peak_s[0] == pytest.approx(0.5)
+    assert res.minimum[0] == pytest.approx(-1.0) and res.t_min_s[0] == pytest.approx(1.5)
+    assert res.correlated("a_M1", "max") == pytest.approx({"a_M1": 1.0, "a_M2": 0.0}, abs=1e-12)
+    assert res.correlated("a_M2", "min") == pytest.approx({"a_M1": 0.0, "a_M2": -1.0}, abs=1e-12)
+    assert res.extreme("b_M2", "abs") == pytest.approx(2.0)
+    row = flat_columns(res)
+    assert row["a_M1_max__a_M2"] == pytest.approx(0.0, abs=1e-12) and "a_M1_max__b_M2" not in row
+
+
+def test_tuned_family_scaling_and_search_against_a_grid():
+    fam = TunedGustFamily(u_ref_m_s=2.0, h_ref_m=10.0, h_min_m=2.0, h_max_m=50.0, airspeed_m_s=12.2)
+    assert fam.velocity_m_s(10.0 * 64) == pytest.approx(4.0)  # (64)^(1/6) = 2
+    gust = fam.gust(10.0)
+    assert gust(gust.duration_s / 2) == pytest.approx(2.0)  # an up-gust peaks at +U mid-way
+    assert gust(-0.1) == 0.0 and gust(gust.duration_s + 0.1) == 0.0
+    down = TunedGustFamily(2.0, 10.0, 2.0, 50.0, 12.2, direction="down").gust(10.0)
+    assert down(down.duration_s / 2) == pytest.approx(-2.0)
+    with pytest.raises(InputError, match="gradient_length_m"):
+        fam.gust(60.0)
+
+    def load(h):  # a tuned response: peak at H = 17 m
+        return math.exp(-(math.log(h / 17.0)) ** 2)
+
+    grid = fam.grid(8)
+    assert grid[0] == pytest.approx(2.0) and grid[-1] == pytest.approx(50.0)
+    found = worst_case_search(load, 2.0, 50.0, sense="max")
+    assert found.gradient_length_m == pytest.approx(17.0, rel=0.02)
+    assert found.value >= max(load(h) for h in grid)
+    assert len(found.evaluations) <= 20
+
+
+@pytest.mark.parametrize("kwargs, key", [({"u_ref_m_s": -1.0}, "u_ref_m_s"), ({"h_min_m": 60.0}, "h_min_m"),
+                                         ({"direction": "sideways"}, "direction")])
+def test_bad_family_is_named(kwargs, key):
+    base = dict(u_ref_m_s=2.0, h_ref_m=10.0, h_min_m=2.0, h_max_m=50.0, airspeed_m_s=12.2)
+    with pytest.raises(InputError, match=key):
+        TunedGustFamily(**{**base, **kwargs})
+
+
+def test_spectral_and_covariance_routes_agree(plant):
+    system = linear_load_system(plant)
+    freq = spectral_loads(plant, 100.0, system=system)
+    a_bar, n0 = covariance_loads(plant, 100.0, system=system)
+    big = a_bar > 1e-3 * a_bar.max()
+    assert big.sum() >= 10
+    assert np.allclose(freq.a_bar[big], a_bar[big], rtol=5e-3)
+    assert np.allclose(freq.n0_hz[big], n0[big], rtol=5e-3)
+
+
+def test_tuned_gust_loads_follow_the_linear_loop_at_small_amplitude(plant):
+    """A small 1-cos gust through the nonlinear loop against the linear loop's response."""
+    import control
+
+    fam = TunedGustFamily(0.01, 10.0, 5.0, 40.0, plant.airspeed_m_s)
+    run = run_case(plant, "H10", fam.gust(10.0), 8.0, 0.02)
+    assert run.completed
+    a, b, c = linear_load_system(plant)
+    w = np.array([fam.gust(10.0)(t) for t in run.t])
+    lin = control.forced_response(control.ss(a, b, c, 0), T=run.t, U=w[None]).outputs
+    lin = np.atleast_2d(lin).T
+    i = plant.operator.names.index("M2_mid")
+    dev = run.loads[:, i] - plant.trim_loads[i]
+    assert np.abs(dev - lin[:, i]).max() < 0.03 * np.abs(lin[:, i]).max()
+
+
+def test_cases_in_two_forked_workers_match_one(plant):
+    fam = TunedGustFamily(1.0, 10.0, 5.0, 40.0, plant.airspeed_m_s)
+    jobs = [(f"H{h:g}", fam.gust(h)) for h in (5.0, 20.0)]
+    serial = run_cases(plant, jobs, 4.0, 0.05, workers=1)
+    forked = run_cases(plant, jobs, 4.0, 0.05, workers=2)
+    for s, f in zip(serial, forked):
+        assert s.label == f.label and s.status == f.status == "completed"
+        assert np.array_equal(s.loads, f.loads)
