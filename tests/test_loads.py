@@ -131,9 +131,9 @@ def test_tuned_gust_loads_follow_the_linear_loop_at_small_amplitude(plant):
 
 def test_cases_in_two_forked_workers_match_one(plant):
     fam = TunedGustFamily(1.0, 10.0, 5.0, 40.0, plant.airspeed_m_s)
-    jobs = [(f"H{h:g}", fam.gust(h)) for h in (5.0, 20.0)]
-    serial = run_cases(plant, jobs, 4.0, 0.05, workers=1)
-    forked = run_cases(plant, jobs, 4.0, 0.05, workers=2)
+    jobs = [(f"H{h:g}", fam.gust(h), 4.0) for h in (5.0, 20.0)]
+    serial = run_cases(plant, jobs, 0.05, workers=1)
+    forked = run_cases(plant, jobs, 0.05, workers=2)
     for s, f in zip(serial, forked):
         assert s.label == f.label and s.status == f.status == "completed"
         assert np.array_equal(s.loads, f.loads)

@@ -19,7 +19,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from flexase.cli import campaign, control, cosim, flight, structure
+from flexase.cli import campaign, control, cosim, flight, loads, structure
 from flexase.cli.common import INTERRUPTED
 from flexase.errors import InputError, SolverError
 from flexase.io.outputs import output_file, output_folder
@@ -36,7 +36,7 @@ OUTPUT_FILES = {"plot": "--plot"}
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flexase", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (structure, flight, cosim, control, campaign):
+    for group in (structure, flight, cosim, control, campaign, loads):
         group.add_commands(sub)
     return parser
 

@@ -11,7 +11,6 @@ this process or in ``workers`` forked processes that inherit the plant (built on
 from __future__ import annotations
 
 import dataclasses
-import math
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -159,9 +158,10 @@ def _run_forked(job):
     return run_case(_PLANT, label, gust, t_end_s, step_s)
 
 
-def run_cases(plant: LoadsPlant, jobs, t_end_s: float, step_s: float, workers: int = 1,
+def run_cases(plant: LoadsPlant, jobs, step_s: float, workers: int = 1,
               progress: Callable[[CaseRun], None] | None = None) -> list[CaseRun]:
-    """Run ``jobs`` (pairs (label, gust function; picklable)) and return the runs in order.
+    """Run ``jobs`` (triples (label, gust function (picklable), run length [s])) with the
+    step ``step_s`` [s] and return the runs in order.
 
     With ``workers > 1`` the cases run in that many processes forked from this one (each
     inherits the built plant); ``progress(run)`` is called as each finishes.
@@ -177,7 +177,7 @@ def run_cases(plant: LoadsPlant, jobs, t_end_s: float, step_s: float, workers: i
     jobs = list(jobs)
     if workers == 1 or len(jobs) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         out = []
-        for label, gust in jobs:
+        for label, gust, t_end_s in jobs:
             out.append(run_case(plant, label, gust, t_end_s, step_s))
             if progress is not None:
                 progress(out[-1])
@@ -186,7 +186,7 @@ def run_cases(plant: LoadsPlant, jobs, t_end_s: float, step_s: float, workers: i
     try:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                  mp_context=multiprocessing.get_context("fork")) as pool:
-            futures = [pool.submit(_run_forked, (label, gust, t_end_s, step_s)) for label, gust in jobs]
+            futures = [pool.submit(_run_forked, (label, gust, t_end_s, step_s)) for label, gust, t_end_s in jobs]
             out = []
             for f in futures:
                 out.append(f.result())
@@ -195,8 +195,3 @@ def run_cases(plant: LoadsPlant, jobs, t_end_s: float, step_s: float, workers: i
             return out
     finally:
         _PLANT = None
-
-
-def nan_if_failed(run: CaseRun, value: float) -> float:
-    """``value``, or NaN if the run did not complete."""
-    return value if run.completed else math.nan
