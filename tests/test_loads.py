@@ -137,3 +137,103 @@ def test_cases_in_two_forked_workers_match_one(plant):
     for s, f in zip(serial, forked):
         assert s.label == f.label and s.status == f.status == "completed"
         assert np.array_equal(s.loads, f.loads)
+
+
+# -- the spec and the command -----------------------------------------------------------------
+from flexase.analyses.loads.spec import load_spec, spec_from_dict  # noqa: E402
+from flexase.errors import SpecError  # noqa: E402
+
+
+def small_spec(models_dir, controller):
+    return {"loads": {"model": str(models_dir / "flying_wing.toml"), "controller": str(controller),
+                      "n_modes": MODES, "step_s": 0.05, "t_end_s": 6.0, "workers": 1},
+            "station": [dict(e) for e in EXTRA[:1]],
+            "tuned": {"U_ref_m_s": 1.0, "H_ref_m": 10.0, "gradient_lengths_m": [5.0, 15.0]},
+            "turbulence": {"sigma_m_s": 0.5, "scale_length_m": 100.0, "seeds": [1], "duration_s": 8.0},
+            "search": {"load": "s70_M2", "sense": "min", "max_evaluations": 4}}
+
+
+def test_the_shipped_example_is_valid(models_dir):
+    spec = load_spec(models_dir / "loads_example.toml")
+    assert spec.n_modes == 150 and spec.workers == 2 and spec.controller is None
+    assert len(spec.tuned.gradient_lengths_m) == 8 and len(spec.turbulence.seeds) == 4
+    assert spec.search.load in spec.load_names
+
+
+@pytest.mark.parametrize("change, key", [
+    (lambda d: d["turbulence"].update(sigma_m_s=-0.5), "turbulence.sigma_m_s"),
+    (lambda d: d["tuned"].update(gradient_lengths_m=[5.0, 40.0]), "tuned.gradient_lengths_m"),
+    (lambda d: d["loads"].update(stations=["midspan", "nowhere"]), "loads.stations"),
+    (lambda d: d["search"].update(load="tip_M2"), "search.load"),
+    (lambda d: d["search"].update(H_max_m=80.0), "search.H_max_m"),
+    (lambda d: d["loads"].update(colour="red"), "loads.colour"),
+    (lambda d: d["tuned"].update(U_ref=1.0), "tuned.U_ref"),
+    (lambda d: d.update(extra={}), "extra"),
+    (lambda d: d["turbulence"].update(discard_s=9.0), "turbulence.discard_s"),
+    (lambda d: d["station"][0].update(beam="tail"), "station"),
+])
+def test_a_spec_that_cannot_be_simulated_is_refused_with_the_key(models_dir, controller16, tmp_path, change, key):
+    data = small_spec(models_dir, controller16)
+    change(data)
+    with pytest.raises(SpecError) as info:
+        spec_from_dict(data, tmp_path / "spec.toml")
+    assert info.value.where.startswith(key), str(info.value)
+
+
+def test_flexase_loads_writes_plots_and_summary(models_dir, controller16, tmp_path, capsys):
+    import json
+
+    from flexase.cli.main import main
+
+    data = small_spec(models_dir, controller16)
+    lines = []
+    for table, body in data.items():
+        items = body if isinstance(body, list) else [body]
+        for item in items:
+            lines.append(f"[[{table}]]" if isinstance(body, list) else f"[{table}]")
+            lines += [f"{k} = {json.dumps(v)}" for k, v in item.items()]
+    spec = tmp_path / "loads.toml"
+    spec.write_text("\n".join(lines) + "\n")
+    assert main(["loads", str(spec), "--out", str(tmp_path / "out"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for name in ("loads.json", "cases.csv", "envelope.png", "correlated.png", "tuned_gust.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
+    assert json.loads((tmp_path / "out" / "loads.json").read_text())["search"] == report["search"]
+    s = report["search"]
+    assert s["found"]["value"] <= s["grid_best"]["value"] + 1e-9 or not s["search_beats_grid"]
+    crit = report["critical"]["s70_M2"]["min"]
+    case = next(c for c in report["cases"] if c["label"] == crit["case"])
+    assert case["loads"]["s70_M2"]["min"] == pytest.approx(crit["value"])
+    assert set(crit["correlated"]) == {"s70_f3", "s70_M1", "s70_M2", "s70_M3"}
+    turb = report["turbulence"]["loads"]["s70_M2"]
+    assert turb["a_bar"] == pytest.approx(turb["a_bar_covariance"], rel=5e-3)
+
+
+def test_flexase_loads_refuses_a_bad_spec_before_running(models_dir, controller16, tmp_path, capsys):
+    from flexase.cli.main import main
+
+    spec = tmp_path / "bad.toml"
+    spec.write_text(f'[loads]\nmodel = "{models_dir / "flying_wing.toml"}"\ncontroller = "{controller16}"\n'
+                    '[turbulence]\nsigma_m_s = -1.0\nscale_length_m = 100.0\nseeds = [1]\nduration_s = 5.0\n')
+    assert main(["loads", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert "turbulence.sigma_m_s" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_small_turbulence_rms_follows_the_linear_psd_answer(plant):
+    """sigma = 0.05 m/s: the nonlinear r.m.s. root bending moment (8 seeds x 100 s, 16 modes)
+    within 10% of sigma A-bar, the statistical error of the estimate below 5%."""
+    from flexase.aero.turbulence import VonKarmanTurbulence
+    from flexase.analyses.loads.process import turbulence_statistics
+
+    sigma, length = 0.05, 100.0
+    jobs = [(f"seed{s}", VonKarmanTurbulence(sigma, length, plant.airspeed_m_s, seed=s, duration_s=100.0,
+                                             sample_interval_s=0.01, fade_in_s=2.0).intensity, 100.0)
+            for s in range(8)]
+    runs = run_cases(plant, jobs, 0.05, workers=2)
+    assert all(r.completed for r in runs)
+    rms, rel = turbulence_statistics(runs, plant.trim_loads, 5.0)
+    i = plant.operator.names.index("M2_mid")
+    linear = sigma * spectral_loads(plant, length).a_bar[i]
+    assert rel[i] < 0.05
+    assert rms[i] == pytest.approx(linear, rel=0.10)

@@ -150,12 +150,12 @@ def run_case(plant: LoadsPlant, label: str, gust: Callable[[float], float], t_en
                    time.process_time() - cpu)
 
 
-_PLANT: LoadsPlant | None = None  # the forked workers' plant (inherited from the parent)
+_FORKED: dict = {}  # "plant": the forked workers' plant (inherited from the parent)
 
 
 def _run_forked(job):
     label, gust, t_end_s, step_s = job
-    return run_case(_PLANT, label, gust, t_end_s, step_s)
+    return run_case(_FORKED["plant"], label, gust, t_end_s, step_s)
 
 
 def run_cases(plant: LoadsPlant, jobs, step_s: float, workers: int = 1,
@@ -171,7 +171,6 @@ def run_cases(plant: LoadsPlant, jobs, step_s: float, workers: int = 1,
     InputError
         ``workers`` < 1.
     """
-    global _PLANT
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"workers = {workers!r}: expected an integer >= 1")
     jobs = list(jobs)
@@ -182,7 +181,7 @@ def run_cases(plant: LoadsPlant, jobs, step_s: float, workers: int = 1,
             if progress is not None:
                 progress(out[-1])
         return out
-    _PLANT = plant
+    _FORKED["plant"] = plant
     try:
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                  mp_context=multiprocessing.get_context("fork")) as pool:
@@ -194,4 +193,4 @@ def run_cases(plant: LoadsPlant, jobs, step_s: float, workers: int = 1,
                     progress(out[-1])
             return out
     finally:
-        _PLANT = None
+        _FORKED.clear()
