@@ -68,10 +68,13 @@ def main(argv=None) -> int:
                  for i, n in enumerate(names) if spectral.a_bar[i] > 1e-3 * spectral.a_bar.max()}
         record = {"n_modes": plant.n_modes, "sigma_m_s": sigma, "scale_length_m": args.scale_length,
                   "seeds": args.seeds, "duration_s": args.duration, "step_s": args.step,
-                  "completed": len(done), "wall_s": wall, "loads": loads}
+                  "completed": len(done), "wall_s": wall, "cpu_s": cpu,
+                  "stopped": [f"{r.label}: {r.status}" for r in runs if not r.completed], "loads": loads}
         if args.json:
             print(json.dumps(record), flush=True)
         else:
+            for line in record["stopped"]:
+                print(f"    {line}")
             root = loads["root_M2"]
             print(f"{plant.n_modes} modes, sigma {sigma:g} m/s, {len(done)}/{args.seeds} x {args.duration:g} s: "
                   f"root M2 rms {root['rms_nonlinear']:.4g} N m (+-{100 * root['standard_error']:.1f}%), "

@@ -170,7 +170,7 @@ def test_the_shipped_example_is_valid(models_dir):
     (lambda d: d["tuned"].update(U_ref=1.0), "tuned.U_ref"),
     (lambda d: d.update(extra={}), "extra"),
     (lambda d: d["turbulence"].update(discard_s=9.0), "turbulence.discard_s"),
-    (lambda d: d["station"][0].update(beam="tail"), "station"),
+    (lambda d: d["station"][0].update(beam="tail"), "station[0].beam"),
 ])
 def test_a_spec_that_cannot_be_simulated_is_refused_with_the_key(models_dir, controller16, tmp_path, change, key):
     data = small_spec(models_dir, controller16)
@@ -200,7 +200,10 @@ def test_flexase_loads_writes_plots_and_summary(models_dir, controller16, tmp_pa
         assert (tmp_path / "out" / name).stat().st_size > 0
     assert json.loads((tmp_path / "out" / "loads.json").read_text())["search"] == report["search"]
     s = report["search"]
-    assert s["found"]["value"] <= s["grid_best"]["value"] + 1e-9 or not s["search_beats_grid"]
+    searched = {c["gradient_length_m"]: c["loads"]["s70_M2"]["min"] for c in report["cases"] if c["kind"] == "search"}
+    assert len(searched) == len(s["evaluations"]) <= 4
+    assert s["found"]["value"] == pytest.approx(min(searched.values()))
+    assert s["grid_best"]["value"] == pytest.approx(min(report["tuned"]["loads"]["s70_M2"]["min"]))
     crit = report["critical"]["s70_M2"]["min"]
     case = next(c for c in report["cases"] if c["label"] == crit["case"])
     assert case["loads"]["s70_M2"]["min"] == pytest.approx(crit["value"])

@@ -138,6 +138,11 @@ def tuned_curve(report, path=None):
     ax.axhline(report.plant.trim_loads[report.plant.operator.names.index(load)], color="k", ls="--", lw=0.8,
                label="trim (1 g)")
     ax.set_xscale("log")
+    from matplotlib.ticker import NullFormatter
+
+    ax.set_xticks(hs)
+    ax.set_xticklabels([f"{h:.3g}" for h in hs])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("gradient length H [m]")
     ax.set_ylabel(f"{load}")
     ax.set_title(f"{report.model}: tuned 1-cos gusts, U = {tuned['U_ref_m_s']:g} (H/{tuned['H_ref_m']:g} m)^(1/6) m/s, "

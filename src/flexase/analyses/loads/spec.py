@@ -183,8 +183,12 @@ def _validated(data: dict, path: Path, base: Path) -> LoadsSpec:
     try:
         model = with_extra_stations(as_model(model_path, payload_kg=payload), extra)
     except InputError as exc:
-        where = str(exc).split(":")[0] if str(exc).startswith("station[") else "station"
-        raise values.Invalid(where, str(exc)) from None
+        import re
+
+        key = re.match(r"station\[\d+\](\.\w+)?", str(exc))
+        if key is None:
+            raise values.Invalid("station", str(exc)) from None
+        raise values.Invalid(key.group(0), str(exc)[key.end():].lstrip(" =:") or str(exc)) from None
     names = None
     if "stations" in top:
         names = top["stations"]
