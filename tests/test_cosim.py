@@ -388,7 +388,7 @@ def test_ssp_carries_its_experiment_and_runs_in_libcosim_without_a_step(plant_fm
     ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
     de = fromstring(ssd_text).find("ssd:DefaultExperiment", ns)
     assert (de.get("startTime"), de.get("stopTime")) == ("0.0", "10.0")
-    pytest.importorskip("libcosimpy", reason="libcosimpy (pip install libcosimpy) is not installed")
+    import libcosimpy  # noqa: F401  (in the test extra: a missing libcosim fails, it is not skipped)
     t_end = 0.5
     run = subprocess.run([sys.executable, "-c", LIBCOSIM_RUN, str(ssp), str(t_end)],
                          capture_output=True, text=True, timeout=600)
