@@ -1,9 +1,11 @@
 """The compiled TR-BDF2 step (flexase.dynamics.step_kernel) against the Python
-step of flexase.dynamics.integrate it replaces: the condensed solve against
+step of flexase.dynamics.integrate on the numpy right-hand side (an independent
+path: ``compiled=False``, no numba kernel at all): the condensed solve against
 the solver object and a dense solve; plant runs through a flap step and a DARPA
-gust (whose steps the compiled step declines) with the same states, outputs and
-right-hand-side, Newton and solve counts; a step too long for Newton, where the
-compiled step declines and the integrator halves, with the same result."""
+gust (the gust carried into the kernel) and closed-loop runs (the controller in
+the kernel) with the same states, outputs and right-hand-side, Newton and solve
+counts; a step too long for Newton, where the compiled step declines and the
+integrator halves, with the same result."""
 
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from flexase.dynamics import compiled
 from flexase.dynamics.integrate import integrate
 from flexase.dynamics.iteration_matrix import condensed_solver
 from flexase.dynamics.kernel_cache import load
+from flexase.dynamics.measurements import MeasurementSet
 from flexase.dynamics.system import AeroelasticSystem
 
 pytest.importorskip("numba")
@@ -68,6 +71,10 @@ def _plant_run(models_dir, n_modes, compiled_step, monkeypatch):
     monkeypatch.setattr(plant_module, "fast_step", counting)
     plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=n_modes,
                                        gust=Gust(u_g_m_s=1.0, t_g_s=0.2, gust_start_s=0.1))
+    if not compiled_step:  # the reference: the numpy path throughout (rhs, gust field, measurements)
+        numpy_system = AeroelasticSystem(plant.structure, plant.system.modes, gust_shapes=plant.system.gust_shapes,
+                                         compiled=False)
+        plant.system, plant.measurements = numpy_system, MeasurementSet(numpy_system)
     plant.initialize(start_at_trim=True)
     plant.set_input("flap_symmetric_deg", plant.inputs["flap_symmetric_deg"] + 1.0)
     states, outputs = [], []
@@ -83,11 +90,50 @@ def test_plant_steps_match_the_python_steps(models_dir, n_modes, monkeypatch):
     fast = _plant_run(models_dir, n_modes, True, monkeypatch)
     slow = _plant_run(models_dir, n_modes, False, monkeypatch)
     assert slow[3]["made"] == 0 and fast[3]["made"] == 40
-    assert 15 <= fast[3]["taken"] <= 25  # the steps before the gust and after it; those in it are declined
+    assert fast[3]["taken"] == 40  # the steps in the gust too
     assert np.abs(fast[0] - fast[0][0]).max() > 1e-3  # the aircraft responds
-    assert np.abs(fast[0] - slow[0]).max() <= 1e-12 * np.abs(slow[0]).max()
-    assert np.abs(fast[1] - slow[1]).max() <= 1e-12 * np.abs(slow[1]).max()
+    assert np.abs(fast[0] - slow[0]).max() <= 1e-10 * np.abs(slow[0]).max()
+    assert np.abs(fast[1] - slow[1]).max() <= 1e-10 * np.abs(slow[1]).max()
     assert fast[2] == slow[2]  # steps, right-hand sides, Jacobians, factorisations, solves
+
+
+@pytest.mark.parametrize("n_modes", [16, 60])
+def test_closed_loop_gust_matches_the_numpy_loop(models_dir, controller16, n_modes):
+    """The shipped-design controller (16-mode design) closing the 16- and 60-mode plant
+    through a DARPA gust of 2 m/s, 0.5 s: the compiled loop (controller states and
+    measurements in the kernel, gust at the stage times) against ClosedLoop's Python
+    rhs and Jacobian on a numpy system, from the same trim."""
+    from flexase.analyses.design import darpa_gust_loop
+    from flexase.aero.gust import darpa_intensity
+    from flexase.synthesis.closed_loop import ClosedLoop
+
+    loop, _ = darpa_gust_loop(models_dir / "flying_wing.toml", controller16, n_modes=n_modes)
+    s = loop.system
+    numpy_system = AeroelasticSystem(s.structure, s.modes, gust_shapes=s.gust_shapes, compiled=False)
+    reference = ClosedLoop(numpy_system, loop.x_trim, loop.u_trim, loop.controller, align_operating_point=False)
+    assert loop.fast_step() is not None and reference.fast_step() is None
+    taken = {"n": 0}
+    real = loop.fast_step
+
+    def counting(gust=None):
+        step = real(gust)
+
+        def counted(*a):
+            out = step(*a)
+            taken["n"] += out is not None
+            return out
+        return counted
+
+    loop.fast_step = counting
+    runs = [c.simulate(1.0, 0.01, gust=lambda t: [darpa_intensity(t, 0.5, 2.0)]) for c in (loop, reference)]
+    assert taken["n"] == 100
+    fast, slow = (r.integration for r in runs)
+    assert fast.status == slow.status == "completed"
+    assert np.abs(slow.x - slow.x[0]).max() > 1e-3
+    assert np.abs(fast.x - slow.x).max() <= 1e-10 * np.abs(slow.x).max()
+    assert np.abs(runs[0].commands - runs[1].commands).max() <= 1e-10 * np.abs(runs[1].commands).max()
+    for key in ("n_steps", "n_rhs_evals", "n_newton_iters", "n_solves", "n_jacobian_evals", "n_factorisations"):
+        assert getattr(fast, key) == getattr(slow, key), key
 
 
 def test_failing_step_is_declined_and_halved(flying_wing):

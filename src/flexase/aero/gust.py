@@ -37,6 +37,7 @@ Two spanwise shapes are provided and named apart:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -46,6 +47,9 @@ from flexase.errors import InputError
 
 DARPA_LY = 72.0
 """Spanwise characteristic length of the paper's DARPA gust [m] (eq. 45)."""
+SPANWISE_CODES = {"cosine": 0, "one_minus_cos": 1, "uniform": 2}
+"""Integer codes of the vertical spanwise shapes in :attr:`GustShape.spanwise` (the
+compiled kernels evaluate them by code: :func:`flexase.dynamics.kernels.spanwise_factor`)."""
 
 
 # ----------------------------------------------------------------------------
@@ -71,6 +75,8 @@ def darpa_intensity(t, t_g: float, u_g: float):
     """
     if t_g <= 0:
         raise InputError("gust duration t_g must be positive")
+    if isinstance(t, (float, int)) and not isinstance(t, bool):  # one time (every stage of a run): no arrays
+        return np.array(-0.5 * (1.0 - math.cos(2 * math.pi * t / t_g)) * u_g if 0 < t < t_g else 0.0)
     t = np.asarray(t, float)
     inside = (t > 0) & (t < t_g)
     return np.where(inside, -0.5 * (1.0 - np.cos(2 * np.pi * t / t_g)) * u_g, 0.0)
@@ -176,10 +182,16 @@ class GustShape:
     field : callable
         ``field(positions (n, 3) [m]) -> (n, 3)``: global gust velocity per
         unit intensity [-].
+    spanwise : tuple or None
+        ``(code, y0_m, L_y_m)`` when ``field`` is one of this module's vertical
+        spanwise shapes (code: :data:`SPANWISE_CODES`), so that a compiled
+        right-hand side can evaluate it (:mod:`flexase.dynamics.kernels`); None
+        for any other field (the compiled step then leaves gusts to numpy).
     """
 
     name: str
     field: Callable[[np.ndarray], np.ndarray]
+    spanwise: tuple | None = None
 
     def __call__(self, positions) -> np.ndarray:
         """Evaluate at global positions (n, 3) [m]; returns (n, 3)."""
@@ -189,17 +201,19 @@ class GustShape:
     @classmethod
     def cosine(cls, y0: float = 0.0, L_y: float = DARPA_LY) -> "GustShape":
         """Eq. 45 shape (:func:`spanwise_cosine`) about ``y = y0``."""
-        return cls("cosine", lambda r: spanwise_cosine(r[:, 1], y0, L_y))
+        return cls("cosine", lambda r: spanwise_cosine(r[:, 1], y0, L_y),
+                   (SPANWISE_CODES["cosine"], float(y0), float(L_y)))
 
     @classmethod
     def one_minus_cos(cls, y0: float = 0.0, L_y: float = DARPA_LY) -> "GustShape":
         """Spanwise 1-cos shape (:func:`spanwise_one_minus_cos`)."""
-        return cls("one_minus_cos", lambda r: spanwise_one_minus_cos(r[:, 1], y0, L_y))
+        return cls("one_minus_cos", lambda r: spanwise_one_minus_cos(r[:, 1], y0, L_y),
+                   (SPANWISE_CODES["one_minus_cos"], float(y0), float(L_y)))
 
     @classmethod
     def uniform(cls) -> "GustShape":
         """Spanwise-uniform vertical shape."""
-        return cls("uniform", lambda r: spanwise_uniform(r[:, 1]))
+        return cls("uniform", lambda r: spanwise_uniform(r[:, 1]), (SPANWISE_CODES["uniform"], 0.0, 1.0))
 
 
 @dataclass(frozen=True)

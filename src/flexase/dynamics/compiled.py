@@ -5,7 +5,8 @@
 :class:`~flexase.dynamics.kernel_arrays.KernelArrays`.  The system's numpy path
 (``AeroelasticSystem._evaluate``) computes the same; the Jacobian and the shape
 derivatives stay there.  Of the system this reads only public names: its
-``kernel_arrays``, ``layout``, ``split``, ``gust_matrix`` and ``aero_amplitudes``.
+``kernel_arrays``, ``layout``, ``split``, ``gust_matrix`` and ``aero_amplitudes`` (the
+last two for gust shapes the kernels do not evaluate).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from flexase.dynamics.iteration_matrix import CondensedSolver
 from flexase.dynamics.trbdf2 import GAMMA
 from flexase.structure.recovery import DeformedShape
 
-__all__ = ["CompiledRates", "fast_step"]
+__all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments"]
 
 
 class CompiledRates:
@@ -27,6 +28,7 @@ class CompiledRates:
         self.system = system
         self.data = system.kernel_arrays
         self.rhs_arguments = self.data.rhs_arguments()  # of rhs_kernel after (x, u), built once
+        self.gust_arguments = self.data.gust_rhs_arguments() if self.data.gust_compiled else None
 
     @classmethod
     def of(cls, system) -> "CompiledRates | None":
@@ -55,6 +57,8 @@ class CompiledRates:
         nc = d.n_controls
         if w is None or not d.gust or not np.asarray(w).any():
             return kernels.rhs_kernel(x, u, *self.rhs_arguments)
+        if self.gust_arguments is not None and np.shape(w) == d.gust_code.shape:
+            return kernels.rhs_gust_kernel(x, u, np.ascontiguousarray(w, dtype=float), *self.gust_arguments)
         q1, q2, qa, quat, pos = system.split(x)
         q1a = np.append(q1, d.airspeed) if d.freestream else q1
         dx = np.empty(d.size)
@@ -66,7 +70,48 @@ class CompiledRates:
         return dx
 
 
-def fast_step(system, u, gust=None):
+def gust_amplitudes(system, x, w):
+    """q1g w (N,): the modal velocity of the gust intensities ``w`` (n_gust,) [m/s] at the
+    deformed shape of the state ``x`` (``system.gust_matrix(...)[0] @ w``) by the compiled
+    kernel, or None when the system's gust shapes are not compiled ones (or no numba)."""
+    loaded = kernel_cache.load()
+    if loaded is None or not system.compiled:
+        return None
+    d = system.kernel_arrays
+    if not d.gust_compiled or np.shape(w) != d.gust_code.shape:
+        return None
+    shape = system.shape(x, store=False)
+    return loaded.rhs.gust_amplitudes(np.ascontiguousarray(w, dtype=float), shape.positions, shape.rotations,
+                                      d.reference_node, d.strip_nodes, d.strip_rotation, d.gust_fit, d.gust_code,
+                                      d.gust_y0, d.gust_length)
+
+
+def loop_arguments(data, rows_q1=None, offsets=None, rows_q2=None, psi_comp=None, psi_ref=None, y0=None, a=None,
+                   b=None, c=None, d=None, u0=None, held=None, command_map=None, lower=None,
+                   upper=None) -> tuple:
+    """The ``loop`` argument of :func:`flexase.dynamics.step_kernel.trbdf2_step`: a plant
+    alone (no arguments but ``data``, the system's :class:`KernelArrays`), or closed by the
+    linear controller ``z' = A z + B dy``, ``u = clip(held + command_map (u0 + C z + D dy),
+    lower, upper)`` on the measurements of
+    :meth:`flexase.dynamics.measurements.MeasurementSet.linear_form` (rows in the
+    controller's order) minus ``y0``.  Shapes: rows (ny, N), (ny, Ne); A (nk, nk), B (nk, ny),
+    C (nu, nk), D (nu, ny), u0 (nu,), held, lower, upper (n_inputs,), command_map
+    (n_inputs, nu); SI units, commands as the controller gives them (``command_map`` turns
+    them into the plant's [rad, N])."""
+    c_ = np.ascontiguousarray
+    if y0 is None:
+        n, ne, nu = data.n_modes, data.omega_e.shape[0], data.no_inputs.shape[0]
+        return (int(data.size), np.zeros((0, n)), np.zeros(0), np.zeros((0, ne)), np.zeros(0, np.int64),
+                np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)),
+                np.zeros((0, 0)), np.zeros(0), np.zeros(nu), np.zeros((nu, 0)), np.zeros(nu), np.zeros(nu),
+                int(data.i_q2), int(data.i_quat))
+    f = (lambda v: c_(v, dtype=float))
+    return (int(data.size), f(rows_q1), f(offsets), f(rows_q2), c_(psi_comp, dtype=np.int64), f(psi_ref), f(y0),
+            f(a), f(b), f(c), f(d), f(u0), f(held), f(command_map), f(lower), f(upper), int(data.i_q2),
+            int(data.i_quat))
+
+
+def fast_step(system, u, gust=None, loop=None):
     """The ``fast_step`` of :func:`flexase.dynamics.integrate.integrate` for ``system``
     with the inputs ``u`` held, or None (no numba, ``FLEXASE_NUMBA=0``, or a system
     that does not run on the compiled kernels, e.g. the tensor path).
@@ -74,13 +119,17 @@ def fast_step(system, u, gust=None):
     Parameters
     ----------
     system : AeroelasticSystem
-        Integrated alone (a state of its ``layout.size``, no servo or controller states).
+        Integrated alone (a state of its ``layout.size``, no servo states), or with the
+        controller states of ``loop`` after it.
     u : ndarray (system.n_inputs,)
-        Control deflections [rad] then engine thrusts [N].
+        Control deflections [rad] then engine thrusts [N] (unused with a ``loop``).
     gust : callable, optional
-        ``w(t)`` (n_gust,) [m/s] of the run: the compiled step declines a step in
-        which a gust acts at a stage time (t + gamma h or t + h); those take the
-        Python path, whose right-hand side includes the gust.
+        ``w(t)`` (n_gust,) [m/s] of the run, evaluated at the two stage times of a step
+        (t + gamma h, t + h) and passed to the kernel when every gust shape is a compiled
+        one (``system.kernel_arrays.gust_compiled``); else the compiled step declines a
+        step in which a gust acts at a stage time (the Python path takes it).
+    loop : tuple, optional
+        The controller of a closed loop (:func:`loop_arguments`).
 
     Returns
     -------
@@ -91,18 +140,30 @@ def fast_step(system, u, gust=None):
         return None
     data = system.kernel_arrays
     u = np.ascontiguousarray(u, dtype=float)
-    rhs_args = data.rhs_arguments()
-    size = data.size
+    rhs_args = data.gust_rhs_arguments()
+    loop = loop_arguments(data) if loop is None else loop
+    size = data.size + loop[7].shape[0]
     acts = gust is not None and data.gust
+    n_gust = len(data.gust_code) if data.gust_compiled else 0
+    calm = np.zeros(n_gust)
     trbdf2_step, ok = loaded.step.trbdf2_step, loaded.step.OK
 
     def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol):
         if not isinstance(solve, CondensedSolver) or x.shape[0] != size:
             return None
-        if acts and (np.any(gust(t + GAMMA * h)) or np.any(gust(t + h))):
-            return None
+        w_gamma = w_end = calm
+        if acts:
+            w_gamma = np.ascontiguousarray(gust(t + GAMMA * h), dtype=float).reshape(-1)
+            w_end = np.ascontiguousarray(gust(t + h), dtype=float).reshape(-1)
+            if not data.gust_compiled:
+                if w_gamma.any() or w_end.any():
+                    return None
+                w_gamma = w_end = calm
+            elif w_gamma.shape != (n_gust,) or w_end.shape != (n_gust,):
+                return None
         status, x1, theta, eta_new, counts = trbdf2_step(x, fx, float(h), float(eta), float(kappa), int(max_iter),
-                                                         float(rtol), float(atol), u, rhs_args, solve.arrays)
+                                                         float(rtol), float(atol), u, w_gamma, w_end, rhs_args,
+                                                         loop, solve.arrays)
         if status != ok:
             return None
         return x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2]))

@@ -33,6 +33,7 @@ from typing import Callable
 
 import numpy as np
 
+from flexase.dynamics import compiled
 from flexase.dynamics.measurements import attitude_deg
 from flexase.errors import InputError
 
@@ -87,8 +88,11 @@ def _air_amplitudes(system, x, w):
     lay = system.layout
     q = np.array(x[lay.q1], float)
     if w is not None and len(system.gust_shapes) and np.any(w):
-        q1g = system.gust_matrix(system.shape(x, store=False), x[lay.quat])[0]
-        q = q + q1g @ np.asarray(w, float)
+        w = np.asarray(w, float)
+        gust = compiled.gust_amplitudes(system, x, w)
+        if gust is None:
+            gust = system.gust_matrix(system.shape(x, store=False), x[lay.quat])[0] @ w
+        q = q + gust
     if system.freestream:
         q = np.append(q, system.airspeed)
     return q

@@ -13,7 +13,7 @@ any), Ne elastic modes, E elements, S strips, n_lag lag terms.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +36,9 @@ class KernelArrays:
         The last row of ``phi1`` is the freestream mode.
     gust : bool
         The system has strips and gust shapes: gust intensities act.
+    gust_compiled : bool
+        Every gust shape is one the kernels evaluate (:attr:`flexase.aero.gust.GustShape.spanwise`):
+        the compiled step carries the gust (else it leaves gust steps to numpy).
     i_q2, i_qa, i_quat, size : int
         Start of the q2, lag-state and quaternion blocks of the state; its size.
     norm_gain : float
@@ -57,6 +60,11 @@ class KernelArrays:
         (:class:`flexase.aero.pointwise.StripKernel`); all empty without aerodynamics.
     lag_rates : (n_lag,) [1/s]; ``kappa_phi`` (Na, S); ``control_map`` (n_controls, S).
     no_inputs : (n_inputs,) zeros.
+    strip_rotation : (S, 3, 3) strip axes in the nodal frame (``layout_strips.rotation``).
+    gust_fit : (N, 3 S) least-squares fit of the strips' relative velocities (eq. 32) on q1.
+    gust_code, gust_y0, gust_length : (n_gust,) int, [m], [m]
+        The spanwise shapes (:data:`flexase.aero.gust.SPANWISE_CODES`, centre, length);
+        empty without ``gust_compiled``.
     """
 
     n_modes: int
@@ -104,6 +112,12 @@ class KernelArrays:
     kappa_phi: np.ndarray
     control_map: np.ndarray
     no_inputs: np.ndarray
+    gust_compiled: bool = False
+    strip_rotation: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    gust_fit: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    gust_code: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    gust_y0: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    gust_length: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def path(self) -> tuple:
         """(nodes, parents, element, reverse, rel_a, rel_b, offset) of the strain path."""
@@ -123,12 +137,19 @@ class KernelArrays:
         return (self.n_controls, self.airspeed, self.freestream, *self.rates_arguments(), self.compliance,
                 self.lengths, *self.path(), self.i_q2, self.i_qa, self.i_quat)
 
+    def gust_rhs_arguments(self) -> tuple:
+        """The arguments of ``kernels.rhs_gust_kernel`` after (x, u, w): those of
+        ``rhs_kernel`` and the gust's (``strip_rotation`` to ``gust_length``)."""
+        return (*self.rhs_arguments(), self.strip_rotation, self.gust_fit, self.gust_code, self.gust_y0,
+                self.gust_length)
 
-def kernel_arrays_of(system, path, mass_translation: np.ndarray, strip_kernel) -> KernelArrays:
+
+def kernel_arrays_of(system, path, mass_translation: np.ndarray, strip_kernel, gust_fit=None) -> KernelArrays:
     """The :class:`KernelArrays` of ``system`` (an AeroelasticSystem), given its strain
     path (:func:`flexase.structure.recovery.traversal` from the reference node), its
-    nodal translation masses (n_nodes, 6, 3) and its strip kernel (None without
-    aerodynamics); the rest from the system's public attributes."""
+    nodal translation masses (n_nodes, 6, 3), its strip kernel (None without
+    aerodynamics) and its gust fit (N, 3 S) (None without strips); the rest from the
+    system's public attributes."""
     modes, mesh = system.structural_modes, system.structure.mesh
     lay = system.layout
     c = np.ascontiguousarray
@@ -162,4 +183,16 @@ def kernel_arrays_of(system, path, mass_translation: np.ndarray, strip_kernel) -
         path_rel_a=path.rel_a, path_rel_b=path.rel_b, path_offset=path.offset,
         strip_nodes=strips[0], turn=strips[1], quadratic=strips[2], control=strips[3], lag=strips[4],
         lag_weights=strips[5], lag_rates=strips[6], kappa_phi=strips[7], control_map=strips[8],
-        no_inputs=np.zeros(system.n_inputs))
+        no_inputs=np.zeros(system.n_inputs), **_gust_arrays(system, gust_fit))
+
+
+def _gust_arrays(system, gust_fit) -> dict:
+    """The gust fields of :class:`KernelArrays` (empty unless every shape is compiled)."""
+    shapes = system.gust_shapes
+    if system.layout_strips is None or gust_fit is None or not shapes or any(g.spanwise is None for g in shapes):
+        return {}
+    c = np.ascontiguousarray
+    return dict(gust_compiled=True, strip_rotation=c(system.layout_strips.rotation, dtype=float),
+                gust_fit=c(gust_fit, dtype=float), gust_code=np.array([g.spanwise[0] for g in shapes], np.int64),
+                gust_y0=np.array([g.spanwise[1] for g in shapes], float),
+                gust_length=np.array([g.spanwise[2] for g in shapes], float))

@@ -14,12 +14,14 @@ and cached on disk:
   from the Gauss points to the nodes, strip loads of eq. 16), the Gauss-point
   integrand of Gamma3, their projections on the modes, and the rates of
   q1, q2, the lag states, the quaternion and the position;
-* :func:`rhs_kernel`: both for a state without gust, from the state vector.
+* :func:`rhs_kernel`: both for a state without gust, from the state vector;
+* :func:`rhs_gust_kernel`: the same with the gust intensities of the spanwise shapes of
+  :mod:`flexase.aero.gust` (:func:`gust_amplitudes`: eq. 31-32 at the deformed strips).
 
 Each right-hand side reads the mode shapes four times (x1 = q1 phi1, x2 =
 q2 phi2, and the projections of the nodal loads and of the Gamma3 integrand),
 each a BLAS product; with a gust the two products with phi1 (structure and
-air) are one.  (Rebuilding x2 from the velocity modes, phi2 = recovery phi1 /
+air) are one pass over phi1.  (Rebuilding x2 from the velocity modes, phi2 = recovery phi1 /
 omega, would read half as much but loses digits: the shear resultant is the
 stiffness times a small difference of large nodal terms, and the remainder
 checks of tests/test_contributions.py and the finite-difference Jacobian of
@@ -27,8 +29,8 @@ tests/test_system.py see that noise.)
 
 They compute the same quantities as the numpy path with the same formulas
 point by point; only the order of the floating-point sums differs
-(tests/test_kernels.py compares the two paths to 1e-12).  The Jacobian, the
-gust field and the shape derivatives stay in numpy.
+(tests/test_kernels.py compares the two paths to 1e-12).  The Jacobian and the
+shape derivatives stay in numpy, as does a gust field of any other shape.
 
 Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
 numba); read through :func:`flexase.settings.numba_enabled` when this module is
@@ -89,13 +91,17 @@ def jit(**options):
 # ----------------------------------------------------------------------------
 @jit()
 def _structure_and_air(q1a, qstar, phi1, x1n, x1s):
-    """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1 (one BLAS product)."""
-    coefficients = np.empty((2, q1a.shape[0]))
-    coefficients[0] = q1a
-    coefficients[1] = qstar
-    both = np.dot(coefficients, phi1)
-    x1n[:] = both[0]
-    x1s[:] = both[1]
+    """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1 (a fused loop: at 150
+    modes a third of the time of a two-row BLAS product, which numba makes a gemm)."""
+    x1n[:] = 0.0
+    x1s[:] = 0.0
+    for i in range(phi1.shape[0]):
+        a = q1a[i]
+        b = qstar[i]
+        for j in range(phi1.shape[1]):
+            v = phi1[i, j]
+            x1n[j] += a * v
+            x1s[j] += b * v
 
 
 @jit()
@@ -332,6 +338,87 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, e
            phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes,
            turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, x2g,
            strain, rot, dx, i_q2, i_qa, i_quat)
+    return dx
+
+
+@jit()
+def spanwise_factor(code, y, y0, length):
+    """Vertical gust velocity per unit intensity at the spanwise coordinate ``y`` [m] of the
+    shape ``code`` (:data:`flexase.aero.gust.SPANWISE_CODES`: 0 cosine, 1 one-minus-cos,
+    2 uniform) centred at ``y0`` [m] of length ``length`` [m], as :mod:`flexase.aero.gust`."""
+    if code == 0:
+        return 0.5 * math.cos(math.pi * (y - y0) / length)
+    if code == 1:
+        u = (y - y0) / length
+        return 0.5 * (1.0 + math.cos(2 * math.pi * u)) if abs(u) < 0.5 else 0.0
+    return 1.0
+
+
+@jit()
+def gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
+    """q1g w (N,): the modal velocity of the gust field of intensities ``w`` (n_gust,) [m/s]
+    at the strips of the deformed shape (pos, rot) (``AeroelasticSystem.gust_matrix`` @ w)."""
+    n_strips = s_nodes.shape[0]
+    local = np.empty(3 * n_strips)
+    for st in range(n_strips):
+        node = s_nodes[st]
+        y = pos[node, 1] - pos[ref, 1]
+        vertical = 0.0
+        for g in range(w.shape[0]):
+            vertical += w[g] * spanwise_factor(gust_code[g], y, gust_y0[g], gust_length[g])
+        for i in range(3):  # -T^T v_g, T = rot[node] @ strip_rotation^T: row 2 of T
+            t2i = (rot[node, 2, 0] * strip_rotation[st, i, 0] + rot[node, 2, 1] * strip_rotation[st, i, 1]
+                   + rot[node, 2, 2] * strip_rotation[st, i, 2])
+            local[3 * st + i] = -t2i * vertical
+    return np.dot(gust_fit, local)
+
+
+@jit()
+def rhs_gust_kernel(x, u, w, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust,
+                    nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn,
+                    quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref,
+                    compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat,
+                    strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
+    """dx/dt of eq. 34 with the gust intensities ``w`` (n_gust,) [m/s] of compiled shapes
+    (the arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit``
+    (N, 3 S) and the shapes' ``gust_code``, ``gust_y0``, ``gust_length`` (n_gust,)):
+    :func:`rhs_kernel` when every intensity is zero (or there is no gust)."""
+    gusting = False
+    for g in range(w.shape[0]):
+        if w[g] != 0.0:
+            gusting = True
+    if not gusting or s_nodes.shape[0] == 0 or gust_code.shape[0] == 0:
+        return rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref,
+                          thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape,
+                          s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map,
+                          norm_gain, ref, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b,
+                          offset, i_q2, i_qa, i_quat)
+    ne = omega_e.shape[0]
+    na = phi1.shape[0]
+    q1a = np.empty(na)
+    q1a[:n] = x[:n]
+    if freestream:
+        q1a[n] = airspeed
+    q2 = x[i_q2:i_q2 + ne]
+    n_lag = lag_rates.shape[0]
+    qa = x[i_qa:i_qa + n_lag * na].reshape((n_lag, na))
+    quat = x[i_quat:i_quat + 4]
+    n_el = ends.shape[0]
+    x2g = np.empty((n_el, 2, 6))
+    strain = np.empty((n_el, 2, 6))
+    pos = np.empty((nodal_mass.shape[0], 3))
+    rot = np.empty((nodal_mass.shape[0], 3, 3))
+    _gauss_forces(q2, phi2, x2g)
+    _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
+                       quat, x[i_quat + 4:i_quat + 7], strain, pos, rot)
+    qstar = q1a.copy()
+    qstar[:n] += gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
+                                 gust_length)
+    dx = np.empty(x.shape[0])
+    rates_kernel(q1a, qstar, q2, qa, quat, u[:n_controls], u[n_controls:], phi1, phi2, n, omega_e, elastic,
+                 phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape,
+                 s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain,
+                 ref, x2g, strain, rot, dx, i_q2, i_qa, i_quat)
     return dx
 
 

@@ -293,6 +293,34 @@ class MeasurementSet:
             values[self._psi] = self._psi_average @ np.ravel(psi)
         return dict(zip(self.names, values.tolist()))
 
+    def linear_form(self, x_ref: np.ndarray | None = None):
+        """The measurements as a compiled kernel evaluates them
+        (:func:`flexase.dynamics.step_kernel.loop_rhs`), or None when one is not of that form
+        (a rotation Psi of a node other than the reference node, or of several nodes).
+
+        Returns
+        -------
+        (rows_q1 (m, N), offsets (m,), rows_q2 (m, Ne), psi_comp (m,) int, psi_ref (4,)) or None
+            In model order: output ``i`` is ``rows_q1[i] @ q1 + offsets[i] + rows_q2[i] @ q2``,
+            plus component ``psi_comp[i]`` (-1: none) of the rotation vector of the reference
+            node's frame from the unit quaternion ``psi_ref`` of its frame in ``x_ref``.
+        """
+        system = self.system
+        lay = system.layout
+        m = len(self._outputs)
+        if any(len(self._outputs[i].nodes) != 1 for i in self._psi) or (len(self._psi) and not self._psi_at_root):
+            return None
+        rows_q1, offsets = np.zeros((m, lay.n_modes)), np.zeros(m)
+        rows_q2, psi_comp = np.zeros((m, lay.n_elastic)), np.full(m, -1, np.int64)
+        rows_q1[self._x1], offsets[self._x1] = self._x1_rows, self._x1_offsets
+        if lay.n_elastic:
+            rows_q2[self._x2] = self._x2_rows
+        for i in self._psi:
+            psi_comp[i] = self._outputs[i].component
+        psi_ref = (np.asarray(self._reference_quaternions(x_ref)[system.reference_node], float) if len(self._psi)
+                   else np.array([1.0, 0.0, 0.0, 0.0]))
+        return rows_q1, offsets, rows_q2, psi_comp, psi_ref
+
     def _reference_quaternions(self, x_ref) -> np.ndarray:
         """Unit quaternions (n_nodes lists of 4) of the reference state's node frames, kept for
         the last reference state asked (a plant's outputs refer to one state)."""

@@ -1,9 +1,10 @@
 """Compiled TR-BDF2 step of the aeroelastic system (optional numba accelerator).
 
 A fixed step of :func:`flexase.dynamics.integrate.integrate` (its ``fast_step``)
-for the common case of a plant: right-hand side by
-:func:`flexase.dynamics.kernels.rhs_kernel` (no gust acting during the step,
-no servo states), iteration matrix solved by the condensed solver
+of a plant, or of a plant closed by a linear controller: right-hand side by
+:func:`flexase.dynamics.kernels.rhs_gust_kernel` (the gust intensities at the two
+stage times given; no servo states) and :func:`loop_rhs` (the controller's
+states and measurements), iteration matrix solved by the condensed solver
 (:class:`flexase.dynamics.iteration_matrix.CondensedSolver`).  It takes the same
 stages, the same simplified Newton iterations with the same convergence and
 divergence tests and the same solves, in the same floating-point operations,
@@ -81,7 +82,101 @@ def _wrms(v, ref, rtol, atol):
 
 
 @jit()
-def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
+def _unit_quaternion(m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """Unit quaternion (scalar first, >= 0) of a rotation matrix, as
+    ``measurements._unit_quaternion``."""
+    tr = m00 + m11 + m22
+    q = np.zeros(4)
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q[0] = 0.25 * s
+        q[1] = (m21 - m12) / s
+        q[2] = (m02 - m20) / s
+        q[3] = (m10 - m01) / s
+    else:
+        m = np.array([[m00, m01, m02], [m10, m11, m12], [m20, m21, m22]])
+        k = 0
+        if m11 > m[k, k]:
+            k = 1
+        if m22 > m[k, k]:
+            k = 2
+        i1, i2 = (k + 1) % 3, (k + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + m[k, k] - m[i1, i1] - m[i2, i2])
+        q[0] = (m[i2, i1] - m[i1, i2]) / s
+        q[1 + k] = 0.25 * s
+        q[1 + i1] = (m[i1, k] + m[k, i1]) / s
+        q[1 + i2] = (m[i2, k] + m[k, i2]) / s
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) * (1.0 if q[0] >= 0 else -1.0)
+    return q / norm
+
+
+@jit()
+def root_rotation_vector(quat, a):
+    """Rotation vector (3,) [rad] of the reference node's frame (of ``quat``) from the
+    reference unit quaternion ``a`` (as ``measurements._node_rotation_vector``)."""
+    norm = math.sqrt(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3])
+    q0, v0, v1, v2 = quat[0] / norm, quat[1] / norm, quat[2] / norm, quat[3] / norm
+    d = q0 * q0 - (v0 * v0 + v1 * v1 + v2 * v2)
+    b = _unit_quaternion(d + 2.0 * v0 * v0, 2.0 * v0 * v1 - 2.0 * q0 * v2, 2.0 * v0 * v2 + 2.0 * q0 * v1,
+                         2.0 * v1 * v0 + 2.0 * q0 * v2, d + 2.0 * v1 * v1, 2.0 * v1 * v2 - 2.0 * q0 * v0,
+                         2.0 * v2 * v0 - 2.0 * q0 * v1, 2.0 * v2 * v1 + 2.0 * q0 * v0, d + 2.0 * v2 * v2)
+    a0, a1, a2, a3 = a[0], -a[1], -a[2], -a[3]
+    r0 = a0 * b[0] - (a1 * b[1] + a2 * b[2] + a3 * b[3])
+    r1 = a0 * b[1] + b[0] * a1 + (a2 * b[3] - a3 * b[2])
+    r2 = a0 * b[2] + b[0] * a2 + (a3 * b[1] - a1 * b[3])
+    r3 = a0 * b[3] + b[0] * a3 + (a1 * b[2] - a2 * b[1])
+    if r0 < 0.0:
+        r0, r1, r2, r3 = -r0, -r1, -r2, -r3
+    sine = math.sqrt(r1 * r1 + r2 * r2 + r3 * r3)
+    scale = 2.0 * math.atan2(sine, r0) / sine if sine > 1e-12 else 2.0
+    out = np.empty(3)
+    out[0] = scale * r1
+    out[1] = scale * r2
+    out[2] = scale * r3
+    return out
+
+
+@jit()
+def loop_rhs(s, u, w, rhs_args, loop):
+    """d/dt of the state ``s``: the plant's (:func:`kernels.rhs_gust_kernel` with the inputs
+    ``u`` and gust intensities ``w``) when ``loop`` has no controller, else the plant and
+    a linear controller closing the loop on the measurements (``ClosedLoop.rhs``):
+
+        y = rows_q1 q1 + offsets + rows_q2 q2 + Psi_root[psi_comp],   dy = y - y0,
+        u = clip(held + map (u0 + C z + D dy), lower, upper),   z' = A z + B dy.
+
+    ``loop`` = (n_plant, rows_q1, offsets, rows_q2, psi_comp, psi_ref, y0, A, B, C, D, u0,
+    held, command_map, lower, upper, i_q2, i_quat): see
+    :func:`flexase.dynamics.compiled.loop_arguments`."""
+    (n_plant, rows_q1, offsets, rows_q2, psi_comp, psi_ref, y0, a, b, c, d, u0, held, command_map, lower, upper,
+     i_q2, i_quat) = loop
+    nk = a.shape[0]
+    if nk == 0 and y0.shape[0] == 0:
+        return kernels.rhs_gust_kernel(s, u, w, *rhs_args)
+    x = s[:n_plant]
+    zc = s[n_plant:]
+    y = np.dot(rows_q1, x[:rows_q1.shape[1]]) + offsets
+    ne = rows_q2.shape[1]
+    if ne:
+        y += np.dot(rows_q2, x[i_q2:i_q2 + ne])
+    psi = root_rotation_vector(x[i_quat:i_quat + 4], psi_ref)
+    for j in range(y.shape[0]):
+        if psi_comp[j] >= 0:
+            y[j] += psi[psi_comp[j]]
+    dy = y - y0
+    inner = u0 + np.dot(c, zc) if nk else u0.copy()
+    inner = inner + np.dot(d, dy)
+    command = held + np.dot(command_map, inner)
+    applied = np.minimum(np.maximum(command, lower), upper)
+    out = np.empty(s.shape[0])
+    out[:n_plant] = kernels.rhs_gust_kernel(x, applied, w, *rhs_args)
+    if nk:
+        out[n_plant:] = np.dot(a, zc) + np.dot(b, dy)
+    return out
+
+
+@jit()
+def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, w, rhs_args, loop, solver, counts):
     """Solve z - dh f(z) = c (integrate's ``_Solver.newton``); (status, z, theta_max, eta)."""
     eta = max(eta_in, 1e-16) ** 0.8
     dnorm_old = 0.0
@@ -91,7 +186,7 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, sol
     for it in range(1, max_iter + 1):
         counts[1] += 1
         counts[0] += 1
-        f = kernels.rhs_kernel(z, u, *rhs_args)
+        f = loop_rhs(z, u, w, rhs_args, loop)
         if not _all_finite(f):
             return _NON_FINITE, z, theta_max, eta
         g = z - dh * f - c
@@ -120,19 +215,21 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, rhs_args, sol
 
 
 @jit()
-def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts):
+def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, w, rhs_args, loop, solver, counts):
     """One stage: the predictor base + solve(predictor), then Newton on z - dh f(z) = c
     with the norm's reference ``base``; (status, z, theta_max, eta)."""
     counts[2] += 1
     s = condensed_solve(predictor, *solver)
     if not _all_finite(s):
         return _NON_FINITE, base, 0.0, eta
-    return _newton(c, dh, base + s, base, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver, counts)
+    return _newton(c, dh, base + s, base, eta, kappa, max_iter, rtol, atol, u, w, rhs_args, loop, solver, counts)
 
 
 @jit()
-def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver):
-    """One TR-BDF2 step of dx/dt = rhs_kernel(x, u, *rhs_args) from (x, fx).
+def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, rhs_args, loop, solver):
+    """One TR-BDF2 step of dx/dt = loop_rhs(x, u, w, rhs_args, loop) from (x, fx), with the
+    gust intensities ``w_gamma`` (n_gust,) [m/s] at ``t + GAMMA h`` (the trapezoidal stage)
+    and ``w_end`` at ``t + h`` (the BDF2 stage).
 
     Parameters
     ----------
@@ -146,7 +243,9 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver)
     u : (n_inputs,)
         Inputs held over the step (control deflections [rad], thrusts [N]).
     rhs_args : tuple
-        The arguments of :func:`flexase.dynamics.kernels.rhs_kernel` after (x, u).
+        The arguments of :func:`flexase.dynamics.kernels.rhs_gust_kernel` after (x, u, w).
+    loop : tuple
+        The controller of a closed loop (:func:`loop_rhs`; without one, empty arrays).
     solver : tuple
         The arrays of the :class:`CondensedSolver` of ``I - d h J`` (its ``arrays``).
 
@@ -158,14 +257,14 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, rhs_args, solver)
     counts = np.zeros(3, np.int64)
     dh = STAGE * h
     c1 = x + dh * fx  # trapezoidal stage to t + gamma h
-    status, zg, th1, eta = _stage(GAMMA * h * fx, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args,
-                                  solver, counts)
+    status, zg, th1, eta = _stage(GAMMA * h * fx, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, w_gamma,
+                                  rhs_args, loop, solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts
     fg = (zg - c1) / dh
     c2 = W1 * zg - W0 * x  # BDF2 stage to t + h
-    status, x1, th2, eta = _stage(c2 + dh * fg - zg, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, rhs_args,
-                                  solver, counts)
+    status, x1, th2, eta = _stage(c2 + dh * fg - zg, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, w_end,
+                                  rhs_args, loop, solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts
     if not _all_finite(x1):

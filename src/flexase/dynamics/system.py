@@ -217,7 +217,8 @@ class AeroelasticSystem:
     @cached_property
     def kernel_arrays(self) -> KernelArrays:
         """The arrays the compiled kernels read (:class:`~flexase.dynamics.kernel_arrays.KernelArrays`)."""
-        return kernel_arrays_of(self, self._path, self._mass_translation, getattr(self, "_strip_kernel", None))
+        return kernel_arrays_of(self, self._path, self._mass_translation, getattr(self, "_strip_kernel", None),
+                                getattr(self, "_gust_fit_v", None))
 
     # ------------------------------------------------------------------ helpers
     @property

@@ -161,14 +161,36 @@ class ClosedLoop:
         return np.vstack([top, middle, bottom])
 
     def _measurement_jacobian(self, x, h=1e-7):
+        """d y / d x (ny, n_plant) by forward differences over the states the measurements
+        read (q1, q2, attitude and position: not the lag states, whose columns are zero)."""
         base = self.measure(x)
         out = np.zeros((len(base), len(x)))
-        for i in range(len(x)):
+        lay = self.system.layout
+        for i in (*range(lay.qa.start), *range(lay.qa.stop, len(x))):
             step = h * max(1.0, abs(x[i]))
             xp = x.copy()
             xp[i] += step
             out[:, i] = (self.measure(xp) - base) / step
         return out
+
+    def fast_step(self, gust: Callable[[float], np.ndarray] | None = None):
+        """The compiled TR-BDF2 step of this loop (:func:`flexase.dynamics.compiled.fast_step`
+        with the controller in the kernel) for the gust intensities ``gust(t)`` (n_gust,)
+        [m/s], or None: no numba, rate-limited surfaces (servo states), or a measurement the
+        kernel does not evaluate (:meth:`MeasurementSet.linear_form`)."""
+        from flexase.dynamics.compiled import fast_step, loop_arguments
+
+        form = self.measurements.linear_form(self.x_trim)
+        if self.n_act or form is None or not self.system.compiled:
+            return None
+        rows_q1, offsets, rows_q2, psi_comp, psi_ref = form
+        rows = self._rows
+        k = self.controller
+        act = self.actuators
+        loop = loop_arguments(self.system.kernel_arrays, rows_q1[rows], offsets[rows], rows_q2[rows],
+                              psi_comp[rows], psi_ref, k.y0, k.A, k.B, k.C, k.D, k.u0, self._held, self._map,
+                              np.broadcast_to(act.lower, self._held.shape), np.broadcast_to(act.upper, self._held.shape))
+        return fast_step(self.system, self.system.kernel_arrays.no_inputs, gust=gust, loop=loop)
 
     def linearised(self, states: list[str] = ()):
         """The loop linearised about the trim, as a ``control.StateSpace``.
@@ -241,7 +263,7 @@ class ClosedLoop:
         watch = Watch(self.system, envelope, gust=inputs, interrupted=interrupted, stop=stop)
         result = watch.finish(integrate(lambda t, s, w: self.rhs(s, w), lambda t, s, w: self.jacobian(s, w),
                                         (0.0, float(t_end)), state0, step, inputs=inputs, x_bound=bound,
-                                        on_step=watch))
+                                        on_step=watch, condense=lay.qa, fast_step=self.fast_step(inputs)))
         parts = [self._split(s) for s in result.x]
         outputs = np.array([self.measure(x) for x, _, _ in parts])
         commands = np.array([self.commands(x, z) for x, z, _ in parts])
