@@ -2,7 +2,8 @@
 by side in one run, and the per-case overhead beyond the simulation.
 
 A small grid (default 6 closed-loop DARPA gusts of 3 s, 16 modes, one controller designed
-first) runs into a fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
+first on the same basis; ``--route fmu``: through the plant and controller FMUs) runs into a
+fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
 ``--repeat`` times each; the best run of each is reported.  Figures:
 
 * cases per minute: cases / wall-clock time of :func:`run_campaign` (cluster start-up
@@ -14,12 +15,16 @@ first) runs into a fresh folder with ``workers = 1`` and ``workers = 2``, altern
   (below 1 when the machine's other processes take the cores), and this process's CPU
   seconds (it reads the spec and writes rows: it does not build, trim or simulate).
 
-    python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6]
+    python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6] [--n-modes 16] [--step 0.05]
+                                  [--route in-process|fmu] [--json]
+
+``--json`` prints the best run of each worker count as one JSON line after the table.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import tempfile
@@ -60,6 +65,10 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--t-end", type=float, default=3.0)
     parser.add_argument("--cases", type=int, default=6, help="cases of the grid (strengths x 2 durations)")
+    parser.add_argument("--n-modes", type=int, default=16, help="modal basis of the plant and the design")
+    parser.add_argument("--step", type=float, default=0.05, help="time step [s]")
+    parser.add_argument("--route", choices=("in-process", "fmu"), default="in-process")
+    parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
     from flexase.analyses.campaign import spec_from_dict
@@ -68,14 +77,15 @@ def main() -> None:
     folder = Path(tempfile.mkdtemp(prefix="flexase-bench-campaign-"))
     try:
         controller = folder / "controller.npz"
-        design_controller_file(REPO / "models" / "flying_wing.toml", controller, n_modes=16)
+        design_controller_file(REPO / "models" / "flying_wing.toml", controller, n_modes=args.n_modes)
         strengths = [0.5 * (i + 1) for i in range((args.cases + 1) // 2)]
         spec = spec_from_dict({"campaign": {"model": str(REPO / "models" / "flying_wing.toml"),
-                                            "controller": str(controller), "n_modes": 16, "step_s": 0.05,
-                                            "t_end_s": args.t_end},
+                                            "controller": str(controller), "n_modes": args.n_modes,
+                                            "step_s": args.step, "t_end_s": args.t_end, "route": args.route},
                                "grid": {"gust": [{"kind": "darpa", "u_g_m_s": strengths, "t_g_s": [1.0, 1.5]}]}},
                               folder / "bench")
-        print(f"{len(spec.cases())} cases of {args.t_end:g} s (16 modes, step 0.05 s); {os.cpu_count()} cores, "
+        print(f"{len(spec.cases())} cases of {args.t_end:g} s ({args.n_modes} modes, step {args.step:g} s, route "
+              f"{args.route}); {os.cpu_count()} cores, "
               f"load average {os.getloadavg()[0]:.1f}")
         runs = {1: [], 2: []}
         for _ in range(args.repeat):
@@ -102,6 +112,10 @@ def main() -> None:
         cpu_bound = min(2.0, best[2]["cpu_share"] * 2 / max(best[1]["cpu_share"], 1e-9))
         print(f"\n2 workers / 1 worker: {ratio:.2f}x cases per minute (target >= 1.7x on 2 idle cores); "
               f"the CPU the workers got allowed {cpu_bound:.2f}x")
+        if args.json:
+            print(json.dumps({"n_modes": args.n_modes, "t_end_s": args.t_end, "step_s": args.step,
+                              "route": args.route, "speedup_2_workers": ratio, "cpu_bound_speedup": cpu_bound,
+                              "best": {str(w): best[w] for w in best}}))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

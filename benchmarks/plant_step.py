@@ -28,7 +28,8 @@ JSON: ``{"cases": [{"n_modes", "scenario", "step_ms", "realtime_factor", "rhs_pe
 "solves_per_step", "trim_s", "fmu_step_ms", "fmu_ratio"}, ...], "blas_threads",
 "kernels"}`` (``kernels``: ``"numba"`` or ``"numpy"``, see
 :mod:`flexase.dynamics.kernels`; ``FLEXASE_NUMBA=0`` forces numpy).  ``--markdown FILE``
-also writes the table of those cases as markdown (docs/performance.md includes it).
+also writes the table of those cases as markdown: between the markers of
+docs/performance.md when the file has them, else the whole file.
 
 ``--baseline CHECKOUT`` compares with another checkout of flexase (its ``src``
 folder first on the path), without the FMU: each round runs this script once
@@ -215,6 +216,21 @@ def markdown(record) -> str:
     return "\n".join(lines) + "\n"
 
 
+BEGIN, END = "<!-- plant_step.py table: begin -->", "<!-- plant_step.py table: end -->"
+
+
+def write_markdown(path: Path, table: str) -> None:
+    """Write ``table`` to ``path``: between the markers :data:`BEGIN` and :data:`END` when the
+    file has them (docs/performance.md), else the whole file."""
+    text = path.read_text() if path.exists() else ""
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + BEGIN + "\n" + table + rest[rest.index(END):]
+    else:
+        text = table
+    path.write_text(text)
+
+
 def _compare(args) -> int:
     """Baseline checkout and current code, alternating fresh processes."""
     checkouts = {"baseline": Path(args.baseline).resolve() / "src",
@@ -274,7 +290,7 @@ def main(argv=None) -> int:
     backend = "numba" if compiled() is not None else "numpy"
     record = {"cases": cases, "blas_threads": threads, "kernels": backend}
     if args.markdown:
-        Path(args.markdown).write_text(markdown(record))
+        write_markdown(Path(args.markdown), markdown(record))
     if args.json:
         print(json.dumps(record))
         return 0

@@ -11,6 +11,8 @@ last two for gust shapes the kernels do not evaluate).
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from flexase.dynamics import kernel_cache
@@ -19,6 +21,8 @@ from flexase.dynamics.trbdf2 import GAMMA
 from flexase.structure.recovery import DeformedShape
 
 __all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments"]
+
+_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments, loop of a plant alone)
 
 
 class CompiledRates:
@@ -111,7 +115,7 @@ def loop_arguments(data, rows_q1=None, offsets=None, rows_q2=None, psi_comp=None
             int(data.i_quat))
 
 
-def fast_step(system, u, gust=None, loop=None):
+def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     """The ``fast_step`` of :func:`flexase.dynamics.integrate.integrate` for ``system``
     with the inputs ``u`` held, or None (no numba, ``FLEXASE_NUMBA=0``, or a system
     that does not run on the compiled kernels, e.g. the tensor path).
@@ -130,6 +134,9 @@ def fast_step(system, u, gust=None, loop=None):
         step in which a gust acts at a stage time (the Python path takes it).
     loop : tuple, optional
         The controller of a closed loop (:func:`loop_arguments`).
+    rate_at_end : bool
+        Also return the rate at the new state (for a run of many steps, where the next
+        step starts from it; a plant stepped one ``do_step`` at a time does not need it).
 
     Returns
     -------
@@ -140,8 +147,11 @@ def fast_step(system, u, gust=None, loop=None):
         return None
     data = system.kernel_arrays
     u = np.ascontiguousarray(u, dtype=float)
-    rhs_args = data.gust_rhs_arguments()
-    loop = loop_arguments(data) if loop is None else loop
+    arguments = _ARGUMENTS.get(system)
+    if arguments is None:  # built once per system: a plant builds a step per do_step
+        arguments = _ARGUMENTS[system] = (data.gust_rhs_arguments(), loop_arguments(data))
+    rhs_args = arguments[0]
+    loop = arguments[1] if loop is None else loop
     size = data.size + loop[7].shape[0]
     acts = gust is not None and data.gust
     n_gust = len(data.gust_code) if data.gust_compiled else 0
@@ -161,11 +171,12 @@ def fast_step(system, u, gust=None, loop=None):
                 w_gamma = w_end = calm
             elif w_gamma.shape != (n_gust,) or w_end.shape != (n_gust,):
                 return None
-        status, x1, theta, eta_new, counts = trbdf2_step(x, fx, float(h), float(eta), float(kappa), int(max_iter),
-                                                         float(rtol), float(atol), u, w_gamma, w_end, rhs_args,
-                                                         loop, solve.arrays)
+        status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, fx, float(h), float(eta), float(kappa),
+                                                             int(max_iter), float(rtol), float(atol), u, w_gamma,
+                                                             w_end, rhs_args, loop, solve.arrays, rate_at_end)
         if status != ok:
             return None
-        return x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2]))
+        return (x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2])),
+                f1 if rate_at_end else None)
 
     return step

@@ -242,13 +242,14 @@ class _Solver:
             self.ensure_lu(STAGE * h)
             done = self.fast_step(t, x, fx, h, self.lu, self.eta, self.kappa, self.max_iter, self.rtol, self.atol)
             if done is not None:
-                x1, th, self.eta, (n_f, n_newton, n_solve) = done
+                x1, th, self.eta, (n_f, n_newton, n_solve) = done[:4]
+                f1 = done[4] if len(done) > 4 else None
                 self.n_f += n_f
                 self.n_newton += n_newton
                 self.n_solve += n_solve
                 if th > self.theta_refresh:
                     self.J_stale = True
-                return x1, None, None
+                return x1, f1, None
             # declined or failed: the steps below compute the same (and raise its failure)
         if scheme == "trapezoidal":
             dh = 0.5 * h
@@ -378,8 +379,8 @@ def integrate(
         ``fast_step(t, x, fx, h, solve, eta, newton_kappa, max_newton_iter, rtol, atol)``
         with ``solve`` the factorised iteration matrix ``I - d h J`` and ``eta`` the
         Newton rate estimate, returning ``(x_new, theta_max, eta_new, (n_rhs, n_newton,
-        n_solves))`` after the same stages and Newton iterations as this module's
-        step, or None to decline (or on any failure: the step is then taken here,
+        n_solves))`` (and optionally a fifth entry, the rate at ``x_new`` or None) after the
+        same stages and Newton iterations as this module's step, or None to decline (or on any failure: the step is then taken here,
         which reports the failure).  See :mod:`flexase.dynamics.step_kernel`.
 
     Returns

@@ -226,7 +226,8 @@ def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, w, rhs_a
 
 
 @jit()
-def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, rhs_args, loop, solver):
+def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, rhs_args, loop, solver,
+                want_rate=False):
     """One TR-BDF2 step of dx/dt = loop_rhs(x, u, w, rhs_args, loop) from (x, fx), with the
     gust intensities ``w_gamma`` (n_gust,) [m/s] at ``t + GAMMA h`` (the trapezoidal stage)
     and ``w_end`` at ``t + h`` (the BDF2 stage).
@@ -249,10 +250,15 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     solver : tuple
         The arrays of the :class:`CondensedSolver` of ``I - d h J`` (its ``arrays``).
 
+    want_rate : bool
+        Also evaluate the rate at the new state (with ``w_end``), which the next step starts
+        from (an integration of many steps; one more rhs evaluation counted).
+
     Returns
     -------
     (status, x_new (n,), theta_max, eta_new, counts (3,) of rhs evaluations,
-    Newton iterations and solves); ``status`` is :data:`OK` or the reason it declined.
+    Newton iterations and solves, f_new (n,) or (0,) without ``want_rate``); ``status`` is
+    :data:`OK` or the reason it declined.
     """
     counts = np.zeros(3, np.int64)
     dh = STAGE * h
@@ -260,14 +266,20 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     status, zg, th1, eta = _stage(GAMMA * h * fx, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, w_gamma,
                                   rhs_args, loop, solver, counts)
     if status != OK:
-        return status, x, 0.0, eta, counts
+        return status, x, 0.0, eta, counts, np.zeros(0)
     fg = (zg - c1) / dh
     c2 = W1 * zg - W0 * x  # BDF2 stage to t + h
     status, x1, th2, eta = _stage(c2 + dh * fg - zg, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, w_end,
                                   rhs_args, loop, solver, counts)
     if status != OK:
-        return status, x, 0.0, eta, counts
+        return status, x, 0.0, eta, counts, np.zeros(0)
     if not _all_finite(x1):
-        return _NON_FINITE, x, 0.0, eta, counts
-    return OK, x1, max(th1, th2), eta, counts
+        return _NON_FINITE, x, 0.0, eta, counts, np.zeros(0)
+    if want_rate:
+        counts[0] += 1
+        f1 = loop_rhs(x1, u, w_end, rhs_args, loop)
+        if not _all_finite(f1):
+            return _NON_FINITE, x, 0.0, eta, counts, np.zeros(0)
+        return OK, x1, max(th1, th2), eta, counts, f1
+    return OK, x1, max(th1, th2), eta, counts, np.zeros(0)
 
