@@ -22,6 +22,7 @@ seconds (plant scenarios) and the FMU's step and its ratio to the in-process one
 
     python benchmarks/plant_step.py [--modes 30 150 300] [--scenarios flap gust ...]
                                     [--json] [--markdown FILE] [--no-fmu]
+                                    [--tabulate JSON [JSON ...] --markdown FILE]
                                     [--baseline CHECKOUT [--rounds 3]]
 
 JSON: ``{"cases": [{"n_modes", "scenario", "step_ms", "realtime_factor", "rhs_per_step",
@@ -29,7 +30,8 @@ JSON: ``{"cases": [{"n_modes", "scenario", "step_ms", "realtime_factor", "rhs_pe
 "kernels"}`` (``kernels``: ``"numba"`` or ``"numpy"``, see
 :mod:`flexase.dynamics.kernels`; ``FLEXASE_NUMBA=0`` forces numpy).  ``--markdown FILE``
 also writes the table of those cases as markdown: between the markers of
-docs/performance.md when the file has them, else the whole file.
+docs/performance.md when the file has them, else the whole file; ``--tabulate`` makes that
+table from earlier ``--json`` outputs (several runs, e.g. per basis size) without running.
 
 ``--baseline CHECKOUT`` compares with another checkout of flexase (its ``src``
 folder first on the path), without the FMU: each round runs this script once
@@ -263,7 +265,17 @@ def main(argv=None) -> int:
     parser.add_argument("--no-fmu", action="store_true", help="the in-process plant only")
     parser.add_argument("--baseline", help="another flexase checkout to compare with (see the notes)")
     parser.add_argument("--rounds", type=int, default=3, help="rounds of --baseline")
+    parser.add_argument("--tabulate", nargs="+", metavar="JSON",
+                        help="only merge the cases of these --json outputs into the --markdown table")
     args = parser.parse_args(argv)
+    if args.tabulate:
+        records = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in args.tabulate]
+        merged = {**records[0], "cases": [c for r in records for c in r["cases"]]}
+        table = markdown(merged)
+        if args.markdown:
+            write_markdown(Path(args.markdown), table)
+        print(table, end="")
+        return 0
     if args.baseline:
         return _compare(args)
 

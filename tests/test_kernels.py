@@ -248,3 +248,25 @@ def test_an_unwritable_cache_folder_falls_back_to_the_package_files(tmp_path):
     assert out[:4] == ["True", "True", "True", "False"]
     assert out[4] == "CPUDispatcher" and out[5] == "function"
 
+
+
+@pytest.mark.parametrize("n", [12, 60])
+def test_compiled_gust_shapes_match_numpy(flying_wing, n):
+    """Every spanwise shape the kernels evaluate (off-centre, so that the 1-cos one is cut off
+    on one wing), the kernel's gust modal velocity against gust_matrix @ w, and a shape of
+    any other field, which keeps the numpy gust field (KernelArrays.gust_compiled False)."""
+    from flexase.dynamics.compiled import gust_amplitudes
+
+    shapes = [GustShape.cosine(y0=5.0, L_y=60.0), GustShape.one_minus_cos(y0=-10.0, L_y=40.0), GustShape.uniform()]
+    compiled, reference = _pair(flying_wing, n, gust_shapes=shapes)
+    assert compiled.kernel_arrays.gust_compiled
+    x, u = _random_state(compiled, 7 + n)
+    w = np.array([1.3, -0.8, 0.4])
+    assert _relative(compiled.rhs(x, u, w), reference.rhs(x, u, w)) < 1e-12
+    shape = reference.shape(x)
+    q1g = reference.gust_matrix(shape, x[reference.layout.quat])[0] @ w
+    assert _relative(gust_amplitudes(compiled, x, w), q1g) < 1e-12
+    custom = [GustShape("ramp", lambda r: np.stack([0 * r[:, 0], 0 * r[:, 0], 0.01 * r[:, 1]], axis=1))]
+    other, other_reference = _pair(flying_wing, n, gust_shapes=custom)
+    assert not other.kernel_arrays.gust_compiled and gust_amplitudes(other, x, w[:1]) is None
+    assert _relative(other.rhs(x, u, w[:1]), other_reference.rhs(x, u, w[:1])) < 1e-12
