@@ -22,7 +22,7 @@ seconds (plant scenarios) and the FMU's step and its ratio to the in-process one
 
     python benchmarks/plant_step.py [--modes 30 150 300] [--scenarios flap gust ...]
                                     [--json] [--markdown FILE] [--no-fmu]
-                                    [--tabulate JSON [JSON ...] --markdown FILE]
+                                    [--tabulate JSON[=CODE] ... [--markdown FILE [--block NAME]]]
                                     [--baseline CHECKOUT [--rounds 3]]
 
 JSON: ``{"cases": [{"n_modes", "scenario", "step_ms", "realtime_factor", "rhs_per_step",
@@ -209,21 +209,19 @@ def markdown(record) -> str:
     lines = [f"CPU ms per 0.01 s step, one BLAS thread ({record['blas_threads']}), kernels {record['kernels']}, "
              f"flying wing at trim; FMU: the plant FMU (plant scenarios) or the plant and controller FMUs "
              f"(closed-loop scenarios) through fmpy.", "",
-             "| modes | scenario | step ms | x real time | rhs/step | solves/step | FMU step ms | FMU / in-process |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|"]
+             "| code | modes | scenario | step ms | x real time | rhs/step | solves/step | FMU step ms | FMU / in-process |",
+             "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for c in record["cases"]:
         fmu = (f"{c['fmu_step_ms']:.2f} | {c['fmu_ratio']:.2f}" if c["fmu_step_ms"] is not None else "- | -")
-        lines.append(f"| {c['n_modes']} | {c.get('scenario', 'flap')} | {c['step_ms']:.2f} | "
+        lines.append(f"| {c.get('code', 'this')} | {c['n_modes']} | {c.get('scenario', 'flap')} | {c['step_ms']:.2f} | "
                      f"{c['realtime_factor']:.1f} | {c['rhs_per_step']:.2f} | {c['solves_per_step']:.2f} | {fmu} |")
     return "\n".join(lines) + "\n"
 
 
-BEGIN, END = "<!-- plant_step.py table: begin -->", "<!-- plant_step.py table: end -->"
-
-
-def write_markdown(path: Path, table: str) -> None:
-    """Write ``table`` to ``path``: between the markers :data:`BEGIN` and :data:`END` when the
-    file has them (docs/performance.md), else the whole file."""
+def write_markdown(path: Path, table: str, block: str = "table") -> None:
+    """Write ``table`` to ``path``: between the markers ``<!-- plant_step.py <block>: begin -->``
+    and ``... end -->`` when the file has them (docs/performance.md), else the whole file."""
+    BEGIN, END = f"<!-- plant_step.py {block}: begin -->", f"<!-- plant_step.py {block}: end -->"
     text = path.read_text() if path.exists() else ""
     if BEGIN in text and END in text:
         head, rest = text.split(BEGIN, 1)
@@ -265,15 +263,20 @@ def main(argv=None) -> int:
     parser.add_argument("--no-fmu", action="store_true", help="the in-process plant only")
     parser.add_argument("--baseline", help="another flexase checkout to compare with (see the notes)")
     parser.add_argument("--rounds", type=int, default=3, help="rounds of --baseline")
-    parser.add_argument("--tabulate", nargs="+", metavar="JSON",
-                        help="only merge the cases of these --json outputs into the --markdown table")
+    parser.add_argument("--tabulate", nargs="+", metavar="JSON[=CODE]",
+                        help="only merge the cases of these --json outputs (labelled CODE) into the table")
+    parser.add_argument("--block", default="table", help="name of the marked block --markdown fills")
     args = parser.parse_args(argv)
     if args.tabulate:
-        records = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in args.tabulate]
+        records = []
+        for item in args.tabulate:  # FILE or FILE=CODE (a label for the code that ran, e.g. main)
+            name, _, code = item.partition("=")
+            record = json.loads(Path(name).read_text().strip().splitlines()[-1])
+            records.append({**record, "cases": [{**c, "code": code or "this"} for c in record["cases"]]})
         merged = {**records[0], "cases": [c for r in records for c in r["cases"]]}
         table = markdown(merged)
         if args.markdown:
-            write_markdown(Path(args.markdown), table)
+            write_markdown(Path(args.markdown), table, args.block)
         print(table, end="")
         return 0
     if args.baseline:
