@@ -206,10 +206,11 @@ def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
 
 def markdown(record) -> str:
     """The cases of a JSON record as a markdown table (docs/performance.md)."""
-    lines = [f"CPU ms per 0.01 s step, one BLAS thread ({record['blas_threads']}), kernels {record['kernels']}, "
-             f"flying wing at trim; FMU: the plant FMU (plant scenarios) or the plant and controller FMUs "
-             f"(closed-loop scenarios) through fmpy.", "",
-             "| code | modes | scenario | step ms | x real time | rhs/step | solves/step | FMU step ms | FMU / in-process |",
+    lines = [f"CPU ms per 0.01 s step, BLAS threads {record['blas_threads']}, kernels {record['kernels']},",
+             "flying wing at trim; FMU: the plant FMU (plant scenarios) or the plant and controller",
+             "FMUs (closed-loop scenarios) through fmpy.", "",
+             "| code | modes | scenario | step ms | x real time | rhs/step | solves/step | FMU step ms "
+             "| FMU / in-process |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for c in record["cases"]:
         fmu = (f"{c['fmu_step_ms']:.2f} | {c['fmu_ratio']:.2f}" if c["fmu_step_ms"] is not None else "- | -")

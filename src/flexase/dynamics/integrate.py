@@ -380,8 +380,8 @@ def integrate(
         with ``solve`` the factorised iteration matrix ``I - d h J`` and ``eta`` the
         Newton rate estimate, returning ``(x_new, theta_max, eta_new, (n_rhs, n_newton,
         n_solves))`` (and optionally a fifth entry, the rate at ``x_new`` or None) after the
-        same stages and Newton iterations as this module's step, or None to decline (or on any failure: the step is then taken here,
-        which reports the failure).  See :mod:`flexase.dynamics.step_kernel`.
+        same stages and Newton iterations as this module's step, or None to decline (or on
+        any failure: the step is then taken here, which reports the failure).  See :mod:`flexase.dynamics.step_kernel`.
 
     Returns
     -------

@@ -187,9 +187,9 @@ class ClosedLoop:
         rows = self._rows
         k = self.controller
         act = self.actuators
+        bounds = [np.broadcast_to(b, self._held.shape) for b in (act.lower, act.upper)]
         loop = loop_arguments(self.system.kernel_arrays, rows_q1[rows], offsets[rows], rows_q2[rows],
-                              psi_comp[rows], psi_ref, k.y0, k.A, k.B, k.C, k.D, k.u0, self._held, self._map,
-                              np.broadcast_to(act.lower, self._held.shape), np.broadcast_to(act.upper, self._held.shape))
+                              psi_comp[rows], psi_ref, k.y0, k.A, k.B, k.C, k.D, k.u0, self._held, self._map, *bounds)
         return fast_step(self.system, self.system.kernel_arrays.no_inputs, gust=gust, loop=loop, rate_at_end=True)
 
     def linearised(self, states: list[str] = ()):
