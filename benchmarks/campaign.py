@@ -18,7 +18,9 @@ fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
     python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6] [--n-modes 16] [--step 0.05]
                                   [--route in-process|fmu] [--json]
 
-``--json`` prints the best run of each worker count as one JSON line after the table.
+``--json`` prints the best run of each worker count as one JSON line after the table;
+``--tabulate OUTPUT ... --markdown FILE`` makes a markdown table of such outputs (one per
+route) between the ``campaign`` markers of FILE (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -60,6 +62,31 @@ def measure(spec, workers: int, folder: Path) -> dict:
             "case_walls": sorted(round(r["wall_s"] - r["setup_s"], 1) for r in rows)}
 
 
+def markdown(records) -> str:
+    """The best runs of ``--json`` records (one per route) as a markdown table."""
+    lines = ["| route | modes | case s | step s | workers | cases/min | worker CPU s per case | simulation wall s "
+             "per case | worker CPU / wall | 2 vs 1 workers |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in records:
+        for w, b in sorted(r["best"].items()):
+            lines.append(f"| {r['route']} | {r['n_modes']} | {r['t_end_s']:g} | {r['step_s']:g} | {w} | "
+                         f"{b['cases_per_min']:.2f} | {b['worker_cpu_s']:.1f} | {b['simulation_s']:.1f} | "
+                         f"{b['cpu_share']:.2f} | {r['speedup_2_workers']:.2f}x |")
+    return "\n".join(lines) + "\n"
+
+
+def write_markdown(path: Path, table: str) -> None:
+    """``table`` between the markers ``<!-- campaign: begin -->`` and ``<!-- campaign: end -->``
+    of ``path`` (docs/performance.md), or the whole file without them."""
+    begin, end = "<!-- campaign: begin -->", "<!-- campaign: end -->"
+    text = path.read_text() if path.exists() else ""
+    if begin in text and end in text:
+        head, rest = text.split(begin, 1)
+        text = head + begin + "\n" + table + rest[rest.index(end):]
+    else:
+        text = table
+    path.write_text(text)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2)
@@ -69,7 +96,17 @@ def main() -> None:
     parser.add_argument("--step", type=float, default=0.05, help="time step [s]")
     parser.add_argument("--route", choices=("in-process", "fmu"), default="in-process")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--tabulate", nargs="+", metavar="OUTPUT",
+                        help="only tabulate the JSON lines of earlier --json outputs (to --markdown)")
+    parser.add_argument("--markdown", help="write the table there (between its campaign markers)")
     args = parser.parse_args()
+    if args.tabulate:
+        records = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in args.tabulate]
+        table = markdown(records)
+        if args.markdown:
+            write_markdown(Path(args.markdown), table)
+        print(table, end="")
+        return
 
     from flexase.analyses.campaign import spec_from_dict
     from flexase.analyses.design import design_controller_file
