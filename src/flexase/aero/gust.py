@@ -44,12 +44,10 @@ from typing import Callable
 import numpy as np
 
 from flexase.errors import InputError
+from flexase.params import GUST_SHAPE_CODES
 
 DARPA_LY = 72.0
 """Spanwise characteristic length of the paper's DARPA gust [m] (eq. 45)."""
-SPANWISE_CODES = {"cosine": 0, "one_minus_cos": 1, "uniform": 2}
-"""Integer codes of the vertical spanwise shapes in :attr:`GustShape.spanwise` (the
-compiled kernels evaluate them by code: :func:`flexase.dynamics.kernels.spanwise_factor`)."""
 
 
 # ----------------------------------------------------------------------------
@@ -184,7 +182,7 @@ class GustShape:
         unit intensity [-].
     spanwise : tuple or None
         ``(code, y0_m, L_y_m)`` when ``field`` is one of this module's vertical
-        spanwise shapes (code: :data:`SPANWISE_CODES`), so that a compiled
+        spanwise shapes (code: :data:`flexase.params.GUST_SHAPE_CODES`), so that a compiled
         right-hand side can evaluate it (:mod:`flexase.dynamics.kernels`); None
         for any other field (the compiled step then leaves gusts to numpy).
     """
@@ -202,18 +200,18 @@ class GustShape:
     def cosine(cls, y0: float = 0.0, L_y: float = DARPA_LY) -> "GustShape":
         """Eq. 45 shape (:func:`spanwise_cosine`) about ``y = y0``."""
         return cls("cosine", lambda r: spanwise_cosine(r[:, 1], y0, L_y),
-                   (SPANWISE_CODES["cosine"], float(y0), float(L_y)))
+                   (GUST_SHAPE_CODES["cosine"], float(y0), float(L_y)))
 
     @classmethod
     def one_minus_cos(cls, y0: float = 0.0, L_y: float = DARPA_LY) -> "GustShape":
         """Spanwise 1-cos shape (:func:`spanwise_one_minus_cos`)."""
         return cls("one_minus_cos", lambda r: spanwise_one_minus_cos(r[:, 1], y0, L_y),
-                   (SPANWISE_CODES["one_minus_cos"], float(y0), float(L_y)))
+                   (GUST_SHAPE_CODES["one_minus_cos"], float(y0), float(L_y)))
 
     @classmethod
     def uniform(cls) -> "GustShape":
         """Spanwise-uniform vertical shape."""
-        return cls("uniform", lambda r: spanwise_uniform(r[:, 1]), (SPANWISE_CODES["uniform"], 0.0, 1.0))
+        return cls("uniform", lambda r: spanwise_uniform(r[:, 1]), (GUST_SHAPE_CODES["uniform"], 0.0, 1.0))
 
 
 @dataclass(frozen=True)

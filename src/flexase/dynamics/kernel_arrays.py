@@ -63,7 +63,7 @@ class KernelArrays:
     strip_rotation : (S, 3, 3) strip axes in the nodal frame (``layout_strips.rotation``).
     gust_fit : (N, 3 S) least-squares fit of the strips' relative velocities (eq. 32) on q1.
     gust_code, gust_y0, gust_length : (n_gust,) int, [m], [m]
-        The spanwise shapes (:data:`flexase.aero.gust.SPANWISE_CODES`, centre, length);
+        The spanwise shapes (:data:`flexase.params.GUST_SHAPE_CODES`, centre, length);
         empty without ``gust_compiled``.
     """
 

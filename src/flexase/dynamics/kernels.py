@@ -344,11 +344,11 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, e
 @jit()
 def spanwise_factor(code, y, y0, length):
     """Vertical gust velocity per unit intensity at the spanwise coordinate ``y`` [m] of the
-    shape ``code`` (:data:`flexase.aero.gust.SPANWISE_CODES`: 0 cosine, 1 one-minus-cos,
-    2 uniform) centred at ``y0`` [m] of length ``length`` [m], as :mod:`flexase.aero.gust`."""
-    if code == 0:
-        return 0.5 * math.cos(math.pi * (y - y0) / length)
+    shape ``code`` (:data:`flexase.params.GUST_SHAPE_CODES`: 1 cosine, 2 one-minus-cos,
+    3 uniform) centred at ``y0`` [m] of length ``length`` [m], as :mod:`flexase.aero.gust`."""
     if code == 1:
+        return 0.5 * math.cos(math.pi * (y - y0) / length)
+    if code == 2:
         u = (y - y0) / length
         return 0.5 * (1.0 + math.cos(2 * math.pi * u)) if abs(u) < 0.5 else 0.0
     return 1.0
