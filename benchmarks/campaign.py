@@ -2,7 +2,8 @@
 by side in one run, and the per-case overhead beyond the simulation.
 
 A small grid (default 6 closed-loop DARPA gusts of 3 s, 16 modes, one controller designed
-first) runs into a fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
+first on the same basis; ``--route fmu``: through the plant and controller FMUs) runs into a
+fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
 ``--repeat`` times each; the best run of each is reported.  Figures:
 
 * cases per minute: cases / wall-clock time of :func:`run_campaign` (cluster start-up
@@ -14,12 +15,18 @@ first) runs into a fresh folder with ``workers = 1`` and ``workers = 2``, altern
   (below 1 when the machine's other processes take the cores), and this process's CPU
   seconds (it reads the spec and writes rows: it does not build, trim or simulate).
 
-    python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6]
+    python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6] [--n-modes 16] [--step 0.05]
+                                  [--route in-process|fmu] [--json]
+
+``--json`` prints the best run of each worker count as one JSON line after the table;
+``--tabulate OUTPUT ... --markdown FILE`` makes a markdown table of such outputs (one per
+route) between the ``campaign`` markers of FILE (docs/performance.md).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import tempfile
@@ -55,12 +62,51 @@ def measure(spec, workers: int, folder: Path) -> dict:
             "case_walls": sorted(round(r["wall_s"] - r["setup_s"], 1) for r in rows)}
 
 
+def markdown(records) -> str:
+    """The best runs of ``--json`` records (one per route) as a markdown table."""
+    lines = ["| route | modes | case s | step s | workers | cases/min | worker CPU s per case | simulation wall s "
+             "per case | worker CPU / wall | 2 vs 1 workers |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in records:
+        for w, b in sorted(r["best"].items()):
+            lines.append(f"| {r['route']} | {r['n_modes']} | {r['t_end_s']:g} | {r['step_s']:g} | {w} | "
+                         f"{b['cases_per_min']:.2f} | {b['worker_cpu_s']:.1f} | {b['simulation_s']:.1f} | "
+                         f"{b['cpu_share']:.2f} | {r['speedup_2_workers']:.2f}x |")
+    return "\n".join(lines) + "\n"
+
+
+def write_markdown(path: Path, table: str) -> None:
+    """``table`` between the markers ``<!-- campaign: begin -->`` and ``<!-- campaign: end -->``
+    of ``path`` (docs/performance.md), or the whole file without them."""
+    begin, end = "<!-- campaign: begin -->", "<!-- campaign: end -->"
+    text = path.read_text() if path.exists() else ""
+    if begin in text and end in text:
+        head, rest = text.split(begin, 1)
+        text = head + begin + "\n" + table + rest[rest.index(end):]
+    else:
+        text = table
+    path.write_text(text)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--t-end", type=float, default=3.0)
     parser.add_argument("--cases", type=int, default=6, help="cases of the grid (strengths x 2 durations)")
+    parser.add_argument("--n-modes", type=int, default=16, help="modal basis of the plant and the design")
+    parser.add_argument("--step", type=float, default=0.05, help="time step [s]")
+    parser.add_argument("--route", choices=("in-process", "fmu"), default="in-process")
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--tabulate", nargs="+", metavar="OUTPUT",
+                        help="only tabulate the JSON lines of earlier --json outputs (to --markdown)")
+    parser.add_argument("--markdown", help="write the table there (between its campaign markers)")
     args = parser.parse_args()
+    if args.tabulate:
+        records = [json.loads(Path(f).read_text().strip().splitlines()[-1]) for f in args.tabulate]
+        table = markdown(records)
+        if args.markdown:
+            write_markdown(Path(args.markdown), table)
+        print(table, end="")
+        return
 
     from flexase.analyses.campaign import spec_from_dict
     from flexase.analyses.design import design_controller_file
@@ -68,14 +114,15 @@ def main() -> None:
     folder = Path(tempfile.mkdtemp(prefix="flexase-bench-campaign-"))
     try:
         controller = folder / "controller.npz"
-        design_controller_file(REPO / "models" / "flying_wing.toml", controller, n_modes=16)
+        design_controller_file(REPO / "models" / "flying_wing.toml", controller, n_modes=args.n_modes)
         strengths = [0.5 * (i + 1) for i in range((args.cases + 1) // 2)]
         spec = spec_from_dict({"campaign": {"model": str(REPO / "models" / "flying_wing.toml"),
-                                            "controller": str(controller), "n_modes": 16, "step_s": 0.05,
-                                            "t_end_s": args.t_end},
+                                            "controller": str(controller), "n_modes": args.n_modes,
+                                            "step_s": args.step, "t_end_s": args.t_end, "route": args.route},
                                "grid": {"gust": [{"kind": "darpa", "u_g_m_s": strengths, "t_g_s": [1.0, 1.5]}]}},
                               folder / "bench")
-        print(f"{len(spec.cases())} cases of {args.t_end:g} s (16 modes, step 0.05 s); {os.cpu_count()} cores, "
+        print(f"{len(spec.cases())} cases of {args.t_end:g} s ({args.n_modes} modes, step {args.step:g} s, route "
+              f"{args.route}); {os.cpu_count()} cores, "
               f"load average {os.getloadavg()[0]:.1f}")
         runs = {1: [], 2: []}
         for _ in range(args.repeat):
@@ -102,6 +149,10 @@ def main() -> None:
         cpu_bound = min(2.0, best[2]["cpu_share"] * 2 / max(best[1]["cpu_share"], 1e-9))
         print(f"\n2 workers / 1 worker: {ratio:.2f}x cases per minute (target >= 1.7x on 2 idle cores); "
               f"the CPU the workers got allowed {cpu_bound:.2f}x")
+        if args.json:
+            print(json.dumps({"n_modes": args.n_modes, "t_end_s": args.t_end, "step_s": args.step,
+                              "route": args.route, "speedup_2_workers": ratio, "cpu_bound_speedup": cpu_bound,
+                              "best": {str(w): best[w] for w in best}}))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

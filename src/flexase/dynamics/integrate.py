@@ -242,13 +242,14 @@ class _Solver:
             self.ensure_lu(STAGE * h)
             done = self.fast_step(t, x, fx, h, self.lu, self.eta, self.kappa, self.max_iter, self.rtol, self.atol)
             if done is not None:
-                x1, th, self.eta, (n_f, n_newton, n_solve) = done
+                x1, th, self.eta, (n_f, n_newton, n_solve) = done[:4]
+                f1 = done[4] if len(done) > 4 else None
                 self.n_f += n_f
                 self.n_newton += n_newton
                 self.n_solve += n_solve
                 if th > self.theta_refresh:
                     self.J_stale = True
-                return x1, None, None
+                return x1, f1, None
             # declined or failed: the steps below compute the same (and raise its failure)
         if scheme == "trapezoidal":
             dh = 0.5 * h
