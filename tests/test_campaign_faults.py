@@ -3,7 +3,8 @@
 A 40-case campaign (``flexase campaign --scheduler``) on a ``dask scheduler`` and two
 single-threaded workers on 127.0.0.1, while
 
-* a worker process is SIGKILLed every 20 s (its nanny starts a new one);
+* a worker process is SIGKILLed once the first rows are in, then every 20 s (its nanny
+  starts a new one);
 * the campaign's own process is SIGKILLed once, then resumed (its lock file, naming the
   dead process, is taken over);
 * the scheduler is SIGKILLed once: the run stops with exit 75 and one line, its running
@@ -133,7 +134,7 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
     spec = tmp_path / "faults.toml"
     u_g = [round(0.1 * (i + 1), 1) for i in range(20)]
     spec.write_text(f"[campaign]\nmodel = '{models_dir / 'flying_wing.toml'}'\ncontroller = '{controller16}'\n"
-                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 2.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
+                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 6.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
                     f"u_g_m_s = {u_g}\nt_g_s = [0.5, 1.0]\n")
     out = tmp_path / "out"
     cluster = Cluster(tmp_path)
@@ -142,11 +143,15 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_before = before.ru_utime + before.ru_stime
 
-    def chaos():  # a worker SIGKILLed every 20 s, from the first case on
-        while not stop.wait(20.0):
+    def chaos():  # a worker SIGKILLed once the first rows are in, then every 20 s
+        while not stop.wait(0.2):
+            if (out / "results.csv").is_file() and len(_rows(out / "results.csv")) >= 2:
+                break
+        while not stop.is_set():
             pid = cluster.kill_a_worker()
             if pid is not None:
                 kills.append(pid)
+            stop.wait(20.0)
 
     chaos_thread = threading.Thread(target=chaos, daemon=True)
     try:
@@ -197,7 +202,7 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
     assert sorted((float(r["u_g_m_s"]), float(r["t_g_s"])) for r in rows) == \
         sorted((u, t) for u in u_g for t in (0.5, 1.0))
     assert (summary["cases"], summary["completed"], summary["skipped"]) == (40, 40, lost)
-    assert kills, "no worker was killed: the campaign ended within 20 s"
+    assert kills, "no worker was killed"
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     print(f"\nfault test: 40 cases, {len(kills)} worker kills, parent and scheduler killed once: "
           f"{time.monotonic() - wall:.0f} s wall ({', '.join(f'{k} at {t:.0f} s' for k, t in phases)}); CPU "
