@@ -3,7 +3,11 @@ never take the host down, and the instance goes on exactly as a clean one."""
 
 from __future__ import annotations
 
+import importlib.metadata
+import math
+import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -276,3 +280,39 @@ print("PATH_SAME", sys.path == before)
 """
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert "REFUSED True" in run.stdout and "PATH_SAME True" in run.stdout, run.stdout + run.stderr
+
+
+# The SI definitions of the units the FMUs may use, written out here from the units'
+# definitions (1 N = 1 kg m s^-2, 1 deg = pi/180 rad), not from the build's unit parser.
+SI_UNITS = {
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+    "deg": {"rad": 1, "factor": math.pi / 180}, "deg/s": {"rad": 1, "s": -1, "factor": math.pi / 180},
+    "kg": {"kg": 1}, "kg/m3": {"kg": 1, "m": -3}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1},
+    "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "s": {"s": 1}, "1/s": {"s": -1},
+}
+
+
+@pytest.mark.parametrize("which", ["plant", "controller"])
+def test_the_model_description_tells_the_truth(which, wing_fmu, small_controller_fmu):
+    """Issue 21, item 7: the package's version, a DefaultExperiment, a BaseUnit with the SI
+    definition on every unit a variable uses, and binaries only for the platform built here."""
+    fmu = wing_fmu if which == "plant" else small_controller_fmu
+    with zipfile.ZipFile(fmu) as archive:
+        root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+        binaries = {name.split("/")[1] for name in archive.namelist()
+                    if name.startswith("binaries/") and not name.endswith("/")}
+    assert root.get("version") == importlib.metadata.version("flexase")
+    experiment = root.find("DefaultExperiment")
+    assert experiment is not None and float(experiment.get("stepSize")) > 0
+    assert float(experiment.get("stopTime")) > float(experiment.get("startTime", "0"))
+    assert binaries == {"linux64"}
+    units = {unit.get("name"): unit.find("BaseUnit") for unit in root.iter("Unit")}
+    used = {real.get("unit") for real in root.iter("Real") if real.get("unit")}
+    assert used and used <= set(units), used - set(units)
+    for name in used:
+        base = units[name]
+        assert base is not None, f"unit {name} has no BaseUnit"
+        got = {key: (float(value) if key == "factor" else int(value)) for key, value in base.attrib.items()
+               if key != "offset"}
+        want = SI_UNITS[name]
+        assert set(got) == set(want) and all(math.isclose(got[k], want[k], rel_tol=1e-12) for k in want), (name, got)
