@@ -210,7 +210,7 @@ def test_outputs_are_checked_before_the_first_case(models_dir, controller16, tmp
         assert main(["campaign", str(spec_file), "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert str(out / name) in err and "folder" in err and "cases" in err.splitlines()[0]
-        assert err.count("\n") == 2 and not (out / "results.csv").is_file() or name == "results.csv"
+        assert err.count("\n") == 2 and (name == "results.csv" or not (out / "results.csv").is_file())
     out = tmp_path / "full"
     spec = load_spec(spec_file)
     _record(spec, out, controller16)
@@ -448,3 +448,54 @@ def test_a_case_beyond_the_memory_limit_is_refused_on_the_spec(models_dir, contr
         spec_from_dict(data, tmp_path / "spec.toml")
     monkeypatch.setenv("FLEXASE_MEMORY_LIMIT_MB", "1000")
     assert len(spec_from_dict(data, tmp_path / "spec.toml").cases()) == 3
+
+
+def test_a_preparation_task_s_own_error_is_not_a_cluster_fault(monkeypatch):
+    """A design or FMU build that fails on its worker is that task's failure (exit 1 or 2);
+    only Dask's own errors, or a worker dying on every retry, are cluster faults (exit 75)."""
+    from distributed import KilledWorker
+    from distributed.client import FutureCancelledError
+
+    from flexase.analyses.campaign import engine
+    from flexase.errors import DesignFailed
+
+    class Failing:
+        def __init__(self, exc):
+            self.exc = exc
+
+        def result(self):
+            raise self.exc
+
+    monkeypatch.setattr(engine, "wait_any", lambda *args, **kwargs: None)
+    with pytest.raises(DesignFailed, match="no stabilising"):
+        engine._result(None, Failing(DesignFailed("no stabilising controller")), "the controller design")
+    with pytest.raises(InputError, match="bad file"):
+        engine._result(None, Failing(InputError("bad file")), "the FMUs")
+    with pytest.raises(ClusterError, match="waiting for the FMUs: FutureCancelledError"):
+        engine._result(None, Failing(FutureCancelledError("build-1", "scheduler-connection-lost")), "the FMUs")
+    with pytest.raises(ClusterError, match="died on every retry"):
+        engine._result(None, Failing(KilledWorker("build-1", type("Worker", (), {"address": "tcp://127.0.0.1:1"})(), 3)), "the FMUs")
+
+
+def test_every_command_reports_a_cluster_fault_in_one_line_with_exit_75(monkeypatch, capsys):
+    """gust-boundary and reproduce run campaigns too: a cluster fault from any command is one
+    line and exit 75, not an internal error."""
+    import flexase.cli.structure as structure
+
+    def lost(args):
+        raise ClusterError("the campaign: the scheduler at tcp://127.0.0.1:1 was lost")
+
+    monkeypatch.setattr(structure, "cmd_modes", lost)
+    assert main(["modes", "models/goland.toml"]) == 75
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("flexase: error: the campaign: the scheduler")
+
+
+def test_a_record_without_a_hash_table_is_refused_not_a_crash(tmp_path):
+    """A damaged ``controller.json`` (its sha256 not a table) is a foreign file: refused."""
+    from flexase.analyses.campaign.folder import owned_file
+
+    (tmp_path / "controller.npz").write_bytes(b"not ours")
+    (tmp_path / "controller.json").write_text(json.dumps({"sha256": "abc"}))
+    with pytest.raises(InputError, match="controller.npz: exists and"):
+        owned_file(tmp_path / "controller.npz", tmp_path / "controller.json", {"model": "x"})

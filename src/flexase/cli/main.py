@@ -21,7 +21,7 @@ from pathlib import Path
 
 from flexase.cli import campaign, control, cosim, flight, loads, reproduce, structure
 from flexase.cli.common import INTERRUPTED
-from flexase.errors import InputError, SolverError
+from flexase.errors import ClusterError, InputError, SolverError
 from flexase.io.outputs import output_file, output_folder
 from flexase.threads import limit_blas_threads
 
@@ -95,7 +95,7 @@ INTERNAL_ERROR = 3
 
 def main(argv=None) -> int:
     """Run one command; returns the exit status (0 ok, 1 solver failure, 2 bad input,
-    3 internal error (a bug), 130 interrupted)."""
+    3 internal error (a bug), 75 cluster failed, 130 interrupted)."""
     args = build_parser().parse_args(argv)
     limit_blas_threads()
     created = []
@@ -117,6 +117,9 @@ def main(argv=None) -> int:
         print("flexase: error: out of memory (the request is beyond this machine; see "
               "FLEXASE_MEMORY_LIMIT_MB in docs/limits-and-errors.md)", file=sys.stderr)
         return 1
+    except ClusterError as err:  # the cluster, not the input nor a solver: a rerun resumes
+        print(f"flexase: error: {err}", file=sys.stderr)
+        return campaign.CLUSTER_FAILED
     except KeyboardInterrupt:
         print("\nflexase: interrupted", file=sys.stderr)
         return INTERRUPTED

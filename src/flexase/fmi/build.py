@@ -87,9 +87,9 @@ bundled into every flexase FMU: host-process support and FMI call-sequence check
 CONTROLLER_PACKAGES = ("numpy",)
 """Packages the controller slave imports (recorded in its FMU)."""
 PLANT_PACKAGES = ("numpy", "scipy")
+"""Packages the plant slave and its bundled flexase import (recorded in its FMU)."""
 PLANT_OPTIONAL_PACKAGES = ("numba",)
 """Used by the plant FMU when installed (the compiled kernels); its version is recorded."""
-"""Packages the plant slave and its bundled flexase import (recorded in its FMU)."""
 _GUID_NAMESPACE = uuid.UUID("6f1c3b2e-5d0a-4c1e-9a57-0f1e2d3c4b5a")  # flexase FMU namespace
 
 

@@ -49,7 +49,7 @@ from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.campaign.worker import FileRef, digest
 from flexase.analyses.report import Report, detail
-from flexase.errors import ClusterError, InputError
+from flexase.errors import ClusterError, FlexaseError, InputError
 from flexase.io import plots as figures
 from flexase.io.outputs import output_file
 from flexase.model import values
@@ -184,10 +184,12 @@ def _result(client, future, what: str):
     wait_any(client, [future], f"the campaign, waiting for {what}")
     try:
         return future.result()
-    except Exception as exc:  # noqa: BLE001 - sorted below: the task's own error, or the cluster's
-        if _is_cluster_fault(exc):
-            raise ClusterError(f"the campaign, waiting for {what}: {_cluster_reason(exc)}") from None
+    except FlexaseError:  # the task's own failure (a design that fails, a bad file): as it is
         raise
+    except Exception as exc:  # noqa: BLE001 - Dask's, or the task's worker died on every retry
+        reason = _cluster_reason(exc) if _is_cluster_fault(exc) else \
+            f"its worker died on every retry ({_cluster_reason(exc)})"
+        raise ClusterError(f"the campaign, waiting for {what}: {reason}") from None
 
 
 def _fmus(spec: CampaignSpec, client, out: Path, model_file: bytes, controller_file: bytes) -> tuple:

@@ -99,7 +99,8 @@ def owned_file(path: Path, source: Path, wanted: dict) -> bytes | None:
     except OSError as exc:
         raise InputError(f"{path}: cannot read it ({exc.strerror or exc})") from None
     if record is not None:
-        content = record.pop("sha256", {}).get(path.name)
+        hashes = record.pop("sha256", {})
+        content = hashes.get(path.name) if isinstance(hashes, dict) else "(not a table of hashes)"
         if record == wanted and (content is None or content == digest(data)):
             return data
     why = "has no record" if record is None else "was not made from this campaign's files"

@@ -142,9 +142,9 @@ class ResultsFile:
         aside = _free(self.path)
         temporary = self.path.with_name(f".{self.path.name}.rewrite")
         try:
-            with aside.open("x", newline="") as fh:
+            with aside.open("x", newline="", encoding="utf-8") as fh:
                 fh.writelines(line if line.endswith("\n") else line + "\r\n" for _, line, _ in damaged)
-            with temporary.open("w", newline="") as fh:
+            with temporary.open("w", newline="", encoding="utf-8") as fh:
                 fh.writelines(kept)
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -169,7 +169,7 @@ class ResultsFile:
         if self.path.is_file() and self.path.stat().st_size > 0:
             return
         try:
-            with self.path.open("w", newline="") as fh:
+            with self.path.open("w", newline="", encoding="utf-8") as fh:
                 csv.writer(fh).writerow(COLUMNS)
         except OSError as exc:
             raise InputError(f"{self.path}: cannot write it ({exc.strerror or exc})") from None
@@ -183,7 +183,7 @@ class ResultsFile:
             new = not self.path.is_file() or self.path.stat().st_size == 0
             self.path.parent.mkdir(parents=True, exist_ok=True)
             cut = not new and not self.path.read_bytes().endswith(b"\n")
-            self._handle = self.path.open("a", newline="")
+            self._handle = self.path.open("a", newline="", encoding="utf-8")
             self._writer = csv.writer(self._handle)
             if new:
                 self._writer.writerow(COLUMNS)
