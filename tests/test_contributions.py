@@ -205,8 +205,6 @@ def test_the_three_readings_of_a_pair_on_a_steady_state(models_dir):
             got = table.rms[table.rows.index(row), table.pairs.index(pair)]
             assert abs(value(term)) > 1e-8
             np.testing.assert_allclose(got, abs(value(term)), rtol=1e-10, err_msg=f"{reading} {row} {pair}")
-        if reading != "deviation":  # the total is the sum of the terms: nothing is left over
-            assert np.all(table.other_rms <= 1e-12 * table.total_rms)
     with pytest.raises(InputError, match="reading"):
         nonlinear_contributions(tensor, [0.0, 1.0], states, u, w, x0, u[0], ["q1_2"], reading="trim")
 

@@ -72,7 +72,7 @@ def correlated(report, pair=("M1", "M2"), path=None):
     """For each station with both quantities of ``pair`` (x, y): every case's time history
     (y against x), the convex hull of all of them, and the critical cases (the instants of
     each of the two loads' largest and smallest values) marked and named."""
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
     plant = report.plant
     index = {n: i for i, n in enumerate(plant.operator.names)}
@@ -100,7 +100,7 @@ def correlated(report, pair=("M1", "M2"), path=None):
                 hull = ConvexHull(cloud)
                 ring = np.append(hull.vertices, hull.vertices[0])
                 ax.plot(cloud[ring, 0], cloud[ring, 1], "k-", lw=1.2, label="convex hull")
-            except Exception:  # noqa: BLE001 - a degenerate cloud (a line): no hull to draw
+            except QhullError:  # a degenerate cloud (a line): no hull to draw
                 pass
             for i, mark in ((ix, "s"), (iy, "^")):
                 for which, pick in (("max", np.argmax), ("min", np.argmin)):
