@@ -233,7 +233,7 @@ def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_
     same folder runs only the rest and reports them skipped."""
     spec = tmp_path / "spec.toml"
     spec.write_text(f"[campaign]\nmodel = '{models_dir / 'flying_wing.toml'}'\ncontroller = '{controller16}'\n"
-                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 3.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
+                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 12.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
                     "u_g_m_s = [0.5, 1.0, 1.5, 2.0]\nt_g_s = [1.0]\n")
     out = tmp_path / "out"
     run = _cli("campaign", str(spec), "--scheduler", scheduler, "--out", str(out), "--json")

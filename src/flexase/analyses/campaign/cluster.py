@@ -129,9 +129,9 @@ def wait_for_workers(client, where: str, timeout_s: float | None = None) -> None
         time.sleep(0.5)
 
 
-def wait_any(client, futures, where: str, timeout_s: float | None = None) -> set:
+def wait_any(client, futures, where: str, timeout_s: float | None = None, interrupted=None) -> set:
     """The futures of ``futures`` that are done, waiting until one is (``timeout_s``
-    default :data:`WORKER_TIMEOUT_S`).
+    default :data:`WORKER_TIMEOUT_S`); ``interrupted()``, if given, is polled while waiting.
 
     Raises
     ------
@@ -154,6 +154,8 @@ def wait_any(client, futures, where: str, timeout_s: float | None = None) -> set
             reason = " ".join(str(exc).split())[:160]
             raise ClusterError(f"{where}: lost the connection to the scheduler ({type(exc).__name__}: "
                                f"{reason}); the unfinished cases are left unrecorded, a rerun runs them") from None
+        if interrupted is not None and interrupted():
+            raise KeyboardInterrupt
         if client.status not in ("running", "connecting"):
             raise ClusterError(f"{where}: lost the connection to the scheduler")
         try:

@@ -51,6 +51,7 @@ from flexase.analyses.campaign.worker import FileRef, digest
 from flexase.analyses.report import Report, detail
 from flexase.errors import ClusterError, FlexaseError, InputError
 from flexase.io import plots as figures
+from flexase.io.interrupt import deferred
 from flexase.io.outputs import output_file
 from flexase.model import values
 
@@ -417,11 +418,16 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
             future = client.submit(run_case, case, settings, key=f"case-{cid}-{run}", pure=False)
             futures[future] = (cid, case)
 
-    try:
+    # A first Ctrl-C only sets a flag, polled between waits: raised from wherever the signal
+    # lands (a Dask Future.__del__, say) the KeyboardInterrupt could be swallowed.
+    with deferred() as stop, contextlib.ExitStack() as cleanup:
+        cleanup.callback(_release, client, futures, plugin)
         submit_more()
         while futures:
+            if stop():
+                raise KeyboardInterrupt
             fault = None
-            for future in sorted(wait_any(client, futures, "the campaign"), key=lambda f: f.key):
+            for future in sorted(wait_any(client, futures, "the campaign", interrupted=stop), key=lambda f: f.key):
                 try:
                     result = future.result()
                 except Exception as exc:  # noqa: BLE001 - sorted: the case's failure, or the cluster's
@@ -437,9 +443,15 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
                 raise ClusterError(f"the campaign: the cluster failed ({_cluster_reason(fault)}); {len(futures)} "
                                    f"unfinished case(s) left unrecorded, a rerun into the same folder runs them")
             submit_more()
-    finally:
+        if stop():
+            raise KeyboardInterrupt
+
+
+def _release(client, futures: dict, plugin) -> None:
+    """Cancel the cases still running and remove the FMU plugin (best effort: the cluster
+    may be gone)."""
+    with contextlib.suppress(Exception):
+        client.cancel(list(futures), force=True)
+    if plugin is not None:
         with contextlib.suppress(Exception):
-            client.cancel(list(futures), force=True)
-        if plugin is not None:
-            with contextlib.suppress(Exception):
-                client.unregister_worker_plugin(plugin)
+            client.unregister_worker_plugin(plugin)
