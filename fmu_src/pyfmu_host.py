@@ -285,6 +285,16 @@ def versions_outside_range(record):
     return outside
 
 
+def _refusal(message):
+    """``message`` on the host's stderr (if it has one) and as the ImportError to raise."""
+    try:
+        sys.stderr.write(message + "\n")
+        sys.stderr.flush()
+    except (AttributeError, OSError, ValueError):
+        pass
+    return ImportError(message)
+
+
 def _version_error(fmu_name, outside, record):
     tag = _version_tag()
     message = (f"{fmu_name} refuses to run: {', '.join(outside)} "
@@ -292,12 +302,7 @@ def _version_error(fmu_name, outside, record):
                "major.minor versions it was built and tested with; a different version could give "
                f"different results). Run it in a Python {tag} environment with those versions: set "
                f"{ENV_VARIABLE} to it in a C/C++ host, or use such an environment's Python host.")
-    try:
-        sys.stderr.write(message + "\n")
-        sys.stderr.flush()
-    except (AttributeError, OSError, ValueError):
-        pass
-    return ImportError(message)
+    return _refusal(message)
 
 
 def _environment_error(fmu_name, missing, broken, problem, record):
@@ -322,12 +327,7 @@ def _environment_error(fmu_name, missing, broken, problem, record):
         f"(e.g. {ENV_VARIABLE}=/path/to/venv), or PYTHONPATH to its site-packages "
         f"(/path/to/venv/lib/python{tag}/site-packages), or start the host with its bin/ first "
         f"on PATH. sys.path: {sys.path}")
-    try:
-        sys.stderr.write(message + "\n")
-        sys.stderr.flush()
-    except (AttributeError, OSError, ValueError):
-        pass
-    return ImportError(message)
+    return _refusal(message)
 
 
 def versions_line(names):
