@@ -25,11 +25,15 @@ Variables (value references in this order)
   (Integer, :data:`flexase.params.GUST_SHAPE_CODES`: 0 none, 1 cosine (eq. 45), 2
   one-minus-cosine, 3 uniform), ``u_g_m_s``, ``t_g_s``, ``gust_start_s`` (built-in DARPA
   gust), ``max_step_s`` (internal integration step);
-* calculated parameters ``alpha_deg``, ``thrust_per_engine_N``, ``flap_deg``: the trim
-  (with ``start_at_trim``), else the initial state's angle of attack and the inputs set
-  before initialisation;
+* calculated parameters ``trim.alpha_deg`` and ``trim.<input>`` for every control and
+  engine input (e.g. ``trim.flap_symmetric_deg``, ``trim.thrust_symmetric_N``): the trim's
+  angle of attack and input values (with ``start_at_trim``), else the initial state's
+  angle of attack and the inputs set before initialisation; readable in initialisation
+  mode (reading one builds the plant), so that a host can feed the trim to the inputs;
 * inputs (Real, continuous, absolute): ``<control group>_deg``, ``<engine group>_N``,
-  ``gust_velocity_m_s``;
+  ``gust_velocity_m_s``; their ``start`` is the trim of the default parameters, computed
+  by the build (``resources/input_starts.json``, 0 without it), and is what they hold
+  until a host sets them;
 * outputs (Real, continuous, ``initial="calculated"``): the model's measurements (e.g.
   ``v2_mid v3_mid M2_mid Psi1_mid``; Psi from the initial state), then ``x_ref_m``,
   ``y_ref_m``, ``z_ref_m``, ``pitch_deg``, ``roll_deg``, ``yaw_deg``, ``alpha_ref_deg``
@@ -41,8 +45,10 @@ Variables (value references in this order)
   applied when max > min), ``actuator_bandwidth_rad_s`` (servo bandwidth of the
   rate-limited surfaces); see :mod:`flexase.dynamics.actuators`.  The inputs are then
   commands the plant clips and rate-limits.
-With ``start_at_trim`` the inputs are set to the trim values in initialisation (a host
-setting inputs afterwards overrides them).
+The plant never overwrites an input: it runs what the host set (or the start values).  With
+``start_at_trim`` the state starts at the trim of the parameters; if the inputs at
+``fmi2ExitInitializationMode`` differ from that trim (a host at another payload that fed
+nothing), one fmi2Warning names them and the ``trim.*`` parameters to feed.
 
 The plant is built (structure, modes, trim) lazily: at ``fmi2ExitInitializationMode``
 or at the first read of an output or calculated parameter in initialisation mode.
@@ -105,7 +111,15 @@ generic x86-64 CPU at build time (``flexase.fmi.build.SHIPPED_KERNELS_DIR``)."""
 MODEL_FILE_ENV = "FLEXASE_PLANT_MODEL"
 GUST_CODES = (NO_GUST_CODE, *GUST_SHAPE_CODES.values())
 """The ``gust_shape`` parameter's values (:data:`flexase.params.GUST_SHAPE_CODES`, 0 none)."""
-TRIM_OUTPUTS = {"alpha_deg": "deg", "thrust_per_engine_N": "N", "flap_deg": "deg"}
+TRIM_PREFIX = "trim."
+"""Prefix of the calculated parameters of the trim: ``trim.alpha_deg``, ``trim.<input>``."""
+TRIM_ALPHA = TRIM_PREFIX + "alpha_deg"
+INPUT_STARTS_FILE = "input_starts.json"
+"""File of ``resources/`` with the inputs' start values, the trim of the default
+parameters (``flexase.fmi.input_starts``)."""
+TRIM_TOLERANCE = 1e-6
+"""Relative difference between an input and its trim above which the end of
+initialisation warns (as ``flexase.fmi.cosim``'s handshake)."""
 MAX_INTERNAL_STEPS = 10_000
 """Most internal integration steps one ``doStep`` may take (``ceil(h / max_step_s)``): a
 larger request is rejected at once instead of running for hours."""
@@ -209,10 +223,12 @@ class FlexibleAircraft(CheckedSlave):
         self._limit_info = _limit_parameters(model)
         self._params.update({n: (DEFAULT_BANDWIDTH_RAD_S if n == "actuator_bandwidth_rad_s" else 0.0)
                              for n in self._limit_info})
-        self._inputs = {n: 0.0 for n in self._input_names}
+        starts = _input_starts(self.resources)
+        self._inputs = {n: float(starts.get(n, 0.0)) for n in self._input_names}
+        self._trim_names = [TRIM_ALPHA] + [TRIM_PREFIX + n for n in self._input_names if n != "gust_velocity_m_s"]
         self._meas_names = [m.name for m in model.measurements]
         self._output_names = self._meas_names + list(RIGID_BODY_OUTPUTS)
-        reserved = set(self._params) | set(TRIM_OUTPUTS) | set(self._input_names) | {"diverged"}
+        reserved = set(self._params) | set(self._trim_names) | set(self._input_names) | {"diverged"}
         clash = sorted((set(self._output_names) & reserved) | (set(self._limit_info) & set(self._input_names)))
         if clash or len(set(self._output_names)) != len(self._output_names):
             raise PlantError(f"FlexibleAircraft: {model.path}: measurement names {clash or self._output_names} "
@@ -220,25 +236,26 @@ class FlexibleAircraft(CheckedSlave):
         self._units = {n: QUANTITY_UNITS[m.quantity] for n, m in
                        zip(self._meas_names, model.measurements)}
         self._units.update(RIGID_BODY_OUTPUTS)
-        self._units.update(TRIM_OUTPUTS)
+        self._units[TRIM_ALPHA] = "deg"
         self._units.update({n: "deg" if n.endswith("_deg") else ("N" if n.endswith("_N") else "m/s")
                             for n in self._input_names})
+        self._units.update({TRIM_PREFIX + n: self._units[n] for n in self._input_names})
         self._units.update({f.name: f.unit for f in FMU_PARAMETERS if f.unit})
         self._units.update({n: u for n, (u, _) in self._limit_info.items()})
         self._plant: AircraftPlant | None = None
         self._dirty = True           # parameters changed since the plant was built
         self._problem: str | None = None
-        self._calc = {n: float("nan") for n in TRIM_OUTPUTS}
+        self._calc = {n: float("nan") for n in self._trim_names}
 
         self._register_parameters(model)
-        for name in TRIM_OUTPUTS:
+        for name in self._trim_names:
             self.register_variable(Real(
                 name, causality=Fmi2Causality.calculatedParameter,
                 variability=Fmi2Variability.fixed, initial=Fmi2Initial.calculated,
-                description={"alpha_deg": "trim angle of attack at the reference node",
-                             "thrust_per_engine_N": "trim thrust per engine (thrust group input)",
-                             "flap_deg": "trim symmetric flap deflection"}[name]
-                + " (without start_at_trim: initial state / inputs)",
+                description=("trim angle of attack at the reference node (without start_at_trim: of the "
+                             "initial state)" if name == TRIM_ALPHA else
+                             f"trim value of input {name[len(TRIM_PREFIX):]}: feed it to fly trimmed "
+                             "(without start_at_trim: the input at initialisation)"),
                 getter=lambda n=name: self._calculated(n)))
         for name in self._input_names:
             self.register_variable(Real(
@@ -338,21 +355,34 @@ class FlexibleAircraft(CheckedSlave):
                 payload_kg=p["payload_kg"] if self._model.payload is not None else None,
                 n_modes=p["n_modes"], gust=gust, max_step_s=p["max_step_s"], limits=self._limits())
             plant.set_inputs({n: v for n, v in self._inputs.items() if math.isfinite(v)})
-            plant.initialize(bool(p["start_at_trim"]))
+            plant.initialize(bool(p["start_at_trim"]), inputs_at_trim=False)  # the host's inputs stay
         except FlexaseError as exc:  # bad parameters, a model that fails, a trim that fails
             self._problem = str(exc)
         except Exception as exc:  # noqa: BLE001 - an exception would be fmi2Fatal
             self._problem = f"internal error {type(exc).__name__}: {exc}"
         if self._problem is not None:
-            self._calc = {n: float("nan") for n in TRIM_OUTPUTS}
+            self._calc = {n: float("nan") for n in self._trim_names}
             self.log(f"initialisation failed: {self._problem}", Fmi2Status.error)
             return False
-        if p["start_at_trim"]:
-            self._inputs.update({n: v for n, v in plant.inputs.items() if n in self._inputs
-                                 and n != "gust_velocity_m_s"})
-        self._calc = plant.trim_values()
+        self._calc = {TRIM_ALPHA: float(plant.trim_values()["alpha_deg"]),
+                      **{TRIM_PREFIX + n: v for n, v in plant.trim_inputs().items()}}
         self._plant = plant
         return True
+
+    def _warn_off_trim(self) -> None:
+        """One fmi2Warning if, with ``start_at_trim``, an input differs from its trim."""
+        if not (self._params["start_at_trim"] and self._plant is not None and self._plant.trim is not None):
+            return
+        off = []
+        for name in self._trim_names[1:]:
+            value, trim = self._inputs[name[len(TRIM_PREFIX):]], self._calc[name]
+            if abs(value - trim) > TRIM_TOLERANCE * (1.0 + abs(trim)):
+                off.append(f"{name[len(TRIM_PREFIX):]} = {value:.9g} (trim {trim:.9g})")
+        if off:
+            self.log("FlexibleAircraft: the state starts at the trim, but the inputs at the end of "
+                     f"initialisation differ from it: {', '.join(off)}; the plant runs the inputs as set. "
+                     "To fly trimmed, set each input to its calculated parameter trim.<input> (readable "
+                     "in initialisation mode) before fmi2ExitInitializationMode", Fmi2Status.warning)
 
     def _limits(self) -> ActuatorLimits:
         """The actuator limits of the limit parameters (0: off; a thrust range when max > min)."""
@@ -385,7 +415,8 @@ class FlexibleAircraft(CheckedSlave):
 
     # ---- FMI ------------------------------------------------------------------------
     def initialise(self) -> None:
-        self._ensure_plant()
+        if self._ensure_plant():
+            self._warn_off_trim()
 
     def step(self, current_time: float, step_size: float) -> bool:
         max_step = self._params["max_step_s"]
@@ -512,6 +543,8 @@ class FlexibleAircraft(CheckedSlave):
             typed = sv[0]
             if typed.tag == "Real" and self._units.get(name):
                 typed.set("unit", self._units[name])
+            if typed.tag == "Real" and typed.get("start") is not None:  # exact (pythonfmu: 16 digits)
+                typed.set("start", repr(float(self.vars[int(sv.get("valueReference"))].getter())))
             if name in ranges:
                 lo, hi = ranges[name]
                 if lo is not None:
@@ -522,10 +555,21 @@ class FlexibleAircraft(CheckedSlave):
         for unknown in structure.find("Outputs").findall("Unknown"):
             unknown.set("dependencies", "")  # outputs depend on the state only (no feed-through)
         initial = SubElement(structure, "InitialUnknowns")
-        for name in self._output_names + list(TRIM_OUTPUTS):
+        for name in self._output_names + self._trim_names:
             SubElement(initial, "Unknown", {"index": str(index[name])})
         initial[:] = sorted(initial, key=lambda e: int(e.get("index")))
         return root
+
+
+def _input_starts(resources: str | None) -> dict:
+    """The inputs' start values shipped in ``resources/input_starts.json`` (name -> value);
+    {} without the file (all inputs start at 0)."""
+    import json
+
+    path = Path(resources) / INPUT_STARTS_FILE if resources else None
+    if path is None or not path.is_file():
+        return {}
+    return {str(k): float(v) for k, v in json.loads(path.read_text())["inputs"].items()}
 
 
 def _limit_parameters(model) -> dict:

@@ -444,6 +444,8 @@ class HinfController(CheckedSlave):
             real = sv.find("Real")
             if real is not None and self._units.get(name):
                 real.set("unit", self._units[name])
+            if real is not None and real.get("start") is not None:  # exact (pythonfmu: 16 digits)
+                real.set("start", repr(float(self.vars[int(sv.get("valueReference"))].getter())))
 
         structure = root.find("ModelStructure")
         input_idx = [index[n] for n in self._input_names]

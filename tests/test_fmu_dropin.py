@@ -101,10 +101,10 @@ def test_bad_references_are_logged_errors_and_the_run_is_unchanged(which, wing_f
 def test_getters_serve_the_good_references_of_a_mixed_call(wing_fmu):
     host = Host(wing_fmu)
     fmu = host.new("mixed", {"n_modes": 8})
-    good = host.ref("alpha_deg")
+    good = host.ref("trim.alpha_deg")
     values = fmu.getReal([good, BAD_VR, good])
     assert values[0] == values[2] and np.isfinite(values[0]) and np.isnan(values[1])
-    assert read_model_description(str(wing_fmu)).modelVariables[good].name == "alpha_deg"
+    assert read_model_description(str(wing_fmu)).modelVariables[good].name == "trim.alpha_deg"
     fmu.terminate()
     fmu.freeInstance()
 

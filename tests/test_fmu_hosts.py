@@ -172,6 +172,23 @@ def test_c_host_runs_the_closed_loop_like_fmpy(c_host, unpacked, dist, tmp_path)
     assert np.ptp(flap) > 1e-3  # the controller acts on the gust
 
 
+def test_c_host_reads_every_input_start_back_after_initialisation(c_host, unpacked):
+    """A C host that sets nothing: each input of both FMUs holds its model-description start."""
+    plant, controller = unpacked
+    run = subprocess.run([str(c_host), "--inputs-after-init", str(plant), str(controller)],
+                         capture_output=True, text=True, env=host_env(), timeout=600)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    rows = [line.split() for line in run.stdout.splitlines() if line.startswith("input ")]
+    roles = {}
+    for _, role, name, _, start, _, value in rows:
+        assert float(start) == float(value), (role, name, start, value)
+        roles.setdefault(role, []).append(name)
+    assert roles["plant"] == ["flap_symmetric_deg", "flap_differential_deg", "thrust_symmetric_N",
+                              "thrust_differential_N", "gust_velocity_m_s"]
+    assert len(roles["controller"]) == 4
+    assert "differ from it" not in run.stdout  # the starts are the trim: no warning
+
+
 def test_c_host_survives_bad_references_and_steps_as_a_clean_run(c_host, unpacked, tmp_path):
     """fmi2Get/Set Real/Integer/Boolean/String on reference 9999 and on a reference of
     another type, on both FMUs, before and after initialisation: never fatal, each logged

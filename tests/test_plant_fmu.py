@@ -88,7 +88,7 @@ def test_plant_fmus_validate_and_name_variables(wing_fmu, goland_fmu):
     assert [x.name for x in md.modelVariables if x.causality == "input"] == WING_INPUTS
     assert [x.name for x in md.modelVariables if x.causality == "output"] == WING_OUTPUTS + ["diverged"]
     assert [x.name for x in md.modelVariables if x.causality == "calculatedParameter"] == [
-        "alpha_deg", "thrust_per_engine_N", "flap_deg"]
+        "trim.alpha_deg"] + [f"trim.{n}" for n in WING_INPUTS[:-1]]
     assert v["diverged"].type == "Boolean" and v["diverged"].variability == "discrete"
     assert v["M2_mid"].unit == "N.m" and v["Psi1_mid"].unit == "rad"
     assert v["flap_symmetric_deg"].unit == "deg" and v["thrust_symmetric_N"].unit == "N"
@@ -175,26 +175,32 @@ def test_closed_loop_cosimulation_from_trim(dist):
 
 # ------------------------------------------------------------------------------- running
 def test_simulate_fmu_from_trim(wing_fmu):
-    res = simulate_fmu(str(wing_fmu), stop_time=0.04, step_size=0.02, output_interval=0.02,
-                       start_values=FAST)
+    """A naive host (fmpy's simulate_fmu, nothing set) at the default parameters flies the
+    inputs' start values, the build's trim of those parameters: the outputs stay steady."""
+    res = simulate_fmu(str(wing_fmu), stop_time=0.1, step_size=0.02, output_interval=0.02)
     assert list(res.dtype.names) == ["time"] + WING_OUTPUTS + ["diverged"]
-    assert len(res) == 3 and not res["diverged"].any()
+    assert len(res) == 6 and not res["diverged"].any()
     assert res["v2_mid"][0] == pytest.approx(12.2, rel=0.01)  # trimmed: level flight
     assert res["Psi1_mid"][0] == 0.0
     assert res["pitch_deg"][0] == pytest.approx(res["alpha_ref_deg"][0], abs=1e-6)
-    assert res["x_ref_m"][-1] == pytest.approx(12.2 * 0.04, rel=0.01)
-    assert np.all(np.abs(np.diff(res["v3_mid"])) < 1e-3)  # stays near the trim
+    assert res["x_ref_m"][-1] == pytest.approx(12.2 * 0.1, rel=0.01)
+    # steady (off trim, v3 moves about 1e-2 m/s per step: tests/test_fmu_inputs.py)
+    for name, scale in (("v3_mid", 1.0), ("M2_mid", 100.0), ("pitch_deg", 1.0), ("alpha_ref_deg", 1.0)):
+        assert np.abs(res[name] - res[name][0]).max() < 1e-9 * scale, name
 
 
 def test_calculated_trim_parameters_and_inputs(wing_fmu):
     host = Host(wing_fmu)
     fmu = host.new("trim", FAST)
-    alpha, thrust, flap = fmu.getReal(host.vr(["alpha_deg", "thrust_per_engine_N", "flap_deg"]))
+    alpha, thrust, flap = fmu.getReal(host.vr(["trim.alpha_deg", "trim.thrust_symmetric_N",
+                                               "trim.flap_symmetric_deg"]))
     assert 2.0 < alpha < 8.0 and 10.0 < thrust < 100.0 and -10.0 < flap < 10.0
-    # The trim sets the inputs; alpha at the reference node is the output at t = 0.
-    assert fmu.getReal(host.vr(["thrust_symmetric_N", "flap_symmetric_deg"])) == pytest.approx(
-        [thrust, flap], rel=1e-12)
+    # The trim of these 8 modes is not the inputs' start (the 150-mode trim): the plant
+    # keeps the inputs as they are and says so; alpha at the reference node is the output at t = 0.
+    assert fmu.getReal(host.vr(["thrust_symmetric_N", "flap_symmetric_deg"])) == [
+        float(host.var["thrust_symmetric_N"].start), float(host.var["flap_symmetric_deg"].start)]
     assert fmu.getReal(host.vr(["alpha_ref_deg"]))[0] == pytest.approx(alpha)
+    assert any("differ from it" in m for _, s, m in host.messages if s == 1)
     _close(fmu)
 
 

@@ -267,8 +267,8 @@ class Gust:
 
 # ----------------------------------------------------------------------------- plant
 START_AT_TRIM = Field("start_at_trim", "", "Boolean",
-                      "start from the trim (free-flying models) instead of the undeformed state; "
-                      "the trim also sets the inputs")
+                      "start from the trim (free-flying models) instead of the undeformed state; the "
+                      "inputs stay as set: feed them the calculated parameters trim.<input>")
 """The FMU's ``start_at_trim`` parameter (an argument of ``initialize``, not a plant parameter)."""
 
 PLANT_FIELDS = (

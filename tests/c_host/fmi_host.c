@@ -8,9 +8,14 @@
  * flexase.cosim (plant first), frees both instances and unloads both binaries.
  *
  *   fmi_host [--step H] [--t-end T] [--logging on|off] [--csv FILE] [--set NAME=VALUE]...
- *            [--hostile] PLANT_DIR CONTROLLER_DIR
+ *            [--hostile] [--inputs-after-init] PLANT_DIR CONTROLLER_DIR
  *
  * --set gives plant parameters (Real, Integer or Boolean, by the model description).
+ * With start_at_trim, the plant inputs that have a calculated parameter trim.<input> and are
+ * not given by --set get its value in initialisation mode (as flexase.cosim does).
+ * --inputs-after-init only initialises both FMUs with nothing set but --set, prints
+ * "input <role> <name> start <start> value <value after initialisation>" for every input
+ * and exits.
  * --hostile calls fmi2Get/Set Real/Integer/Boolean/String on value reference 9999 and on a
  * reference of another type, on both instances, after instantiation and again after
  * initialisation, prints "hostile <call> -> <status>" for each, and exits 3 if one is fatal.
@@ -19,7 +24,7 @@
  * 17 significant digits.  Exit status: 0 done, 1 usage or model-description problem,
  * 2 a binary that does not load or an instance that is not created, 3 an FMI call that
  * returned a status other than fmi2OK.  Nothing here is specific to flexase but the
- * parameter name start_at_trim and the controller's y0.* / u0.* parameters.
+ * parameter name start_at_trim, the plant's trim.* and the controller's y0.* / u0.* parameters.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -297,10 +302,42 @@ static int hostile(Fmu *fmu, const char *when) {
     return fatal ? fail(3, "%s: a hostile call %s returned fmi2Fatal", fmu->role, when) : 0;
 }
 
+/* ---- inputs after initialisation ----------------------------------------------------------- */
+static int print_inputs(Fmu *fmu) {
+    for (int i = 0; i < fmu->n_vars; i++) {
+        Var *v = &fmu->vars[i];
+        if (strcmp(v->causality, "input") != 0 || strcmp(v->type, "Real") != 0) continue;
+        fmi2Real x;
+        CHECK(fmu, fmu->api.getReal(fmu->c, &v->vr, 1, &x));
+        printf("input %s %s start %s value %.17g\n", fmu->role, v->name, v->start, x);
+    }
+    return 0;
+}
+
+/* Plant in initialisation mode: each input with a trim.<input> (not given by --set) gets it. */
+static int feed_trim(Fmu *plant, const char **sets, int n_sets) {
+    for (int i = 0; i < plant->n_vars; i++) {
+        Var *v = &plant->vars[i];
+        if (strcmp(v->causality, "input") != 0 || strcmp(v->type, "Real") != 0) continue;
+        char name[300];
+        snprintf(name, sizeof name, "trim.%s", v->name);
+        Var *t = find(plant, name);
+        if (!t || strcmp(t->causality, "calculatedParameter") != 0) continue;
+        int given = 0;
+        size_t len = strlen(v->name);
+        for (int k = 0; k < n_sets; k++) given |= strncmp(sets[k], v->name, len) == 0 && sets[k][len] == '=';
+        if (given) continue;
+        fmi2Real x;
+        CHECK(plant, plant->api.getReal(plant->c, &t->vr, 1, &x));
+        if (x == x) CHECK(plant, plant->api.setReal(plant->c, &v->vr, 1, &x));  /* NaN: failed, reported */
+    }
+    return 0;
+}
+
 /* ---- the closed loop --------------------------------------------------------------------- */
 int main(int argc, char **argv) {
     double h = 0.01, t_end = 2.0;
-    int logging = 1, n_sets = 0, rc, hostile_calls = 0;
+    int logging = 1, n_sets = 0, rc, hostile_calls = 0, inputs_only = 0;
     const char *csv = NULL, *sets[64], *dirs[2];
     int n_dirs = 0;
     for (int i = 1; i < argc; i++) {
@@ -308,11 +345,12 @@ int main(int argc, char **argv) {
         else if (strcmp(argv[i], "--t-end") == 0 && i + 1 < argc) t_end = strtod(argv[++i], NULL);
         else if (strcmp(argv[i], "--logging") == 0 && i + 1 < argc) logging = strcmp(argv[++i], "off") != 0;
         else if (strcmp(argv[i], "--hostile") == 0) hostile_calls = 1;
+        else if (strcmp(argv[i], "--inputs-after-init") == 0) inputs_only = 1;
         else if (strcmp(argv[i], "--csv") == 0 && i + 1 < argc) csv = argv[++i];
         else if (strcmp(argv[i], "--set") == 0 && i + 1 < argc && n_sets < 64) sets[n_sets++] = argv[++i];
         else if (argv[i][0] != '-' && n_dirs < 2) dirs[n_dirs++] = argv[i];
         else return fail(1, "usage: fmi_host [--step H] [--t-end T] [--logging on|off] [--csv FILE] "
-                            "[--set NAME=VALUE]... [--hostile] PLANT_DIR CONTROLLER_DIR");
+                            "[--set NAME=VALUE]... [--hostile] [--inputs-after-init] PLANT_DIR CONTROLLER_DIR");
     }
     if (n_dirs != 2 || !(h > 0) || !(t_end > 0)) return fail(1, "need two FMU folders, H > 0 and T > 0");
 
@@ -363,7 +401,8 @@ int main(int argc, char **argv) {
     CHECK(&ctrl, ctrl.api.setupExperiment(ctrl.c, 0, 0.0, 0.0, 1, t_end));
 
     /* plant before initialisation: start at trim, parameters, the controller's u0 */
-    if (find(&plant, "start_at_trim") && (rc = set_value(&plant, "start_at_trim", "true"))) return rc;
+    if (!inputs_only && find(&plant, "start_at_trim") && (rc = set_value(&plant, "start_at_trim", "true")))
+        return rc;
     for (int i = 0; i < n_sets; i++) {
         char name[256];
         const char *eq = strchr(sets[i], '=');
@@ -372,8 +411,23 @@ int main(int argc, char **argv) {
         name[eq - sets[i]] = '\0';
         if ((rc = set_value(&plant, name, eq + 1))) return rc;
     }
+    if (inputs_only) {
+        CHECK(&plant, plant.api.enterInitializationMode(plant.c));
+        CHECK(&plant, plant.api.exitInitializationMode(plant.c));
+        CHECK(&ctrl, ctrl.api.enterInitializationMode(ctrl.c));
+        CHECK(&ctrl, ctrl.api.exitInitializationMode(ctrl.c));
+        if ((rc = print_inputs(&plant)) || (rc = print_inputs(&ctrl))) return rc;
+        CHECK(&ctrl, ctrl.api.terminate(ctrl.c));
+        CHECK(&plant, plant.api.terminate(plant.c));
+        ctrl.api.freeInstance(ctrl.c);
+        plant.api.freeInstance(plant.c);
+        free(plant.vars);
+        free(ctrl.vars);
+        return 0;
+    }
     CHECK(&plant, plant.api.setReal(plant.c, u_start_vr, (size_t)n_out, u_start));
     CHECK(&plant, plant.api.enterInitializationMode(plant.c));
+    if (find(&plant, "start_at_trim") && (rc = feed_trim(&plant, sets, n_sets))) return rc;
     CHECK(&plant, plant.api.exitInitializationMode(plant.c));
 
     double y[512], y_in[256], u[256];

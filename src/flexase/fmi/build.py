@@ -54,6 +54,7 @@ from flexase import settings
 from flexase.errors import FlexaseError, InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.controller_file import CONTROLLER_FILE_NAME, load_controller
+from flexase.fmi.input_starts import INPUT_STARTS_FILE, write_input_starts
 from flexase.fmi.portable import SHIPPED_KERNELS_DIR, compile_portable_kernels
 from flexase.fmi.pyhost import prepare_fmu
 from flexase.fmi.ssp import SSP_NAME, build_ssp
@@ -419,7 +420,9 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
     never bundles it) and the
     model file, validated first and staged as ``resources/model.toml``, where the slave
     finds it at build time (pythonfmu instantiates it once to write modelDescription.xml,
-    so the variable names are those of the model) and at run time.
+    so the variable names are those of the model) and at run time.  The trim of the
+    default parameters is written as ``resources/input_starts.json``: the inputs' start
+    values (:mod:`flexase.fmi.input_starts`).
 
     Parameters
     ----------
@@ -454,7 +457,8 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         bundled = Path(stage) / PLANT_MODEL_FILE_NAME
         bundled.write_bytes(model_path.read_bytes())
         package = stage_plant_runtime(stage)
-        extra = []
+        starts, _ = write_input_starts(model_path, Path(stage) / INPUT_STARTS_FILE)
+        extra = [starts]
         if ship_kernels:
             kernels = Path(stage) / SHIPPED_KERNELS_DIR
             if compile_portable_kernels(model_path, kernels):

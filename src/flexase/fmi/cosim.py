@@ -18,15 +18,21 @@ Initialisation handshake
    (if the plant has one) is set to ``start_at_trim``; constant ``gust`` entries are set;
    the controller-driven inputs get the controller's operating-point commands ``u0``
    (start values of its ``u0.<name>`` parameters); exogenous inputs get their t = 0 values.
-   Then the plant enters and exits initialisation, and its outputs ``y(0)`` are read.
+   Then the plant enters initialisation.  With ``start_at_trim``, every plant input that
+   has a calculated parameter ``trim.<input>`` (the trim of the plant's parameters, e.g.
+   at another payload) and is neither driven by ``gust``/``input_csv`` nor set as a
+   constant gets that value -- the controller-driven ones included, until the
+   controller's ``u(0)`` replaces them -- so the plant starts trimmed.  The plant exits
+   initialisation, and its outputs ``y(0)`` are read.
 3. Controller, in initialisation mode: if ``start_at_trim`` the operating-point
    parameters ``y0.<name>`` are set to the plant's initial outputs ``y(0)`` (so the run
    starts with zero deviation even if the plant's trim differs slightly from the design
    point -- the difference is reported in ``CosimResult.messages``); otherwise the
    controller keeps the ``y0`` of its controller file and sees ``y(0) - y0``.  With
    ``align_commands`` (and ``start_at_trim``) its command operating point ``u0.<name>`` is
-   set to the plant's inputs after initialisation (the trim's), so a controller designed
-   at another payload or airspeed holds this trim without an initial step.  Its inputs
+   set to the plant's trim ``trim.<name>`` (a plant without these parameters: its inputs
+   after initialisation), so a controller designed at another payload or airspeed holds
+   this trim without an initial step.  Its inputs
    are set to ``y(0)``, it exits initialisation, and its outputs ``u(0)`` are set as plant
    inputs.
 
@@ -261,6 +267,21 @@ def _exogenous(plant: Instance, driven: set[str], gust, input_csv):
 # --------------------------------------------------------------------------------------
 # the run
 # --------------------------------------------------------------------------------------
+TRIM_PREFIX = "trim."
+"""A plant FMU's calculated parameter ``trim.<input>`` is the trim value of ``<input>``."""
+
+
+def _plant_trim(plant: Instance) -> dict[str, float]:
+    """Input name -> the plant's ``trim.<input>`` calculated parameter (read in
+    initialisation mode), for the Real inputs that have one with a finite value (a plant
+    whose initialisation failed gives NaN: nothing is fed, the failure is reported)."""
+    names = [n for n, v in plant.vars.items() if v.causality == "input" and v.type == "Real"
+             and (t := plant.vars.get(TRIM_PREFIX + n)) is not None and t.causality == "calculatedParameter"
+             and t.type == "Real"]
+    values = plant.get_real([TRIM_PREFIX + n for n in names])
+    return {n: float(v) for n, v in zip(names, values) if np.isfinite(v)}
+
+
 def _fmt_t(t: float) -> str:
     return f"{t:.6g}"
 
@@ -441,6 +462,9 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
             plant.set_real(ctrl_out, u_start)
             plant.set_real(exo, w(0.0))
             plant.call("fmi2EnterInitializationMode", plant.fmu.enterInitializationMode)
+            trim = _plant_trim(plant) if start_at_trim else {}
+            fed = [n for n in trim if n not in signals and n not in constants]
+            plant.set_real(fed, [trim[n] for n in fed])
             plant.call("fmi2ExitInitializationMode", plant.fmu.exitInitializationMode)
             plant.initialised = True
             y_all = plant.get_real(plant_out)
@@ -463,7 +487,9 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
             if start_at_trim and align_commands:
                 if not all(n in ctrl.vars and ctrl.vars[n].causality == "parameter" for n in u0_names):
                     raise InputError("align_commands: the controller FMU has no u0.* parameters")
-                ctrl.set_real(u0_names, plant.get_real(ctrl_out))
+                aligned = [trim[n] for n in ctrl_out] if all(n in trim for n in ctrl_out) \
+                    else plant.get_real(ctrl_out)
+                ctrl.set_real(u0_names, aligned)
             ctrl.set_real(ctrl_in, y_init)
             ctrl.call("fmi2ExitInitializationMode", ctrl.fmu.exitInitializationMode)
             ctrl.initialised = True

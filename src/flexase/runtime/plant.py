@@ -302,14 +302,15 @@ class AircraftPlant:
         return darpa + float(self._u[-1])
 
     # -------------------------------------------------------------- initialisation
-    def initialize(self, start_at_trim: bool = False) -> None:
+    def initialize(self, start_at_trim: bool = False, *, inputs_at_trim: bool = True) -> None:
         """Set the initial state (time 0).
 
         ``start_at_trim``: trim the aircraft (:func:`flexase.solvers.trim.trim`), start from the
-        trimmed state and set the control/engine inputs to the trim values (inputs set
-        later override them).  Otherwise: the undeformed state, flying forward at the
-        airspeed for a free-flying model, with the inputs as they are set.  The initial
-        state is the reference of the Psi outputs.
+        trimmed state and, with ``inputs_at_trim``, set the control/engine inputs to the trim
+        values (inputs set later override them); with ``inputs_at_trim=False`` the inputs
+        stay as they are set (the trim's values are :meth:`trim_inputs`).  Otherwise: the
+        undeformed state, flying forward at the airspeed for a free-flying model, with the
+        inputs as they are set.  The initial state is the reference of the Psi outputs.
 
         Raises
         ------
@@ -333,17 +334,19 @@ class AircraftPlant:
                 raise PlantError(f"start_at_trim: {exc}") from None
             if not result.converged:
                 raise TrimFailed(f"start_at_trim: {result.message}")
-            self.trim = result
             x0 = np.array(result.state, float)
             u = np.array(result.inputs, float)
-            self._u[:self._nc] = np.degrees(u[:self._nc])
-            self._u[self._nc:-1] = u[self._nc:]
+            command = u.copy()  # rad, N: the surfaces and engines of the trimmed state
+            if self.actuators.violations(command):
+                raise PlantError(f"start_at_trim: the trim needs {'; '.join(self.actuators.violations(command))}, "
+                                 "beyond the actuator limits")
+            self.trim = result
+            if inputs_at_trim:
+                self._u[:self._nc] = np.degrees(u[:self._nc])
+                self._u[self._nc:-1] = u[self._nc:]
         else:
             x0 = self.system.initial_state()
-        command, _ = self.system_inputs()
-        if self.trim is not None and self.actuators.violations(command):
-            raise PlantError(f"start_at_trim: the trim needs {'; '.join(self.actuators.violations(command))}, "
-                             "beyond the actuator limits")
+            command, _ = self.system_inputs()
         self.servo = self.actuators.initial_state(command)
         self.x = x0
         self.x_ref = x0.copy()
@@ -352,6 +355,15 @@ class AircraftPlant:
         self.message = ""
         self.initialized = True
         self._outputs_cache = None
+
+    def trim_inputs(self) -> dict[str, float]:
+        """The control and engine inputs of the trim by input name (deg, N; the gust input
+        is not among them: its trim value is 0), or the current inputs without a trim."""
+        if self.trim is None:
+            return {n: v for n, v in self.inputs.items() if n != GUST_INPUT}
+        u = np.array(self.trim.inputs, float)
+        u[:self._nc] = np.degrees(u[:self._nc])
+        return {n: float(v) for n, v in zip(self.input_names[:-1], u)}
 
     def trim_values(self) -> dict[str, float]:
         """``alpha_deg``, ``thrust_per_engine_N``, ``flap_deg`` of the trim, or of the
