@@ -87,6 +87,7 @@ from pathlib import Path  # noqa: E402
 pyfmu_host.require(Path(__file__).resolve().parent, ("numpy", "scipy"), "FlexibleAircraft FMU")
 
 import math  # noqa: E402
+import weakref  # noqa: E402
 
 from pyfmu_checks import CheckedSlave, unit_definitions  # noqa: E402
 from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
@@ -193,6 +194,7 @@ class FlexibleAircraft(CheckedSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        me = weakref.proxy(self)  # the variables' getters and setters: no cycle (CheckedSlave)
         in_binary = pyfmu_host.register_clean_exit(self.resources, type(self).__name__)
         if in_binary:  # not at build time, where pythonfmu takes its own entry off sys.path
             pyfmu_host.leave_host_path(self.resources)
@@ -256,18 +258,18 @@ class FlexibleAircraft(CheckedSlave):
                              "initial state)" if name == TRIM_ALPHA else
                              f"trim value of input {name[len(TRIM_PREFIX):]}: feed it to fly trimmed "
                              "(without start_at_trim: the input at initialisation)"),
-                getter=lambda n=name: self._calculated(n)))
+                getter=lambda n=name: me._calculated(n)))
         for name in self._input_names:
             self.register_variable(Real(
                 name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                 description=_input_description(name),
-                getter=lambda n=name: self._inputs[n],
-                setter=lambda v, n=name: self._set_input(n, v)))
+                getter=lambda n=name: me._inputs[n],
+                setter=lambda v, n=name: me._set_input(n, v)))
         for name in self._output_names:
             self.register_variable(Real(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=self._output_description(name),
-                getter=lambda n=name: self._output(n)))
+                getter=lambda n=name: me._output(n)))
         self.register_variable(Boolean(
             "diverged", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
             initial=Fmi2Initial.exact,
@@ -275,23 +277,24 @@ class FlexibleAircraft(CheckedSlave):
                          "left the model's range of validity (flexase.dynamics.envelope: strip angle "
                          "of attack within 15 deg, pitch and roll within 60 deg, rotation-induced "
                          "speed at most the airspeed); every later doStep is then refused"),
-            getter=lambda: bool(self._plant is not None and self._plant.diverged)))
+            getter=lambda: bool(me._plant is not None and me._plant.diverged)))
         for name, (_, description) in self._limit_info.items():
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 initial=Fmi2Initial.exact, description=description,
-                getter=lambda n=name: self._params[n], setter=lambda v, n=name: self._set_parameter(n, v)))
+                getter=lambda n=name: me._params[n], setter=lambda v, n=name: me._set_parameter(n, v)))
 
     # ---- variables ------------------------------------------------------------------
     def _register_parameters(self, model) -> None:
         """The parameters of :data:`flexase.params.FMU_PARAMETERS`, in its order."""
+        me = weakref.proxy(self)
         kinds = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
         for f in FMU_PARAMETERS:
             self.register_variable(kinds[f.fmu_type](
                 f.name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 initial=Fmi2Initial.exact, description=f.description,
-                getter=lambda n=f.name: self._params[n],
-                setter=lambda v, n=f.name: self._set_parameter(n, v)))
+                getter=lambda n=f.name: me._params[n],
+                setter=lambda v, n=f.name: me._set_parameter(n, v)))
 
     def _output_description(self, name: str) -> str:
         if name in RIGID_BODY_OUTPUTS:

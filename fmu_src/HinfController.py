@@ -65,6 +65,7 @@ except ModuleNotFoundError:  # imported from its file, not from an FMU: the help
     import pyfmu_host
 
 import os  # noqa: E402
+import weakref  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 pyfmu_host.require(Path(__file__).resolve().parent, ("numpy",), "HinfController FMU")
@@ -257,6 +258,7 @@ class HinfController(CheckedSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        me = weakref.proxy(self)  # the variables' getters and setters: no cycle (CheckedSlave)
         if pyfmu_host.register_clean_exit(self.resources, type(self).__name__):
             pyfmu_host.leave_host_path(self.resources)  # not at build time: pythonfmu's own entry
         self.log(f"HinfController: {pyfmu_host.versions_line(('numpy',))}; compute path: numpy "
@@ -288,37 +290,37 @@ class HinfController(CheckedSlave):
             self.register_variable(Real(
                 name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                 description=f"measurement (absolute) [{data['input_units'][i]}]",
-                getter=lambda i=i: self._y[i],
-                setter=lambda v, i=i: self._set_vector(self._y, i, v, self._input_names[i]),
+                getter=lambda i=i: me._y[i],
+                setter=lambda v, i=i: me._set_vector(me._y, i, v, me._input_names[i]),
             ))
         for i, name in enumerate(self._output_names):
             self.register_variable(Real(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated if self._feedthrough[i] else Fmi2Initial.exact,
                 description=f"command (absolute) [{data['output_units'][i]}]",
-                getter=lambda i=i: self._outputs()[i],
+                getter=lambda i=i: me._outputs()[i],
             ))
         for i, name in enumerate(self._input_names):
             self.register_variable(Real(
                 f"y0.{name}", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 initial=Fmi2Initial.exact,
                 description=f"operating-point value of input {name}",
-                getter=lambda i=i: self._y0[i],
-                setter=lambda v, i=i: self._set_fixed(self._y0, i, v, f"y0.{self._input_names[i]}"),
+                getter=lambda i=i: me._y0[i],
+                setter=lambda v, i=i: me._set_fixed(me._y0, i, v, f"y0.{me._input_names[i]}"),
             ))
         for i, name in enumerate(self._output_names):
             self.register_variable(Real(
                 f"u0.{name}", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                 initial=Fmi2Initial.exact,
                 description=f"operating-point value of output {name}",
-                getter=lambda i=i: self._u0[i],
-                setter=lambda v, i=i: self._set_fixed(self._u0, i, v, f"u0.{self._output_names[i]}"),
+                getter=lambda i=i: me._u0[i],
+                setter=lambda v, i=i: me._set_fixed(me._u0, i, v, f"u0.{me._output_names[i]}"),
             ))
         self.register_variable(Boolean(
             "enabled", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable,
             initial=Fmi2Initial.exact,
             description="false: hold u = u0 and freeze the controller state",
-            setter=self._set_enabled,
+            setter=lambda v: me._set_enabled(v),
         ))
         self.register_variable(Integer(
             "nz", causality=Fmi2Causality.calculatedParameter, variability=Fmi2Variability.fixed,

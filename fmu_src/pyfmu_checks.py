@@ -31,13 +31,13 @@ Subclasses implement :meth:`CheckedSlave.step` instead of ``do_step`` and call
 FMU-state methods.  Standard library and pythonfmu only.
 """
 
-import gc
 import json
 import math
 import re
+import weakref
 from abc import abstractmethod
 
-from pythonfmu import Fmi2Slave
+from pythonfmu import Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -66,14 +66,26 @@ class CheckedSlave(Fmi2Slave):
     """pythonfmu slave base with FMI 2.0 call-sequence checks (see the module doc)."""
 
     def __init__(self, **kwargs):
-        # A freed instance is garbage in reference cycles (its variables' getters refer to
-        # it), which Python's cyclic collector frees late -- with the plant's arrays it
-        # held (measured: VmRSS +2 to +4 MB per instantiate/free cycle).  Collect them now.
-        gc.collect()
         super().__init__(**kwargs)
         self._phase = INSTANTIATED
         self._time = 0.0                 # where the next doStep must start [s]
         self._refusal: str | None = None  # set by an invalid fmi2SetFMUstate
+
+    def register_variable(self, var, nested: bool = True):
+        """pythonfmu's, with the default getter and setter (an attribute of the same name)
+        holding the slave weakly.
+
+        Every getter and setter of a slave refers to it through ``weakref.proxy(self)``, so
+        that the slave is in no reference cycle: when pythonfmu drops it at
+        ``fmi2FreeInstance`` it is freed at once, with the arrays it holds (in a cycle it
+        waited for Python's cyclic collector: VmRSS +2 to +4 MB per instantiate/free cycle).
+        """
+        me = weakref.proxy(self)
+        if var.getter is None and "." not in var.name:
+            var.getter = lambda: getattr(me, var.local_name)
+            if var.setter is None and hasattr(self, var.local_name) and var.variability != Fmi2Variability.constant:
+                var.setter = lambda v: setattr(me, var.local_name, v)
+        super().register_variable(var, nested)
 
     # ---- helpers ----------------------------------------------------------------------
     def error(self, message: str) -> None:

@@ -3,6 +3,7 @@ never take the host down, and the instance goes on exactly as a clean one."""
 
 from __future__ import annotations
 
+import gc
 import importlib.metadata
 import math
 import zipfile
@@ -316,3 +317,33 @@ def test_the_model_description_tells_the_truth(which, wing_fmu, small_controller
                if key != "offset"}
         want = SI_UNITS[name]
         assert set(got) == set(want) and all(math.isclose(got[k], want[k], rel_tol=1e-12) for k in want), (name, got)
+
+
+
+@pytest.mark.parametrize("which", ["FlexibleAircraft", "HinfController"])
+def test_a_freed_instance_is_freed_at_once_not_by_the_cyclic_collector(wing_fmu, small_controller_fmu, which):
+    """No reference cycle holds a slave (its getters hold it weakly): fmi2FreeInstance frees
+    it at once, and instantiation no longer runs gc.collect().  The instance is frozen
+    (gc.freeze: out of the collector's reach) once initialised, so only reference counting
+    can free it; the plant's stepping garbage made later is collected."""
+    host = Host(wing_fmu if which == "FlexibleAircraft" else small_controller_fmu)
+
+    def alive() -> set[int]:
+        return {id(o) for o in gc.get_objects() if type(o).__name__ in (which, "AircraftPlant")}
+
+    gc.collect()
+    before = alive()
+    fmu = host.new("freed", {"n_modes": 8} if which == "FlexibleAircraft" else {})
+    created = alive() - before
+    gc.freeze()
+    try:
+        fmu.doStep(0.0, H)
+        fmu.terminate()
+        fmu.freeInstance()
+        gc.collect()  # the objects made after the freeze only
+    finally:
+        gc.unfreeze()
+    left = alive() - before
+    assert len(created) == (2 if which == "FlexibleAircraft" else 1)  # the slave (and its plant)
+    assert left == set()
+    assert host.errors("freed") == []

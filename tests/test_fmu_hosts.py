@@ -116,14 +116,18 @@ def test_compliance_checker_simulates_both_fmus_cleanly(dist, tmp_path, name):
     assert data[-1, 0] == pytest.approx(10.0) and np.all(np.isfinite(data))
     md = {v.name: v for v in read_model_description(str(dist / f"{name}.fmu")).modelVariables}
     if name == "HinfController":
-        # inputs held at their start values, the design point y0: u = u0 throughout (to the
-        # 16 significant digits pythonfmu writes start values with: not always the last bit)
+        # inputs held at their start values, the design point y0: u = u0 throughout, to the
+        # bit (start values are written with an exact round trip)
         for j, col in enumerate(header[1:], start=1):
-            assert data[:, j] == pytest.approx(float(md[f"u0.{col}"].start), rel=1e-15, abs=1e-300), col
+            assert np.all(data[:, j] == float(md[f"u0.{col}"].start)), col
     else:
-        # started at the trim with the trim inputs and no gust: it stays there
+        # a host that sets nothing: the inputs' starts are the trim of the default
+        # parameters, so the plant stays at its trim (measured: v2 within 1.3e-12 m/s over 10 s)
         v2 = data[:, header.index("v2_mid")]
-        assert np.ptp(v2) < 1e-3 * abs(v2[0]) and abs(v2[0] - 12.2) < 0.2
+        assert abs(v2[0] - 12.2) < 0.2
+        for name in ("v2_mid", "v3_mid", "M2_mid", "pitch_deg"):
+            col = data[:, header.index(name)]
+            assert np.ptp(col) < 1e-9 * (1.0 + abs(col[0])), name
 
 
 def test_fmus_as_pythonfmu_writes_them_do_not_load_in_the_checker(python_host_dist, tmp_path):
