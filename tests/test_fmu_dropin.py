@@ -347,3 +347,17 @@ def test_a_freed_instance_is_freed_at_once_not_by_the_cyclic_collector(wing_fmu,
     assert len(created) == (2 if which == "FlexibleAircraft" else 1)  # the slave (and its plant)
     assert left == set()
     assert host.errors("freed") == []
+
+
+def test_numba_cache_dir_at_build_time_still_ships_the_kernels(wing_fmu, tmp_path, monkeypatch):
+    """numba caches in NUMBA_CACHE_DIR when it is set, where the build did not look: the FMU
+    shipped no kernels, silently.  The build compiles without it."""
+    elsewhere = tmp_path / "numba-cache"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(elsewhere))
+    notices: list[str] = []
+    fmu = build_plant_fmu(REPO / "models" / "flying_wing.toml", tmp_path / "out", notices=notices)
+    shipped = _shipped(fmu)
+    assert any(n.endswith(".nbc") for n in shipped) and shipped == _shipped(wing_fmu)
+    assert notices == []
+    # numba did not compile into NUMBA_CACHE_DIR (with it, a fresh kernel cache shipped nothing)
+    assert not elsewhere.exists() or not any(elsewhere.rglob("*.nbi"))

@@ -37,6 +37,7 @@ build's shared libpython and records the Python and packages the slave needs
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
 import re
 import shutil
@@ -412,7 +413,8 @@ def _user_path(text: str, bundled_name: str, user_path: Path) -> str:
 
 
 def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
-                    python_host_only: bool = False, ship_kernels: bool = True) -> Path:
+                    python_host_only: bool = False, ship_kernels: bool = True,
+                    notices: list[str] | None = None) -> Path:
     """Build ``FlexibleAircraft.fmu`` for a model file.
 
     ``fmu_src/FlexibleAircraft.py`` is built with two project files: the runtime part of the
@@ -436,6 +438,8 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         Ship the numba kernels compiled for the generic x86-64 CPU
         (``resources/numba_kernels``, :func:`compile_portable_kernels`), so that a first
         use on any machine loads them instead of compiling for half a minute.
+    notices : list of str, optional
+        Remarks are appended here (kernels that could not be shipped).
 
     Returns
     -------
@@ -463,6 +467,10 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
             kernels = Path(stage) / SHIPPED_KERNELS_DIR
             if compile_portable_kernels(model_path, kernels):
                 extra.append(kernels)
+            elif settings.numba_enabled() and importlib.util.find_spec("numba") is not None:
+                (notices if notices is not None else []).append(
+                    f"{PLANT_FMU_NAME} ships no compiled kernels (none in the kernel cache folder after "
+                    "compiling): its first use on a machine compiles them, about 30 s")
         try:
             fmu = build_pythonfmu(
                 fmu_src_dir() / "FlexibleAircraft.py", out_dir, [package, bundled, *extra, *_support_files()],
@@ -532,7 +540,7 @@ def build_all(
             plant = Path(shutil.copyfile(plant_fmu, stage / Path(plant_fmu).name))
         else:
             try:
-                plant = build_plant_fmu(model_path, stage, python_host_only=python_host_only)
+                plant = build_plant_fmu(model_path, stage, python_host_only=python_host_only, notices=notices)
             except NotImplementedError as exc:
                 plant = None
                 notices.append(f"plant FMU skipped: {exc}")

@@ -7,6 +7,7 @@ and how the FMU loads it.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from os import PathLike
@@ -55,7 +56,8 @@ def compile_portable_kernels(model_path: str | PathLike, dest: str | PathLike) -
     Runs a short plant of the model (trim, two steps) in a child process whose numba
     targets the generic CPU (:func:`flexase.dynamics.kernel_cache.portable_code`); its
     cache is the user's (``<digest>_generic``), so a second build with the same kernels
-    loads instead of compiling.
+    loads instead of compiling.  The child runs without ``NUMBA_CACHE_DIR``: numba would
+    cache there instead of next to the kernels, where the build collects the files.
 
     Returns
     -------
@@ -72,8 +74,9 @@ def compile_portable_kernels(model_path: str | PathLike, dest: str | PathLike) -
 
     if not settings.numba_enabled() or importlib.util.find_spec("numba") is None:
         return 0
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     run = subprocess.run([sys.executable, "-c", _WARM_UP, str(model_path), str(dest)],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, env=env)
     if run.returncode == 2:  # a model the plant refuses: building the slave reports it
         return 0
     if run.returncode != 0:
