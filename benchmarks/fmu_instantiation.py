@@ -11,7 +11,11 @@ controller once into a temporary folder, then runs each case in a fresh process
   one after the other in one process (the second must not compile again);
 * ``no_shipped``: ``XDG_CACHE_HOME`` empty and an FMU built without shipped kernels
   (what a first use cost before: numba compiles);
-* ``numpy``: ``FLEXASE_NUMBA=0``.
+* ``numpy``: ``FLEXASE_NUMBA=0``;
+* ``numba_host_cold`` / ``numba_host_warm``: an fmpy host that imported numba before the
+  FMU (its numba keeps native code: the shipped generic kernels do not apply), an empty
+  ``XDG_CACHE_HOME`` and then the same again -- what every Python host would pay if the
+  FMU switched numba to generic code in C hosts only.
 
 fmpy: CPU of the process between the calls (``time.process_time``); the plant's default
 basis unless ``--modes``.  C host: CPU of the whole ``fmi_host`` run (both FMUs loaded,
@@ -45,6 +49,8 @@ CASE = textwrap.dedent("""
     from fmpy.fmi2 import FMU2Slave
 
     fmu_path, n_modes, instances = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+    if sys.argv[4] == "1":
+        import numba  # noqa: F401  (a host with numba of its own, set up before the FMU)
     md = read_model_description(fmu_path)
     var = {v.name: v.valueReference for v in md.modelVariables}
     out = []
@@ -83,9 +89,9 @@ def _env(**extra) -> dict:
     return env
 
 
-def _fmpy_case(fmu: Path, n_modes: int, env: dict, instances: int = 1) -> list[dict]:
-    run = subprocess.run([sys.executable, "-c", CASE, str(fmu), str(n_modes), str(instances)], env=env,
-                         capture_output=True, text=True, check=True)
+def _fmpy_case(fmu: Path, n_modes: int, env: dict, instances: int = 1, host_numba: bool = False) -> list[dict]:
+    run = subprocess.run([sys.executable, "-c", CASE, str(fmu), str(n_modes), str(instances), str(int(host_numba))],
+                         env=env, capture_output=True, text=True, check=True)
     return json.loads(run.stdout.strip().splitlines()[-1])
 
 
@@ -117,7 +123,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         fmu = build_plant_fmu(MODEL, tmp / "shipped")
         bare = build_plant_fmu(MODEL, tmp / "bare", ship_kernels=False)
-        caches = {name: tmp / f"xdg-{name}" for name in ("cold", "no_shipped")}
+        caches = {name: tmp / f"xdg-{name}" for name in ("cold", "no_shipped", "numba_host")}
         for folder in caches.values():
             folder.mkdir()
         (tmp / "a-file").write_text("not a folder")  # no folder can be made under it, not even by root
@@ -126,9 +132,12 @@ def main(argv=None) -> int:
                  "warm": (fmu, {"XDG_CACHE_HOME": str(caches["cold"])}, 1),
                  "unwritable": (fmu, {"XDG_CACHE_HOME": str(caches["unwritable"])}, 2),
                  "no_shipped": (bare, {"XDG_CACHE_HOME": str(caches["no_shipped"])}, 1),
-                 "numpy": (fmu, {"FLEXASE_NUMBA": "0"}, 1)}
+                 "numpy": (fmu, {"FLEXASE_NUMBA": "0"}, 1),
+                 "numba_host_cold": (fmu, {"XDG_CACHE_HOME": str(caches["numba_host"])}, 1),
+                 "numba_host_warm": (fmu, {"XDG_CACHE_HOME": str(caches["numba_host"])}, 1)}
         for name, (path, extra, instances) in cases.items():
-            results[name] = {"fmpy": _fmpy_case(path, args.modes, _env(**extra), instances)}
+            results[name] = {"fmpy": _fmpy_case(path, args.modes, _env(**extra), instances,
+                                                host_numba=name.startswith("numba_host"))}
         compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
         if not args.no_c_host and compiler:
             exe = tmp / "fmi_host"
