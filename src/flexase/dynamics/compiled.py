@@ -23,6 +23,7 @@ from flexase.structure.recovery import DeformedShape
 __all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments"]
 
 _ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments, loop of a plant alone)
+_GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of state_gust_amplitudes after (x, w)
 
 
 class CompiledRates:
@@ -84,10 +85,13 @@ def gust_amplitudes(system, x, w):
     d = system.kernel_arrays
     if not d.gust_compiled or np.shape(w) != d.gust_code.shape:
         return None
-    shape = system.shape(x, store=False)
-    return loaded.rhs.gust_amplitudes(np.ascontiguousarray(w, dtype=float), shape.positions, shape.rotations,
-                                      d.reference_node, d.strip_nodes, d.strip_rotation, d.gust_fit, d.gust_code,
-                                      d.gust_y0, d.gust_length)
+    arguments = _GUST_ARGUMENTS.get(system)
+    if arguments is None:  # built once per system: the envelope asks after every step
+        arguments = _GUST_ARGUMENTS[system] = (
+            d.phi2, d.compliance, d.lengths, *d.path(), int(d.reference_node), int(d.n_nodes), int(d.i_q2),
+            int(d.i_quat), d.strip_nodes, d.strip_rotation, d.gust_fit, d.gust_code, d.gust_y0, d.gust_length)
+    return loaded.step.state_gust_amplitudes(np.ascontiguousarray(x, dtype=float),
+                                             np.ascontiguousarray(w, dtype=float), *arguments)
 
 
 def loop_arguments(data, rows_q1=None, offsets=None, rows_q2=None, psi_comp=None, psi_ref=None, y0=None, a=None,

@@ -137,6 +137,25 @@ def root_rotation_vector(quat, a):
 
 
 @jit()
+def state_gust_amplitudes(x, w, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
+                          ref, n_nodes, i_q2, i_quat, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
+                          gust_length):
+    """q1g w (N,) at the deformed shape of the state ``x``: :func:`kernels.shape_kernel`
+    then :func:`kernels.gust_amplitudes` in one call (the envelope's gust term; the
+    arguments those of the two kernels, ``n_nodes`` the number of nodes)."""
+    n_el = compliance.shape[0]
+    x2g = np.empty((n_el, 2, 6))
+    strain = np.empty((n_el, 2, 6))
+    pos = np.empty((n_nodes, 3))
+    rot = np.empty((n_nodes, 3, 3))
+    kernels.shape_kernel(x[i_q2:i_q2 + phi2.shape[0]], phi2, compliance, lengths, nodes, parents, element,
+                         reverse, rel_a, rel_b, offset, ref, x[i_quat:i_quat + 4], x[i_quat + 4:i_quat + 7], x2g,
+                         strain, pos, rot)
+    return kernels.gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
+                                   gust_length)
+
+
+@jit()
 def loop_rhs(s, u, w, rhs_args, loop):
     """d/dt of the state ``s``: the plant's (:func:`kernels.rhs_gust_kernel` with the inputs
     ``u`` and gust intensities ``w``) when ``loop`` has no controller, else the plant and
