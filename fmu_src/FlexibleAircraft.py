@@ -425,7 +425,8 @@ class FlexibleAircraft(CheckedSlave):
             state["plant"] = {"x": s.x.tolist(), "x_ref": s.x_ref.tolist(), "time": s.time,
                               "diverged": s.diverged, "message": s.message,
                               "jacobian": None if jac is None else jac.tolist(),
-                              "lu_dh": s.extra.get("lu_dh"), "servo": s.extra["servo"].tolist()}
+                              "lu_dh": s.extra.get("lu_dh"), "servo": s.extra["servo"].tolist(),
+                              "integrator": s.extra.get("integrator")}
         return state
 
     def invalid_state(self, state) -> str | None:
@@ -478,7 +479,7 @@ class FlexibleAircraft(CheckedSlave):
                 x=saved["x"], time=saved["time"], inputs=self._inputs, x_ref=saved["x_ref"],
                 diverged=saved["diverged"], message=saved["message"],
                 extra={"jacobian": saved.get("jacobian"), "lu_dh": saved.get("lu_dh"),
-                       "servo": saved.get("servo")}))
+                       "servo": saved.get("servo"), "integrator": saved.get("integrator")}))
             self._dirty = False
         else:
             self._plant = None

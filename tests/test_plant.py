@@ -262,6 +262,44 @@ def test_plant_state_get_and_set_reproduces_the_run(models_dir):
     assert plant.outputs() == first
 
 
+@pytest.mark.parametrize("u_g", [0.0, 2.0])
+def test_plant_steps_continue_one_run(models_dir, u_g):
+    """do_step after do_step carries the integrator's Newton rate estimate and Jacobian: 40
+    steps of 0.01 s after a flap step (and through a DARPA gust) equal one integrate() run
+    over 0.4 s (the same right-hand side, gust and compiled step) to rounding, with the same
+    rhs evaluations and solves.  Before the rate estimate was carried each do_step restarted
+    it: after the flap step, one more Newton iteration in most steps (through this gust the
+    stages take two iterations either way); a step from another time than the plant's
+    restarts it."""
+    from flexase.dynamics.compiled import fast_step
+    from flexase.dynamics.integrate import integrate
+
+    plant = AircraftPlant(models_dir / "flying_wing.toml", n_modes=16, gust=Gust(u_g_m_s=u_g, t_g_s=1.0))
+    plant.initialize(start_at_trim=True)
+    plant.set_input("flap_symmetric_deg", plant.inputs["flap_symmetric_deg"] + 1.0)
+    x0 = plant.x.copy()
+    system, (u, _) = plant.system, plant.system_inputs()
+    nu, h, n_steps = system.n_inputs, 0.01, 40
+    for k in range(n_steps):
+        assert plant.do_step(k * h, h), plant.message
+
+    def gust(t):
+        return np.array([plant.gust_intensity(t)])
+
+    one = integrate(lambda t, x, uw: system.rhs(x, uw[:nu], uw[nu:]),
+                    lambda t, x, uw: system.jacobian(x, uw[:nu], uw[nu:])[0], (0.0, n_steps * h), x0, h,
+                    inputs=lambda t: np.concatenate([u, gust(t)]), condense=system.layout.qa,
+                    fast_step=fast_step(system, u, gust=gust))
+    assert one.success and one.n_steps == plant.statistics["steps"] == n_steps
+    np.testing.assert_allclose(plant.x, one.x[-1], rtol=1e-10, atol=1e-12)
+    assert plant.statistics["rhs_evaluations"] == one.n_rhs_evals
+    assert plant.statistics["solves"] == one.n_solves
+    assert plant.statistics["jacobians"] == one.n_jacobian_evals
+    assert plant._jacobian_cache["eta"] < 1.0  # a rate measured, carried to the next step
+    assert plant.do_step(1.0, h)  # not the plant's time (0.4 s): the estimate starts afresh
+    assert plant.statistics["rhs_evaluations"] - one.n_rhs_evals >= 3  # the start's rate and 2 iterations
+
+
 def test_plant_divergence_flag(models_dir):
     # A strong gust far above the flutter speed with a tight divergence bound.
     plant = AircraftPlant(models_dir / "goland.toml", airspeed_m_s=200.0, modal_bound=200.0,

@@ -360,7 +360,10 @@ def integrate(
         Store every ``save_every``-th accepted step (the last one is always
         stored).
     jacobian_cache : dict, optional
-        Carries the Jacobian and its factorisation from one call to the next.
+        Carries the Jacobian and its factorisation (``J``, ``lu``, ``lu_dh``), the Newton
+        rate estimate (``eta``) and whether the Jacobian is due for a refresh (``stale``)
+        from one call to the next, for a call that continues the previous one's run (drop
+        ``eta`` and ``stale`` to start afresh).
     condense : slice, optional
         States whose Jacobian block is diagonal (the lag states), eliminated in the solves.
     fast_step : callable, optional
@@ -406,13 +409,15 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
     if jacobian_cache and jacobian_cache.get("J") is not None and jacobian_cache["J"].shape == (x.size, x.size):
         S.J, S.J_time, S.J_stale = jacobian_cache["J"], None, False
         S.lu, S.lu_dh = jacobian_cache.get("lu"), jacobian_cache.get("lu_dh")
+        S.eta = float(jacobian_cache.get("eta", 1.0))  # the run continues the one that left them
+        S.J_stale = bool(jacobian_cache.get("stale", False))
     ts, xs = [t0], [x.copy()]
     n_steps = n_rejected = 0
     status, success = "completed", True
 
     def result():
         if jacobian_cache is not None:
-            jacobian_cache.update(J=S.J, lu=S.lu, lu_dh=S.lu_dh)
+            jacobian_cache.update(J=S.J, lu=S.lu, lu_dh=S.lu_dh, eta=S.eta, stale=S.J_stale)
         return IntegrationResult(
             t=np.array(ts), x=np.array(xs).reshape(len(ts), x.size), status=status,
             success=success, n_steps=n_steps, n_jacobian_evals=S.n_J,

@@ -439,6 +439,7 @@ class AircraftPlant:
             self._bound = bound
         bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters.max_step_s - 1e-9)))
+        self._continue_run(t)
         watch = Watch(system, self.envelope, gust=gust, check_start=False)
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,
@@ -459,6 +460,16 @@ class AircraftPlant:
         self.x, self.servo = last[:n], last[n:]
         self.time = t + h
         return True
+
+    def _continue_run(self, t: float) -> None:
+        """Keep the integrator's Newton rate estimate and Jacobian-refresh flag of the last
+        step for a step from ``t`` that continues it (``t`` the plant's time: no jump, no
+        state set in between; :meth:`initialize` and :meth:`set_state` set them anew), else
+        drop them.  Inputs set in between do not drop them: held inputs change from step to
+        step the way a closed loop's commands do within one run, which carries them too."""
+        if not abs(t - self.time) <= 1e-9 * max(1.0, abs(t)):
+            self._jacobian_cache.pop("eta", None)
+            self._jacobian_cache.pop("stale", None)
 
     def applied_inputs(self) -> dict[str, float]:
         """The control and engine inputs the aircraft sees now, after the actuator limits
@@ -514,7 +525,9 @@ class AircraftPlant:
                                  # factorisation: a restored run refactorises identically
                                  # and repeats the original bit for bit
                                  "jacobian": cache.get("J"),
-                                 "lu_dh": cache.get("lu_dh") if cache.get("lu") is not None else None})
+                                 "lu_dh": cache.get("lu_dh") if cache.get("lu") is not None else None,
+                                 # its Newton rate estimate and refresh flag (the run continues)
+                                 "integrator": {k: cache[k] for k in ("eta", "stale") if k in cache}})
 
     def set_state(self, state: PlantState) -> None:
         """Restore a state from :meth:`get_state` (of a plant with the same parameters).
@@ -533,6 +546,10 @@ class AircraftPlant:
         if jac is not None and lu_dh is not None:
             self._jacobian_cache.update(lu_dh=float(lu_dh), lu=iteration_solver(
                 self._jacobian_cache["J"], float(lu_dh), self.system.layout.qa))
+        if jac is not None:
+            carried = state.extra.get("integrator") or {}
+            self._jacobian_cache.update({k: (float if k == "eta" else bool)(carried[k]) for k in ("eta", "stale")
+                                         if k in carried})
         self.x_ref = np.asarray(state.x_ref, float).copy()
         self.time = float(state.time)
         self.set_inputs(state.inputs)
