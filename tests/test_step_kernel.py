@@ -132,6 +132,10 @@ def test_closed_loop_gust_matches_the_numpy_loop(models_dir, controller16, n_mod
     assert np.abs(slow.x - slow.x[0]).max() > 1e-3
     assert np.abs(fast.x - slow.x).max() <= 1e-10 * np.abs(slow.x).max()
     assert np.abs(runs[0].commands - runs[1].commands).max() <= 1e-10 * np.abs(runs[1].commands).max()
+    for i in (0, 50, -1):  # the result's commands, from its outputs, are those of ClosedLoop.commands
+        x, z, _ = loop._split(fast.x[i])
+        assert np.array_equal(runs[0].commands[i], loop.commands(x, z))
+        assert np.array_equal(runs[0].outputs[i], loop.measure(x))
     for key in ("n_steps", "n_newton_iters", "n_solves", "n_jacobian_evals", "n_factorisations"):
         assert getattr(fast, key) == getattr(slow, key), key
     assert fast.n_rhs_evals == slow.n_rhs_evals + 1  # the kernel's rate at the last state, which Python skips

@@ -266,7 +266,8 @@ class ClosedLoop:
                                         on_step=watch, condense=lay.qa, fast_step=self.fast_step(inputs)))
         parts = [self._split(s) for s in result.x]
         outputs = np.array([self.measure(x) for x, _, _ in parts])
-        commands = np.array([self.commands(x, z) for x, z, _ in parts])
+        k = self.controller  # the commands of the measurements just evaluated (as self.commands)
+        commands = np.array([k.u0 + k.C @ z + k.D @ (y - k.y0) for (_, z, _), y in zip(parts, outputs)])
         plant_inputs = np.array([self.actuators.applied(a, self._held + self._map @ c)
                                  for (_, _, a), c in zip(parts, commands)])
         gusts = np.array([inputs(t) for t in result.t]).reshape(len(result.t), ng)
