@@ -88,6 +88,9 @@ PAPER = {
     # IV.D, closed-loop gusts
     "gusts_peak_thrust_change_N": PaperValue(1e-4, "Sec. IV.D text, Fig. 14-17 ('below 10^-4 N')", "max", 0.0),
     "gusts_peak_flap_deg": PaperValue(10.0, "Sec. IV.D text, Fig. 14-17 ('well within ... 10 deg')", "max", 0.0),
+    "gusts_flap_correlation": PaperValue(-0.9, "Sec. IV.D text, Fig. 14-15 ('almost opposite inputs to "
+                                         "simultaneous and differential flap'; read as a correlation of -0.9 "
+                                         "or below at every t_g)", "max", 0.0),
     "gusts_all_return": PaperValue(True, "Sec. IV.D text, Fig. 14-17 (the controller stabilises every case)",
                                    "equal"),
     "gusts_nonlinearity_2_m_s": NO_NUMBER,

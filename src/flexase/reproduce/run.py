@@ -11,6 +11,7 @@ every row, ``DIR/index.html`` the page.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import sys
 import time
@@ -23,8 +24,30 @@ from flexase.reproduce.sections import SECTIONS
 
 __all__ = ["DEFAULT_DESIGN_FILE", "ReproduceReport", "ReproduceSettings", "reproduce", "settings_for"]
 
-DEFAULT_DESIGN_FILE = "flying_wing_hinf.toml"
-"""The design file (in the models folder) of the paper's controller, Fig. 11-21."""
+DEFAULT_DESIGN_FILE = "flying_wing_hinf_paper.toml"
+"""The design file (in the models folder) of the controller of Fig. 11-21: the one that
+follows the paper's Sec. IV.C (``--spec models/flying_wing_hinf.toml`` runs the shipped
+default design instead)."""
+
+_REPO = Path(__file__).resolve().parents[3]
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the repository when it lies inside it, else as given."""
+    try:
+        return Path(path).resolve().relative_to(_REPO).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def _sha256(*paths: Path) -> str:
+    """One SHA-256 over the contents of ``paths`` (in order)."""
+    digest = hashlib.sha256()
+    for path in paths:
+        data = Path(path).read_bytes()
+        digest.update(len(data).to_bytes(8, "little"))
+        digest.update(data)
+    return digest.hexdigest()
 
 
 def _models_folder() -> Path:
@@ -75,12 +98,29 @@ class ReproduceSettings:
     workers: int | None = None
     scheduler: str | None = None
 
-    def key(self) -> dict:
-        """What a section's stored rows must have been computed with (not where they run)."""
+    def shown(self) -> dict:
+        """The settings as ``results.json`` records them: paths relative to the repository
+        (or as given), without where the grid runs."""
         data = dataclasses.asdict(self)
         for name in ("workers", "scheduler"):
             data.pop(name)
+        data["models"], data["spec"] = _shown(self.models), _shown(self.spec)
         return json.loads(json.dumps(data, default=str))
+
+    def key(self) -> dict:
+        """What a section's stored rows must have been computed with: the settings, the
+        contents (SHA-256) of the two models and the design file instead of their paths,
+        with the code of the sections, and the flexase version (not where the files lie or
+        the grid runs)."""
+        import flexase
+        from flexase.reproduce import sections
+
+        data = self.shown()
+        data.pop("models"), data.pop("spec")
+        data["inputs_sha256"] = _sha256(self.models / "goland.toml", self.models / "flying_wing.toml", self.spec,
+                                        Path(sections.__file__))
+        data["flexase_version"] = flexase.__version__
+        return data
 
 
 def settings_for(quick: bool = False, *, models=None, spec=None, workers: int | None = None,
@@ -180,12 +220,13 @@ def reproduce(out, settings: ReproduceSettings | None = None, *, progress: bool 
     cases = len(settings.boundary_u_g_m_s) * len(settings.boundary_t_g_s)
     bar = _Bar(sum(_WEIGHT.values()) + cases, stream=None if progress else _Null())
     rows, reused = [], []
+    key = settings.key()
     for name, run in SECTIONS.items():
         folder = out / name
         stored = folder / "rows.json"
         if stored.is_file():
             saved = json.loads(stored.read_text())
-            if saved.get("settings") == settings.key():
+            if saved.get("settings") == key:
                 rows += [rejudged(row) for row in saved["rows"]]
                 reused.append(name)
                 bar.step(f"{name} (from the earlier run)", _WEIGHT.get(name, cases))
@@ -200,10 +241,10 @@ def reproduce(out, settings: ReproduceSettings | None = None, *, progress: bool 
         for row in section:
             if row["figure"] is not None:
                 row["figure"] = f"{name}/{row['figure']}"
-        stored.write_text(json.dumps({"settings": settings.key(), "rows": section}, indent=1))
+        stored.write_text(json.dumps({"settings": key, "rows": section}, indent=1))
         rows += section
     counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
-    data = {"quick": settings.quick, "settings": settings.key(), "counts": counts, "rows": rows}
+    data = {"quick": settings.quick, "settings": settings.shown(), "counts": counts, "rows": rows}
     (out / "results.json").write_text(json.dumps(data, indent=1))
     write_page(out / "index.html", data, out)
     return ReproduceReport(rows=rows, counts=counts, reused=reused, files=["results.json", "index.html"])

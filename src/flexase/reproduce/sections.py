@@ -19,6 +19,10 @@ __all__ = ["SECTIONS"]
 WING, GOLAND = "flying_wing.toml", "goland.toml"
 TABLE5_TOP = 12
 """Table 5 lists the pairs among the largest this many of each rate."""
+TABLE5_READING = "full"
+"""The reading of Table 5's terms (:data:`flexase.analyses.contributions.READINGS`): the
+products of the full amplitudes, trim values included, the one whose magnitudes are the
+paper's (docs/paper.md)."""
 
 
 def goland(settings, out: Path) -> list[dict]:
@@ -158,6 +162,19 @@ def _thrust_and_flap(report) -> tuple[float, float]:
     return thrust, flap
 
 
+def _flap_correlation(report, t_g_s: float) -> float | None:
+    """Pearson correlation of the symmetric and differential flap over 0 <= t <= t_g of the
+    one case of a gust-response report (None without both flaps)."""
+    from flexase.analyses.design_checks import flap_correlation
+
+    names = list(report.channels)
+    if not {"flap_symmetric_deg", "flap_differential_deg"} <= set(names):
+        return None
+    r = report.responses[0]
+    return flap_correlation(r.t, r.per_unit[:, names.index("flap_symmetric_deg")],
+                            r.per_unit[:, names.index("flap_differential_deg")], t_g_s)
+
+
 def gust_responses(settings, out: Path) -> list[dict]:
     """Fig. 14-17: closed-loop DARPA gusts over duration (0.2 m/s) and strength (t_g = 0.5 s)."""
     from flexase.analyses.gust_response import closed_loop_gust_responses
@@ -166,11 +183,13 @@ def gust_responses(settings, out: Path) -> list[dict]:
     thrust = flap = 0.0
     returned = True
     nonlinear = None
+    correlations = []
     for t_g in settings.durations_s:
         r = closed_loop_gust_responses(wing, controller=controller, u_g_m_s=(0.2,), t_g_s=t_g,
                                        n_modes=settings.n_modes, out=out / f"duration_{t_g:g}s")
         thrust, flap = map(max, zip((thrust, flap), _thrust_and_flap(r)))
         returned &= r.success
+        correlations.append(_flap_correlation(r, t_g))
     r = closed_loop_gust_responses(wing, controller=controller, u_g_m_s=settings.strengths_m_s, t_g_s=0.5,
                                    n_modes=settings.n_modes, out=out / "strengths")
     thrust, flap = map(max, zip((thrust, flap), _thrust_and_flap(r)))
@@ -178,7 +197,13 @@ def gust_responses(settings, out: Path) -> list[dict]:
     nonlinear = max(r.cases[-1]["nonlinearity"].values())
     fig = "strengths/gust_response.png"
     first = f"duration_{settings.durations_s[0]:g}s/gust_response.png"
+    known = [c for c in correlations if c is not None]
+    each = " / ".join("-" if c is None else f"{c:+.3f}" for c in correlations)
+    durations = " / ".join(f"{t:g}" for t in settings.durations_s)
     return [
+        result_row("gusts_flap_correlation", f"largest Pearson correlation of the symmetric and differential "
+                   f"flap over the gust (0 <= t <= t_g), u_g = 0.2 m/s, t_g = {durations} s: {each}",
+                   "Fig. 14-15", max(known) if len(known) == len(correlations) else None, "", first),
         result_row("gusts_peak_thrust_change_N", "largest thrust command over the gusts of Fig. 14-17",
                    "Fig. 14-15", thrust, "N", first),
         result_row("gusts_peak_flap_deg", "largest flap command over the gusts of Fig. 14-17", "Fig. 14-15",
@@ -218,7 +243,8 @@ def contributions(settings, out: Path) -> list[dict]:
                                            states=["q1_2", "q2_7", *fig21], n_modes=settings.n_modes,
                                            out=out / "fig20")
     tables = closed_loop_contributions(wing, controller=controller, rows=["q1_2", "q1_3", "q1_7", "q2_7"],
-                                       top=TABLE5_TOP, n_modes=settings.n_modes, out=out)
+                                       top=TABLE5_TOP, n_modes=settings.n_modes, out=out,
+                                       reading=TABLE5_READING)
     energy = {e["mode"]: e for e in tables.energy}
     q1 = max(energy.values(), key=lambda e: e["q1_rms_J"] or 0.0)["mode"]
     q2 = max(energy.values(), key=lambda e: e["q2_rms_J"] or 0.0)["mode"]
@@ -243,7 +269,8 @@ def contributions(settings, out: Path) -> list[dict]:
             value = table["other_rms"][i]
         else:
             value = table["rms"][i][table["pairs"].index(column)] if column in table["pairs"] else None
-        rows.append(result_row(key, f"r.m.s. of {column} in the rate of {rate}", "Table 5",
+        rows.append(result_row(key, f"r.m.s. of {column} in the rate of {rate} ({TABLE5_READING} reading)",
+                               "Table 5",
                                None if value is None else float(value), "", "modal_amplitudes.png"))
     return rows
 
