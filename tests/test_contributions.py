@@ -216,3 +216,31 @@ def test_contributions_reading_and_window_errors(capsys, models_dir):
     with pytest.raises(SystemExit) as exc:
         main(["contributions", fw, "--reading", "trim"])
     assert exc.value.code == 2
+
+
+def test_only_the_deviation_reading_linearises(models_dir, monkeypatch):
+    """The full and increment readings take every term from the tensors: they never form
+    the Jacobian at the trim (the deviation reading subtracts it, once), and their numbers
+    are those of the linearised path's own terms at the trim state (increment 0)."""
+    structure = build_structure(load_model(models_dir / "flying_wing.toml"))
+    modes = structure.intrinsic(10, symmetric_only=True)
+    nodal, tensor = AeroelasticSystem(structure, modes), TensorSystem(structure, modes)
+    result = trim(nodal)
+    states = np.vstack([result.state, _deviations(nodal, result.state, 0.02, 2, 3)])
+    u, w = np.tile(result.inputs, (3, 1)), np.zeros((3, 0))
+    calls = []
+    jacobian = nodal.jacobian
+    monkeypatch.setattr(nodal, "jacobian", lambda *a, **k: calls.append(1) or jacobian(*a, **k))
+    tables = {reading: nonlinear_contributions(tensor, [0.0, 1.0, 2.0], states, u, w, result.state, result.inputs,
+                                               ["q1_2", "q2_7"], remainder_system=nodal, reading=reading)
+              for reading in ("full", "increment")}
+    assert calls == []
+    nonlinear_contributions(tensor, [0.0, 1.0, 2.0], states, u, w, result.state, result.inputs, ["q1_2"],
+                            remainder_system=nodal, reading="deviation")
+    assert calls == [1]
+    at_trim = {reading: nonlinear_contributions(tensor, [0.0], states[:1], u[:1], w[:1], result.state,
+                                                result.inputs, ["q1_2", "q2_7"], reading=reading)
+               for reading in ("full", "increment")}
+    assert at_trim["increment"].total_rms.max() == 0.0
+    assert at_trim["full"].total_rms.min() > 0.0
+    assert tables["full"].total_rms.min() > 0.0

@@ -246,8 +246,6 @@ class _PairModel:
         self.q1_rows, self.q2_rows = q1_rows, q2_rows
         self.x0, self.u0 = x0, u0
         self.w0 = np.zeros(len(system.gust_shapes))
-        self.f0 = exact.rhs(x0, u0, self.w0)
-        self.jx, self.ju, self.jw = exact.jacobian(x0, u0, self.w0)
         ct = system.tensors
         self.g1 = -ct.gamma1[q1_rows]  # (r1, Na, Na)
         self.g2 = -ct.gamma2[q1_rows]  # (r1, Ne, Ne)
@@ -258,11 +256,14 @@ class _PairModel:
             self.h3 = [h[q1_rows] for h in system.h3]
             self.h2 = system.h2[q1_rows]  # (r1, Na, n_lag, Na)
         self.a0 = system.aero_amplitudes(x0[lay.q1])
-        self.s0 = self._star(x0, self.w0)
-        self.qa0 = x0[lay.qa].reshape(lay.n_lag, lay.n_aero)
-        eta_g, deta_g = exact.gravity_terms(exact.shape(x0, derivatives=True), x0[lay.quat], jacobian=True)
-        self.g_0, self.g_jac = eta_g[q1_rows], deta_g[q1_rows]
         self.trim_family = self._products(x0, u0, self.w0) if reading == "increment" else None
+        if reading == "deviation":  # the linearisation about the trim: only this reading subtracts it
+            self.f0 = exact.rhs(x0, u0, self.w0)
+            self.jx, self.ju, self.jw = exact.jacobian(x0, u0, self.w0)
+            self.s0 = self._star(x0, self.w0)
+            self.qa0 = x0[lay.qa].reshape(lay.n_lag, lay.n_aero)
+            eta_g, deta_g = exact.gravity_terms(exact.shape(x0, derivatives=True), x0[lay.quat], jacobian=True)
+            self.g_0, self.g_jac = eta_g[q1_rows], deta_g[q1_rows]
 
     # The shape-dependent terms are taken from `exact`, whose right-hand side
     # at the same state has just computed (and kept) the deformed shape.
