@@ -128,3 +128,14 @@ def test_the_paper_table_is_well_formed():
     kinds = {"rel", "abs", "factor", "max", "min", "equal"}
     for key, paper in PAPER.items():
         assert paper == NO_NUMBER or (isinstance(paper, PaperValue) and paper.kind in kinds and paper.where), key
+
+
+def test_the_paper_page_links_its_figures_from_its_own_folder():
+    """docs/paper.md links figures relative to itself (GitHub and the site both resolve them)."""
+    import re
+
+    page = Path(__file__).resolve().parents[1] / "docs" / "paper.md"
+    links = re.findall(r"\]\(([^)\s]+\.png)\)", page.read_text(encoding="utf-8"))
+    assert links
+    for link in links:
+        assert (page.parent / link).is_file(), link

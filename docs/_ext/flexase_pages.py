@@ -101,15 +101,7 @@ class Reproduction(_Rendered):
         return out
 
 
-def _paper_figure_paths(app, docname, source):
-    """docs/paper.md names its figures from the repository's root (``docs/figures/...``);
-    in the site they are beside it."""
-    if docname == "paper":
-        source[0] = source[0].replace("](docs/figures/", "](figures/")
-
-
 def setup(app):
-    app.connect("source-read", _paper_figure_paths)
     app.add_directive("flexase-benchmarks", Benchmarks)
     app.add_directive("flexase-reproduction", Reproduction)
     return {"parallel_read_safe": True, "version": "1"}
