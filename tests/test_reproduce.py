@@ -13,6 +13,8 @@ import pytest
 
 from flexase.cli.main import main
 from flexase.reproduce import reproduce, settings_for
+from flexase.reproduce.run import COMPARE_FOLDER, CONTROLLER_SECTIONS
+from flexase.reproduce.sections import SECTIONS
 from flexase.reproduce.paper import CAPTIONS, NO_NUMBER, PAPER, PaperValue
 from flexase.reproduce.rows import ROW_KEYS, VERDICTS, verdict
 
@@ -91,7 +93,70 @@ def test_a_rerun_reuses_every_section(quick):
     out, data, _ = quick
     again = reproduce(out, settings_for(True, workers=1), progress=False)
     assert again.rows == data["rows"]
-    assert len(again.reused) == 8
+    assert sorted(again.reused) == sorted([*SECTIONS, *(f"{COMPARE_FOLDER}/{n}" for n in CONTROLLER_SECTIONS)])
+
+
+def test_the_paper_design_with_the_shipped_one_beside(quick):
+    """The default run is the paper's design; every controller-dependent result also carries
+    the shipped design's value and figure (from its own run in compare/), the rest none."""
+    out, data, _ = quick
+    assert data["settings"]["spec"] == "models/flying_wing_hinf_paper.toml"
+    assert data["settings"]["compare_spec"] == "models/flying_wing_hinf.toml"
+    assert not Path(data["settings"]["models"]).is_absolute()
+    rows = {r["id"]: r for r in data["rows"]}
+    assert rows["reduced_order_states"]["flexase_value"] == 20  # the paper's 20-state reduction
+    assert rows["reduced_order_states"]["compare_value"] == 30  # the shipped one keeps 30
+    stored = json.loads((out / COMPARE_FOLDER / "design" / "rows.json").read_text())
+    assert {r["id"]: r["flexase_value"] for r in stored["rows"]}["design_gust_peak_flap_deg"] == \
+        rows["design_gust_peak_flap_deg"]["compare_value"]
+    controller_ids = {r["id"] for r in data["rows"] if r["compare_figure"]}
+    assert {"fig19_returned_cases", "table4_q1_2_J", "gusts_flap_correlation"} <= controller_ids
+    assert "goland_flutter_speed_m_s" not in controller_ids
+    for r in data["rows"]:
+        assert (r["compare_figure"] is None) == (r["id"] not in controller_ids)
+        if r["compare_figure"]:
+            assert r["compare_figure"].startswith(f"{COMPARE_FOLDER}/") and (out / r["compare_figure"]).is_file()
+    assert all("(full reading)" in r["result"] for r in data["rows"] if r["id"].startswith("table5_"))
+
+
+def _models_copy(tmp_path):
+    import shutil
+
+    models = Path(__file__).resolve().parents[1] / "models"
+    folder = tmp_path / "models"
+    folder.mkdir(parents=True)
+    for name in ("goland.toml", "flying_wing.toml", "flying_wing_hinf.toml", "flying_wing_hinf_paper.toml"):
+        shutil.copy(models / name, folder / name)
+    return folder
+
+
+def test_the_reuse_key_follows_the_contents_not_the_paths(tmp_path):
+    """Stored sections are reused when the models and design file hold the same bytes (moved or
+    not) and never after an edit of either, or under another flexase version."""
+    import flexase
+
+    first = _models_copy(tmp_path / "a")
+    key = settings_for(True, models=first).key()
+    assert key == settings_for(True, models=_models_copy(tmp_path / "b")).key()
+    assert key["flexase_version"] == flexase.__version__ and "spec" not in key and "models" not in key
+    spec = first / "flying_wing_hinf_paper.toml"
+    spec.write_text(spec.read_text().replace("order = 20 ", "order = 22 "))
+    assert settings_for(True, models=first).key() != key
+    wing = _models_copy(tmp_path / "c") / "flying_wing.toml"
+    wing.write_text(wing.read_text() + "\n# an edit\n")
+    assert settings_for(True, models=wing.parent).key() != key
+    outside = settings_for(True, models=first).shown()
+    assert outside["models"] == str(first)  # outside the repository: as given
+
+
+def test_the_comparison_design_can_be_chosen_or_dropped(tmp_path, capsys):
+    folder = _models_copy(tmp_path)
+    assert settings_for(True, models=folder).compare_spec == folder / "flying_wing_hinf.toml"
+    assert settings_for(True, models=folder, spec=folder / "flying_wing_hinf.toml").compare_spec is None
+    assert settings_for(True, models=folder, compare_spec=None).compare_spec is None
+    assert main(["reproduce", "--quick", "--models", str(folder), "--compare-spec", str(tmp_path / "no.toml"),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "comparison design file" in capsys.readouterr().err
 
 
 def test_the_progress_bar(quick):

@@ -86,7 +86,13 @@ class Reproduction(_Rendered):
                     "``docs/data/reproduce/``.", ""]
         data = json.loads(path.read_text())
         quick = " with ``--quick`` (fewer modes, coarser grids)" if data["quick"] else ""
-        out = [f"From the latest run{quick}: {len(data['rows'])} results.", ""]
+        settings = data.get("settings", {})
+        spec, compare = Path(settings.get("spec") or "").name, settings.get("compare_spec")
+        compare = Path(compare).name if compare else None
+        beside = (f"; the results that depend on the controller also for ``{compare}`` (column "
+                  f"*{compare}*)") if compare else ""
+        out = [f"From the latest run{quick}: {len(data['rows'])} results, controller of Fig. 11-21 from "
+               f"``{spec}``{beside}.", ""]
         out += _table(["verdict", "results"], [[k, v] for k, v in data["counts"].items()])
         from flexase.reproduce.paper import CAPTIONS
 
@@ -95,8 +101,10 @@ class Reproduction(_Rendered):
             groups.setdefault(row["figure_ref"], []).append(row)
         for ref, rows in ((ref, rows) for ref, rows in groups.items() if rows):
             out += [ref, "~" * len(ref), "", f"*Paper:* {rows[0]['caption']}", ""]
-            out += _table(["result", "paper", "where", "flexase", "unit", "verdict"],
-                          [[r["result"], r["paper_value"], r["paper_where"], r["flexase_value"], r["unit"],
+            extra = [compare] if compare else []
+            out += _table(["result", "paper", "where", "flexase", *extra, "unit", "verdict"],
+                          [[r["result"], r["paper_value"], r["paper_where"], r["flexase_value"],
+                            *([r.get("compare_value")] if compare else []), r["unit"],
                             r["verdict"] + (f" ({r['why']})" if r["why"] else "")] for r in rows])
         return out
 

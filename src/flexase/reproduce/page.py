@@ -58,6 +58,9 @@ def write_page(path, data: dict, folder) -> None:
     """
     folder = Path(folder)
     rows, counts = data["rows"], data["counts"]
+    settings = data.get("settings", {})
+    spec, compare = Path(settings.get("spec") or "").name, settings.get("compare_spec")
+    compare = Path(compare).name if compare else None
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
            "<title>flexase against the paper</title>", f"<style>{_STYLE}</style></head><body>",
            "<h1>flexase against the paper</h1>",
@@ -65,6 +68,9 @@ def write_page(path, data: dict, folder) -> None:
            f"Aircraft</em>: every quantitative result, re-run by <code>flexase reproduce"
            f"{' --quick' if data['quick'] else ''}</code>"
            f"{' (reduced: fewer modes, coarser grids)' if data['quick'] else ''}.</p>",
+           f"<p>Controller of Fig. 11-21: <code>{html.escape(spec)}</code>"
+           + (f"; the results that depend on it are shown beside for <code>{html.escape(compare)}</code> "
+              "(its figures after the first design's)." if compare else ".") + "</p>",
            '<table class="summary"><tr><th>verdict</th><th>results</th></tr>']
     out += [f'<tr class="{_css(v)}"><td>{v}</td><td>{counts.get(v, 0)}</td></tr>' for v in VERDICTS]
     out.append(f"<tr><td><b>total</b></td><td><b>{len(rows)}</b></td></tr></table>")
@@ -74,17 +80,22 @@ def write_page(path, data: dict, folder) -> None:
     groups = {ref: group for ref, group in groups.items() if group}
     for ref, group in groups.items():
         out.append(f"<h2>{html.escape(ref)}</h2>")
-        figures = list(dict.fromkeys(r["figure"] for r in group if r["figure"]))
+        figures = list(dict.fromkeys([r["figure"] for r in group if r["figure"]]
+                                     + [r.get("compare_figure") for r in group if r.get("compare_figure")]))
         out.append(f'<div class="section"><div class="figures{" many" if len(figures) > 1 else ""}">')
         out += [_image(folder, name) for name in figures]
         out.append(f'</div><div class="caption">Paper: {html.escape(group[0]["caption"])}</div></div>')
-        out.append("<table><tr><th>result</th><th>paper</th><th>where</th><th>flexase</th><th>unit</th>"
+        beside = f"<th>{html.escape(compare)}</th>" if compare else ""
+        main = f", {html.escape(spec)}" if compare else ""
+        out.append(f"<table><tr><th>result</th><th>paper</th><th>where</th><th>flexase{main}</th>{beside}<th>unit</th>"
                    "<th>tolerance</th><th>verdict</th></tr>")
         for r in group:
             why = f'<div class="why">{html.escape(r["why"])}</div>' if r["why"] else ""
             out.append(f'<tr class="{_css(r["verdict"])}"><td>{html.escape(r["result"])}</td>'
                        f'<td>{html.escape(_value(r["paper_value"]))}</td><td>{html.escape(r["paper_where"] or "")}</td>'
-                       f'<td>{html.escape(_value(r["flexase_value"]))}</td><td>{html.escape(r["unit"])}</td>'
+                       f'<td>{html.escape(_value(r["flexase_value"]))}</td>'
+                       + (f'<td>{html.escape(_value(r.get("compare_value")))}</td>' if compare else "")
+                       + f'<td>{html.escape(r["unit"])}</td>'
                        f'<td>{html.escape(r["tolerance"] or "")}</td><td>{r["verdict"]}{why}</td></tr>')
         out.append("</table>")
     out.append("</body></html>")

@@ -28,6 +28,12 @@ DEFAULT_DESIGN_FILE = "flying_wing_hinf_paper.toml"
 """The design file (in the models folder) of the controller of Fig. 11-21: the one that
 follows the paper's Sec. IV.C (``--spec models/flying_wing_hinf.toml`` runs the shipped
 default design instead)."""
+COMPARE_DESIGN_FILE = "flying_wing_hinf.toml"
+"""The design file (in the models folder) whose results are shown beside: the shipped one."""
+CONTROLLER_SECTIONS = ("design", "gust_responses", "boundary", "contributions")
+"""The sections that depend on the controller (run again with the comparison design)."""
+COMPARE_FOLDER = "compare"
+"""Subfolder of the output holding the comparison design's sections."""
 
 _REPO = Path(__file__).resolve().parents[3]
 
@@ -67,6 +73,9 @@ class ReproduceSettings:
         Folder holding ``goland.toml``, ``flying_wing.toml`` and the design file.
     spec : Path
         The design file of the controller.
+    compare_spec : Path or None
+        A second design file whose controller-dependent results (:data:`CONTROLLER_SECTIONS`)
+        are shown beside (None: none).
     n_modes : int or None
         Modes of the flying wing (None: the policy's, 150).
     flutter_modes : int or None
@@ -95,6 +104,7 @@ class ReproduceSettings:
     boundary_u_g_m_s: tuple
     boundary_t_g_s: tuple
     boundary_t_end_s: float
+    compare_spec: Path | None = None
     workers: int | None = None
     scheduler: str | None = None
 
@@ -105,6 +115,7 @@ class ReproduceSettings:
         for name in ("workers", "scheduler"):
             data.pop(name)
         data["models"], data["spec"] = _shown(self.models), _shown(self.spec)
+        data["compare_spec"] = None if self.compare_spec is None else _shown(self.compare_spec)
         return json.loads(json.dumps(data, default=str))
 
     def key(self) -> dict:
@@ -116,17 +127,22 @@ class ReproduceSettings:
         from flexase.reproduce import sections
 
         data = self.shown()
-        data.pop("models"), data.pop("spec")
+        data.pop("models"), data.pop("spec"), data.pop("compare_spec")
         data["inputs_sha256"] = _sha256(self.models / "goland.toml", self.models / "flying_wing.toml", self.spec,
                                         Path(sections.__file__))
         data["flexase_version"] = flexase.__version__
         return data
 
 
-def settings_for(quick: bool = False, *, models=None, spec=None, workers: int | None = None,
-                 scheduler: str | None = None) -> ReproduceSettings:
+def settings_for(quick: bool = False, *, models=None, spec=None, compare_spec="default",
+                 workers: int | None = None, scheduler: str | None = None) -> ReproduceSettings:
     """The settings of a full run (the paper's grids, the policy's 150 modes) or of a quick
     one (20 modes, 3 payloads, a 2 x 2 Fig. 19 grid; every result still computed).
+
+    ``spec``: the design file (default :data:`DEFAULT_DESIGN_FILE` in the models folder);
+    ``compare_spec``: the design file shown beside it (``"default"``:
+    :data:`COMPARE_DESIGN_FILE` in the models folder unless ``spec`` is that file; None:
+    none).
 
     Raises
     ------
@@ -140,9 +156,17 @@ def settings_for(quick: bool = False, *, models=None, spec=None, workers: int | 
     design = Path(spec) if spec is not None else folder / DEFAULT_DESIGN_FILE
     if not design.is_file():
         raise InputError(f"design file {design}: no such file")
+    if compare_spec == "default":
+        shipped = folder / COMPARE_DESIGN_FILE
+        compare_spec = shipped if shipped.is_file() and shipped.resolve() != design.resolve() else None
+    if compare_spec is not None:
+        compare_spec = Path(compare_spec)
+        if not compare_spec.is_file():
+            raise InputError(f"comparison design file {compare_spec}: no such file")
     if workers is not None and workers < 1:
         raise InputError(f"workers = {workers}: must be >= 1")
-    common = {"models": folder, "spec": design, "workers": workers, "scheduler": scheduler}
+    common = {"models": folder, "spec": design, "compare_spec": compare_spec, "workers": workers,
+              "scheduler": scheduler}
     if quick:
         return ReproduceSettings(quick=True, n_modes=20, flutter_modes=None, payload_points=3,
                                  durations_s=(0.5, 2.0), strengths_m_s=(0.2, 2.0), boundary_u_g_m_s=(1.0, 2.0),
@@ -160,11 +184,13 @@ class ReproduceReport:
     Attributes
     ----------
     rows : list of dict
-        Every result (keys :data:`flexase.reproduce.rows.ROW_KEYS`).
+        Every result (keys :data:`flexase.reproduce.rows.ROW_KEYS`); with a comparison
+        design, ``compare_value`` and ``compare_figure`` too (None where the result does not
+        depend on the controller).
     counts : dict
         Rows per verdict.
     reused : list of str
-        Sections taken from an earlier run.
+        Sections taken from an earlier run (``compare/<section>`` for the comparison design).
     files : list of str
         ``results.json``, ``index.html``.
     """
@@ -201,9 +227,38 @@ _WEIGHT = {"goland": 1, "modes": 1, "payload": 4, "open_loop": 2, "design": 4, "
            "contributions": 4}
 
 
+def _section(name: str, run, settings: ReproduceSettings, folder: Path, key: dict, bar, prefix: str = ""):
+    """(rows, reused) of one section run into ``folder`` (its stored rows when they were
+    computed with ``key``); figure names relative to the output folder."""
+    stored = folder / "rows.json"
+    label = f"{prefix}{name}"
+    if stored.is_file():
+        saved = json.loads(stored.read_text())
+        if saved.get("settings") == key:
+            bar.step(f"{label} (from the earlier run)", _WEIGHT.get(name, _cases(settings)))
+            return [rejudged(row) for row in saved["rows"]], True
+    folder.mkdir(parents=True, exist_ok=True)
+    if name == "boundary":
+        section = run(settings, folder, on_case=lambda case: bar.step(
+            f"{prefix}Fig. 19 u_g = {case.u_g_m_s:g} m/s, t_g = {case.t_g_s:g} s: {case.outcome}"))
+    else:
+        section = run(settings, folder)
+        bar.step(label, _WEIGHT[name])
+    for row in section:
+        if row["figure"] is not None:
+            row["figure"] = f"{prefix}{name}/{row['figure']}"
+    stored.write_text(json.dumps({"settings": key, "rows": section}, indent=1))
+    return section, False
+
+
+def _cases(settings: ReproduceSettings) -> int:
+    return len(settings.boundary_u_g_m_s) * len(settings.boundary_t_g_s)
+
+
 def reproduce(out, settings: ReproduceSettings | None = None, *, progress: bool = True) -> ReproduceReport:
     """Run every section into the folder ``out`` (reusing what an earlier run with the same
-    settings left there) and write ``results.json`` and ``index.html``.
+    settings left there), the controller-dependent ones again into ``out/compare`` with the
+    comparison design, and write ``results.json`` and ``index.html``.
 
     Raises
     ------
@@ -217,32 +272,29 @@ def reproduce(out, settings: ReproduceSettings | None = None, *, progress: bool 
     settings = settings or settings_for()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cases = len(settings.boundary_u_g_m_s) * len(settings.boundary_t_g_s)
-    bar = _Bar(sum(_WEIGHT.values()) + cases, stream=None if progress else _Null())
+    compare = None if settings.compare_spec is None else \
+        dataclasses.replace(settings, spec=settings.compare_spec, compare_spec=None)
+    total = sum(_WEIGHT.values()) + _cases(settings)
+    if compare is not None:
+        total += sum(_WEIGHT.get(name, 0) for name in CONTROLLER_SECTIONS) + _cases(settings)
+    bar = _Bar(total, stream=None if progress else _Null())
     rows, reused = [], []
     key = settings.key()
     for name, run in SECTIONS.items():
-        folder = out / name
-        stored = folder / "rows.json"
-        if stored.is_file():
-            saved = json.loads(stored.read_text())
-            if saved.get("settings") == key:
-                rows += [rejudged(row) for row in saved["rows"]]
-                reused.append(name)
-                bar.step(f"{name} (from the earlier run)", _WEIGHT.get(name, cases))
-                continue
-        folder.mkdir(parents=True, exist_ok=True)
-        if name == "boundary":
-            section = run(settings, folder, on_case=lambda case: bar.step(
-                f"Fig. 19 u_g = {case.u_g_m_s:g} m/s, t_g = {case.t_g_s:g} s: {case.outcome}"))
-        else:
-            section = run(settings, folder)
-            bar.step(name, _WEIGHT[name])
-        for row in section:
-            if row["figure"] is not None:
-                row["figure"] = f"{name}/{row['figure']}"
-        stored.write_text(json.dumps({"settings": key, "rows": section}, indent=1))
+        section, again = _section(name, run, settings, out / name, key, bar)
         rows += section
+        reused += [name] if again else []
+    if compare is not None:
+        beside = {}
+        compare_key = compare.key()
+        for name in CONTROLLER_SECTIONS:
+            section, again = _section(name, SECTIONS[name], compare, out / COMPARE_FOLDER / name, compare_key,
+                                      bar, prefix=f"{COMPARE_FOLDER}/")
+            beside.update((row["id"], row) for row in section)
+            reused += [f"{COMPARE_FOLDER}/{name}"] if again else []
+        for row in rows:
+            other = beside.get(row["id"], {})
+            row["compare_value"], row["compare_figure"] = other.get("flexase_value"), other.get("figure")
     counts = {v: sum(r["verdict"] == v for r in rows) for v in VERDICTS}
     data = {"quick": settings.quick, "settings": settings.shown(), "counts": counts, "rows": rows}
     (out / "results.json").write_text(json.dumps(data, indent=1))
