@@ -244,3 +244,24 @@ def test_only_the_deviation_reading_linearises(models_dir, monkeypatch):
     assert at_trim["increment"].total_rms.max() == 0.0
     assert at_trim["full"].total_rms.min() > 0.0
     assert tables["full"].total_rms.min() > 0.0
+
+
+def test_named_pairs_are_listed_whatever_their_size(models_dir):
+    """``pairs`` adds columns to the ``top`` ones: the same r.m.s. as in the full table, and
+    ``other`` (one sample: |remainder - listed terms|) moves by at most the added term."""
+    structure = build_structure(load_model(models_dir / "flying_wing.toml"))
+    modes = structure.intrinsic(10, symmetric_only=True)
+    tensor = TensorSystem(structure, modes)
+    result = trim(AeroelasticSystem(structure, modes))
+    x = _deviations(tensor, result.state, 0.02, 1, 5)
+    u, w = result.inputs[None], np.zeros((1, 0))
+    args = (tensor, [0.0], x, u, w, result.state, result.inputs, ["q1_3"])
+    every = nonlinear_contributions(*args, reading="full")
+    top1 = nonlinear_contributions(*args, top=1, reading="full")
+    small = max((p for p in every.pairs if p not in top1.pairs), key=lambda p: every.rms[0, every.pairs.index(p)])
+    named = nonlinear_contributions(*args, top=1, reading="full", pairs=[small, "q9_9*q9_9"])
+    assert set(named.pairs) == {*top1.pairs, small}
+    value = every.rms[0, every.pairs.index(small)]
+    np.testing.assert_allclose(named.rms[0, named.pairs.index(small)], value, rtol=1e-12)
+    moved = abs(named.other_rms[0] - top1.other_rms[0])
+    assert 0.0 < moved <= value * (1 + 1e-12)

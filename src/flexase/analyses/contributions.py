@@ -328,7 +328,8 @@ class _PairModel:
 def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndarray,
                             inputs: np.ndarray, gusts: np.ndarray, x_trim: np.ndarray,
                             u_trim: np.ndarray, rows: list[str], *, top: int | None = None,
-                            remainder_system=None, reading: str = "deviation") -> NonlinearContributions:
+                            remainder_system=None, reading: str = "deviation",
+                            pairs: list[str] | None = None) -> NonlinearContributions:
     """Table 5 of a response.
 
     Parameters
@@ -351,6 +352,9 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     top : int, optional
         List only the pairs among the ``top`` largest of some row (the rest
         go into ``other``, computed exactly in a second pass).
+    pairs : list of str, optional
+        Pair labels (``"q2_7*q2_7"``, lower mode first) listed with the ``top`` ones
+        whatever their size (where they occur).
     remainder_system : AeroelasticSystem, optional
         The system whose right-hand side and Jacobian give the exact nonlinear
         remainder; by default ``system`` itself.  Pass the nodal system of the
@@ -416,7 +420,7 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     columns.sort(key=lambda c: -c[4].max())
     if top is not None and columns:
         table = np.array([c[4] for c in columns])
-        chosen = set()
+        chosen = {i for i, c in enumerate(columns) if c[0] in set(pairs or ())}
         for row in table.T:
             chosen.update(int(i) for i in np.argsort(-row, kind="stable")[:top] if row[i] > 0)
         if len(chosen) < len(columns):
@@ -489,7 +493,7 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
                               t_end: float = 20.0, step: float = 0.02, rows: list[str] | None = None,
                               top: int = 7, payload_kg: float | None = None, n_modes: int | None = None,
                               spec=None, out=None, reading: str = "deviation",
-                              window_s: float | None = None) -> ContributionsReport:
+                              window_s: float | None = None, pairs: list[str] | None = None) -> ContributionsReport:
     """Modal energy (Table 4) and nonlinear-coupling (Table 5) contributions of the closed
     loop through a DARPA gust of strength ``u_g_m_s`` [m/s] and duration ``t_g_s`` [s],
     simulated over ``t_end`` [s] with the fixed ``step`` [s].
@@ -498,7 +502,8 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
     the design file ``spec``, default the model's, if None).
     ``rows``: the rates of Table 5 (e.g. ``["q1_2", "q2_7"]``; default the 3 most
     energetic q1 and the most energetic q2); ``top``: list the pairs among the ``top``
-    largest of each rate; ``reading``: what a pair's contribution is (:data:`READINGS`);
+    largest of each rate, and the ``pairs`` (labels) whatever their size; ``reading``: what a
+    pair's contribution is (:data:`READINGS`);
     ``window_s``: average both tables over [0, window_s] [s] of the run (default: all of
     it).  With ``out`` the tables go to ``energy_contributions.csv``,
     ``nonlinear_contributions.csv`` and the two most energetic amplitudes to
@@ -541,7 +546,7 @@ def closed_loop_contributions(model, *, controller=None, u_g_m_s: float = 2.0, t
     rows = rows or ([f"q1_{j + 1}" for j in sorted(np.argsort(-energy.q1_rms_J)[:3])] + [f"q2_{top2 + 1}"])
     tensor = TensorSystem(system.structure, system.modes, gust_shapes=system.gust_shapes)
     table = nonlinear_contributions(tensor, t, states, plant_inputs, gusts, loop.x_trim, loop.u_trim,
-                                    rows, top=top, remainder_system=system, reading=reading)
+                                    rows, top=top, remainder_system=system, reading=reading, pairs=pairs)
     files = []
     if out is not None:
         from flexase.io import plots

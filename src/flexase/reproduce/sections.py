@@ -18,7 +18,7 @@ __all__ = ["SECTIONS"]
 
 WING, GOLAND = "flying_wing.toml", "goland.toml"
 TABLE5_TOP = 12
-"""Table 5 lists the pairs among the largest this many of each rate."""
+"""Table 5 lists the pairs among the largest this many of each rate, and the paper's columns."""
 TABLE5_READING = "full"
 """The reading of Table 5's terms (:data:`flexase.analyses.contributions.READINGS`): the
 products of the full amplitudes, trim values included, the one whose magnitudes are the
@@ -242,9 +242,11 @@ def contributions(settings, out: Path) -> list[dict]:
     responses = closed_loop_gust_responses(wing, controller=controller, u_g_m_s=(0.2, 2.0), t_g_s=1.0,
                                            states=["q1_2", "q2_7", *fig21], n_modes=settings.n_modes,
                                            out=out / "fig20")
+    paper_pairs = sorted({key.removeprefix("table5_")[5:] for key in _table_ids() if key.startswith("table5_")}
+                         - {"other"})
     tables = closed_loop_contributions(wing, controller=controller, rows=["q1_2", "q1_3", "q1_7", "q2_7"],
                                        top=TABLE5_TOP, n_modes=settings.n_modes, out=out,
-                                       reading=TABLE5_READING)
+                                       reading=TABLE5_READING, pairs=paper_pairs)
     energy = {e["mode"]: e for e in tables.energy}
     q1 = max(energy.values(), key=lambda e: e["q1_rms_J"] or 0.0)["mode"]
     q2 = max(energy.values(), key=lambda e: e["q2_rms_J"] or 0.0)["mode"]
