@@ -103,6 +103,9 @@ PAPER = {
     "table4_q1_7_J": _t4(6.25e1), "table4_q2_7_J": _t4(2.12e3), "table4_q1_9_J": _t4(6.22e-1),
     "table4_q2_9_J": _t4(1.23), "table4_q1_11_J": _t4(2.55), "table4_q2_11_J": _t4(2.57e1),
     "table4_q1_14_J": _t4(4.83e-1), "table4_q2_14_J": _t4(3.79),
+    # Table 4's in-plane modes 8 and 10 ("< 10^-6"; 13, 15, 17, 18 too)
+    **{f"table4_{family}_{mode}_J": PaperValue(1e-6, "Table 4 (u_g = 2 m/s, t_g = 1 s: '< 10^-6')", "max", 0.0)
+       for mode in (8, 10) for family in ("q1", "q2")},
     # Table 5, r.m.s. of the nonlinear couplings' contribution to each rate
     "table5_q1_2_q1_2*q1_2": _t5(147.6), "table5_q1_2_q1_3*q1_3": _t5(16.54),
     "table5_q1_3_q1_2*q1_3": _t5(805.18), "table5_q1_3_q1_2*q1_7": _t5(3.1275),
@@ -150,9 +153,26 @@ CAPTIONS = {
 }
 """Figure or table -> the paper's caption (shortened where it runs on)."""
 
-_TABLE45 = ("The energies depend on the controller, and the paper's is not published in full (flexase's "
-            "first, constant-weight design gave q1_2 786 J, the shipped one 5271 J): the gap is put down to "
-            "the controller, not confirmed.")
+_TABLE4 = ("Off, reason unknown. The four dominant entries keep the paper's ranking, with either design "
+           "(the shipped one gives nearly the same energies, so the controller is not the gap). Measured and "
+           "rejected, 150 modes (docs/paper.md, 'Table 4: what was tried'): the averaging window 5-60 s (q1_2 "
+           "/3.3 to /8, q2_7 /8.6 to /25), 100 or 200 modes (within 2%), an up-gust, the energy not relative to "
+           "the trim (q1_2 2.6x above, q1_7 7.7x below) or of the deviation (10^2-10^3 below). A spanwise 1-cos "
+           "of peak 1 instead of eq. 45's half cosine of peak 1/2 brings q1_2, q1_3 and q1_7 within 1.2-2.2x "
+           "but leaves q2_7 5.8x low, and is not what eq. 45 prints.")
+_IN_PLANE = ("Off, reason unknown. flexase's in-plane modes 8 and 10 have non-zero amplitudes at the deformed "
+             "227 kg trim (q1_8 -0.36, q2_8 1.88, q2_10 -3.14, 150 modes) and respond linearly to the vertical "
+             "gust through the deformed geometry (largest |q1_8 change| 0.38 at u_g = 0.2 m/s, 3.8 at 2 m/s); "
+             "the paper's < 1e-6 J means no such response there.")
+_TABLE5 = ("Off, reason unknown. In this (full) reading a term is dominated by its trim value (both designs give "
+           "it within 1%). The q2_7*q2_7 terms match the paper to 5%; the terms with the forward velocity q1_2 "
+           "do not (q1_2*q1_3 5x low, q1_2*q1_2 23x low). flexase lists the lag terms q1_k*qa_m apart, each "
+           "about equal to its q1_k*q1_m; the paper's H terms may hold both (still 2.6x low), not confirmed.")
+_OTHER = ("A different definition: flexase's 'other' is what its listed columns leave (the 12 largest pairs of "
+          "each rate and the paper's seven, gravity and the lag terms listed apart), not what the paper's "
+          "seven columns leave; not comparable cell by cell.")
+_DESIGN = ("The design file's weights are flexase's own (the paper's are not published in full): "
+           "flying_wing_hinf_paper.toml is tuned to 9-10 deg, other design files need not be.")
 WHY = {
     "trim_flap_deg_227kg": "On 150 modes flexase's flap sits 0.3-0.6 deg below Patil's at every payload, in the "
                            "rigid model too, which a nose-up moment of about 45 N m not given in Table 3 would "
@@ -165,10 +185,11 @@ WHY = {
                          "motion); the paper's system also holds the antisymmetric modes and their lag states.",
     "reduced_order_states": "The design file sets the reduced order ([reduction]); the shipped file keeps 30 "
                             "states, the paper 20.",
-    "design_gust_peak_flap_deg": "The shipped design file's weights are flexase's own; the paper's are not "
-                                 "published in full.",
-    "design_gust_peak_differential_flap_deg": "The shipped design file's weights are flexase's own; the "
-                                              "paper's are not published in full.",
+    "design_gust_peak_flap_deg": _DESIGN,
+    "design_gust_peak_differential_flap_deg": _DESIGN,
+    "gusts_flap_correlation": "Opposite while a short gust acts (t_g = 0.5 and 1 s: about -1), less so at 2 s, "
+                              "the same sign at 5 s (the value of each t_g is in the result): the paper says "
+                              "'almost opposite' without saying over what time; for long gusts, reason unknown.",
     "gusts_peak_thrust_change_N": "Not known for certain: the thrust command follows the design file's "
                                   "weights on the thrust channels, and the paper's are not published in full.",
     "trim_alpha_deg_227kg": "The full-payload trim converges slowly with modes (alpha 4.55 deg at 56 modes, "
@@ -180,16 +201,14 @@ WHY = {
                           "modes diverges here (docs/paper.md), with the fewer modes of --quick it may return.",
 }
 for _key in PAPER:
-    if _key.startswith(("table4_", "table5_")):
-        WHY.setdefault(_key, _TABLE45 if _key.startswith("table4_") else
-                       "Not known: Table 5's terms lie 10^2-10^4 above flexase's while Table 4's energies lie "
-                       "3-15x above; a different scaling of the terms in the paper is suspected, not confirmed.")
-WHY["table4_q2_14_J"] = WHY["table4_q2_11_J"] = _TABLE45
+    if _key.startswith("table4_"):
+        WHY.setdefault(_key, _IN_PLANE if PAPER[_key].kind == "max" else _TABLE4)
+    elif _key.startswith("table5_"):
+        WHY.setdefault(_key, _OTHER if _key.endswith("_other") else _TABLE5)
 """Result id -> one sentence on why flexase is off, as far as it is known."""
 
 WHY_MISSING = {
-    "table5_": "flexase's term is not among the largest pairs of this rate it lists (sections.TABLE5_TOP of "
-               "each rate): it is smaller than those and counted in 'other'.",
+    "table5_": "flexase's term is zero in this rate (the coupling does not occur in flexase's tensors).",
     "": "flexase computed no value here (see the result's description).",
 }
 """Result id prefix -> why flexase's value is missing (the longest matching prefix applies)."""

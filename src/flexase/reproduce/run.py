@@ -121,15 +121,18 @@ class ReproduceSettings:
     def key(self) -> dict:
         """What a section's stored rows must have been computed with: the settings, the
         contents (SHA-256) of the two models and the design file instead of their paths,
-        with the code of the sections, and the flexase version (not where the files lie or
+        with the code of the sections and the ids of the paper's results (not their values
+        or the reasons, judged anew), and the flexase version (not where the files lie or
         the grid runs)."""
         import flexase
         from flexase.reproduce import sections
+        from flexase.reproduce.paper import PAPER
 
         data = self.shown()
         data.pop("models"), data.pop("spec"), data.pop("compare_spec")
         data["inputs_sha256"] = _sha256(self.models / "goland.toml", self.models / "flying_wing.toml", self.spec,
                                         Path(sections.__file__))
+        data["results_sha256"] = hashlib.sha256("\n".join(PAPER).encode()).hexdigest()
         data["flexase_version"] = flexase.__version__
         return data
 
