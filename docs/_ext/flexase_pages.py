@@ -102,7 +102,8 @@ class Reproduction(_Rendered):
         for ref, rows in ((ref, rows) for ref, rows in groups.items() if rows):
             out += [ref, "~" * len(ref), "", f"*Paper:* {rows[0]['caption']}", ""]
             extra = [compare] if compare else []
-            out += _table(["result", "paper", "where", "flexase", *extra, "unit", "verdict"],
+            main = f"flexase, {spec}" if compare else "flexase"
+            out += _table(["result", "paper", "where", main, *extra, "unit", "verdict"],
                           [[r["result"], r["paper_value"], r["paper_where"], r["flexase_value"],
                             *([r.get("compare_value")] if compare else []), r["unit"],
                             r["verdict"] + (f" ({r['why']})" if r["why"] else "")] for r in rows])

@@ -165,9 +165,10 @@ _IN_PLANE = ("Off, reason unknown. flexase's in-plane modes 8 and 10 have non-ze
              "gust through the deformed geometry (largest |q1_8 change| 0.38 at u_g = 0.2 m/s, 3.8 at 2 m/s); "
              "the paper's < 1e-6 J means no such response there.")
 _TABLE5 = ("Off, reason unknown. In this (full) reading a term is dominated by its trim value (both designs give "
-           "it within 1%). The q2_7*q2_7 terms match the paper to 5%; the terms with the forward velocity q1_2 "
-           "do not (q1_2*q1_3 5x low, q1_2*q1_2 23x low). flexase lists the lag terms q1_k*qa_m apart, each "
-           "about equal to its q1_k*q1_m; the paper's H terms may hold both (still 2.6x low), not confirmed.")
+           "it within 1%). The q2_7*q2_7, q1_3*q1_3 and q1_2*q1_7 terms lie within 1.6x of the paper's; q1_2*q1_3 "
+           "is 5.1x low in the rates of q1_3 and q1_7 alike (the ratio of the two is the paper's, 3.34), and "
+           "q1_2*q1_2 23x low. flexase lists the lag terms q1_k*qa_m apart, each about equal to its q1_k*q1_m; "
+           "the paper's H terms may hold both (still 2.6x low), not confirmed.")
 _OTHER = ("A different definition: flexase's 'other' is what its listed columns leave (the 12 largest pairs of "
           "each rate and the paper's seven, gravity and the lag terms listed apart), not what the paper's "
           "seven columns leave; not comparable cell by cell.")
