@@ -24,7 +24,8 @@ Variables (value references in this order)
   default true for a free-flying model, false for a clamped one), ``gust_shape``
   (Integer, :data:`flexase.params.GUST_SHAPE_CODES`: 0 none, 1 cosine (eq. 45), 2
   one-minus-cosine, 3 uniform), ``u_g_m_s``, ``t_g_s``, ``gust_start_s`` (built-in DARPA
-  gust), ``max_step_s`` (internal integration step);
+  gust), ``max_step_s`` (internal integration step), ``sigma_m_s``, ``scale_length_m``,
+  ``seed``, ``fade_in_s`` (von Karman turbulence generated inside, when ``sigma_m_s > 0``);
 * calculated parameters ``alpha_deg``, ``thrust_per_engine_N``, ``flap_deg``: the trim
   (with ``start_at_trim``), else the initial state's angle of attack and the inputs set
   before initialisation;
@@ -93,7 +94,7 @@ from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
 from flexase.errors import FlexaseError  # noqa: E402
 from flexase.model import load_model  # noqa: E402
 from flexase.params import (DEFAULT_MAX_STEP_S, FMU_PARAMETERS, GUST_SHAPE_CODES, NO_GUST_CODE,  # noqa: E402
-                            Gust, gust_from_code)
+                            Gust, gust_from_parameters)
 from flexase.runtime.plant import RIGID_BODY_OUTPUTS, AircraftPlant, PlantError, PlantState, input_names  # noqa: E402
 from flexase.modal.basis import default_n_modes  # noqa: E402
 from flexase.threads import limit_blas_threads  # noqa: E402
@@ -298,7 +299,7 @@ class FlexibleAircraft(CheckedSlave):
         problem = None
         if name == "start_at_trim":
             value = bool(value)
-        elif name in ("n_modes", "gust_shape"):
+        elif name in ("n_modes", "gust_shape", "seed"):
             value = int(value)
             if name == "gust_shape" and value not in GUST_CODES:
                 problem = f"must be one of {sorted(GUST_CODES)}"
@@ -332,7 +333,7 @@ class FlexibleAircraft(CheckedSlave):
             bad = [f"{n} = {p[n]!r}" for n in (*_REAL_PARAMETERS, *self._limit_info) if not math.isfinite(p[n])]
             if bad:
                 raise PlantError(f"non-finite parameter(s) {', '.join(bad)}")
-            gust = gust_from_code(p["gust_shape"], p["u_g_m_s"], p["t_g_s"], p["gust_start_s"], error=PlantError)
+            gust = gust_from_parameters(p, error=PlantError)  # DARPA gust or von Karman turbulence
             plant = AircraftPlant(
                 self._model, airspeed_m_s=p["airspeed_m_s"], air_density_kg_m3=p["air_density_kg_m3"],
                 payload_kg=p["payload_kg"] if self._model.payload is not None else None,

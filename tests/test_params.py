@@ -13,7 +13,8 @@ import pytest
 from flexase.aero.gust import GustShape, darpa_intensity, one_minus_cosine_intensity
 from flexase.errors import InputError, PlantError
 from flexase.params import (FMU_PARAMETERS, GUST_KINDS, GUST_SHAPE_CODES, GUST_SHAPES, NO_GUST_CODE,
-                            PLANT_FIELDS, Gust, PlantParameters, gust_from_code, gust_shape_code)
+                            PLANT_FIELDS, Gust, PlantParameters, gust_from_code, gust_from_parameters,
+                            gust_shape_code)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -21,8 +22,9 @@ REPO = Path(__file__).resolve().parents[1]
 # ------------------------------------------------------------------------------ Gust
 def test_gust_defaults_and_fmu_parameters():
     g = Gust(u_g_m_s=0.2, t_g_s=1.0, gust_start_s=0.5, shape="uniform")
-    assert g.fmu_parameters() == {"gust_shape": 3, "u_g_m_s": 0.2, "t_g_s": 1.0, "gust_start_s": 0.5}
-    assert Gust().fmu_parameters() == {"gust_shape": 1, "u_g_m_s": 0.0, "t_g_s": 1.0, "gust_start_s": 0.0}
+    none = {"sigma_m_s": 0.0, "scale_length_m": 762.0, "seed": 0, "fade_in_s": 0.0}
+    assert g.fmu_parameters() == {"gust_shape": 3, "u_g_m_s": 0.2, "t_g_s": 1.0, "gust_start_s": 0.5, **none}
+    assert Gust().fmu_parameters() == {"gust_shape": 1, "u_g_m_s": 0.0, "t_g_s": 1.0, "gust_start_s": 0.0, **none}
     assert Gust.none() is None
     assert Gust.fmu_parameters_of(None)["gust_shape"] == NO_GUST_CODE == 0
     assert isinstance(Gust(u_g_m_s=np.float64(2.0)).u_g_m_s, float)
@@ -39,10 +41,36 @@ def test_gust_defaults_and_fmu_parameters():
     (dict(kind="sharp_edged"), "kind"),
     (dict(kind="one_minus_cosine"), "gradient_length_m"),
     (dict(gradient_length_m=10.0), "gradient_length_m"),
+    (dict(sigma_m_s=1.0), "sigma_m_s"),
+    (dict(kind="von_karman", sigma_m_s=1.0, scale_length_m=100.0), "seed"),
+    (dict(kind="von_karman", sigma_m_s=-1.0, scale_length_m=100.0, seed=1), "sigma_m_s"),
+    (dict(kind="von_karman", sigma_m_s=0.0, scale_length_m=100.0, seed=1), "sigma_m_s"),
+    (dict(kind="von_karman", sigma_m_s=1.0, scale_length_m=0.0, seed=1), "scale_length_m"),
+    (dict(kind="von_karman", sigma_m_s=1.0, scale_length_m=10.0, seed=-2), "seed"),
+    (dict(kind="von_karman", sigma_m_s=1.0, scale_length_m=10.0, seed=1.5), "seed"),
+    (dict(kind="von_karman", sigma_m_s=1.0, scale_length_m=10.0, seed=1, u_g_m_s=1.0), "u_g_m_s"),
 ])
 def test_gust_rejects_bad_fields_naming_them(kwargs, name):
     with pytest.raises(InputError, match=name):
         Gust(**kwargs)
+
+
+def test_a_von_karman_gust_round_trips_through_its_fmu_parameters():
+    """The turbulence travels to the plant FMU as sigma, L, seed, fade-in and the record's
+    length t_g_s; sigma_m_s = 0 is no turbulence; a DARPA strength beside it is refused."""
+    g = Gust.von_karman(1.5, 100.0, 7, 30.0, fade_in_s=2.0, gust_start_s=0.5)
+    assert (g.kind, g.shape, g.u_g_m_s, g.t_g_s, g.seed) == ("von_karman", "uniform", 0.0, 30.0, 7)
+    values = g.fmu_parameters()
+    assert values == {"gust_shape": 3, "u_g_m_s": 0.0, "t_g_s": 30.0, "gust_start_s": 0.5, "sigma_m_s": 1.5,
+                      "scale_length_m": 100.0, "seed": 7, "fade_in_s": 2.0}
+    assert gust_from_parameters(values) == g
+    assert gust_from_parameters({**values, "seed": 7.0}) == g  # an FMU host may hand an integral float
+    assert gust_from_parameters({**values, "sigma_m_s": 0.0}).kind == "darpa"
+    with pytest.raises(PlantError, match="one gust kind at a time"):
+        gust_from_parameters({**values, "u_g_m_s": 1.0}, error=PlantError)
+    with pytest.raises(InputError, match="sigma_m_s != 0 needs a gust_shape"):
+        gust_from_parameters({**values, "gust_shape": 0})
+    assert [f.name for f in FMU_PARAMETERS][-4:] == ["sigma_m_s", "scale_length_m", "seed", "fade_in_s"]
 
 
 def test_one_minus_cosine_gust_is_the_darpa_profile_of_duration_2h_over_v():
@@ -75,7 +103,7 @@ def test_the_shapes_are_the_aero_constructors():
     for shape in GUST_SHAPES:
         assert getattr(GustShape, shape)().name == shape
     assert sorted(GUST_SHAPE_CODES.values()) == list(range(1, len(GUST_SHAPES) + 1))
-    assert GUST_KINDS == ("darpa", "one_minus_cosine")
+    assert GUST_KINDS == ("darpa", "one_minus_cosine", "von_karman")
 
 
 def test_the_shapes_codes_and_kinds_have_one_home():
@@ -89,7 +117,7 @@ def test_the_shapes_codes_and_kinds_have_one_home():
     assert design_spec.GUST_SHAPES is params.GUST_SHAPES and spec.GUST_SHAPES is params.GUST_SHAPES
     assert case_data.GUST_KINDS is params.GUST_KINDS
     spelled = re.compile(r"""[([]\s*["']cosine["']\s*[:,]\s*\d*\s*,?\s*["']one_minus_cos["']|"""
-                         r"""["']one_minus_cos["']\s*:\s*\d|["']darpa["']\s*,\s*["']one_minus_cosine["']\s*\)""")
+                         r"""["']one_minus_cos["']\s*:\s*\d|["']darpa["']\s*,\s*["']one_minus_cosine["']\s*[,)]""")
     sources = [*(REPO / "src" / "flexase").rglob("*.py"), *(REPO / "fmu_src").glob("*.py")]
     found = [str(p.relative_to(REPO)) for p in sources if p.name != "params.py" and spelled.search(p.read_text())]
     assert found == []

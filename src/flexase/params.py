@@ -30,7 +30,8 @@ from flexase.errors import InputError, PlantError
 
 __all__ = ["DEFAULT_MAX_STEP_S", "FMU_PARAMETERS", "Field", "GUST_FIELDS", "GUST_KINDS", "GUST_SHAPES",
            "GUST_SHAPE_CODES", "Gust", "MODAL_BOUND", "NO_GUST_CODE", "PLANT_FIELDS", "PlantParameters",
-           "START_AT_TRIM", "gust_from_code", "gust_shape_code"]
+           "START_AT_TRIM", "TURBULENCE_FIELDS", "DEFAULT_SCALE_LENGTH_M", "gust_from_code",
+           "gust_from_parameters", "gust_shape_code"]
 
 GUST_SHAPE_CODES = {"cosine": 1, "one_minus_cos": 2, "uniform": 3}
 """Spatial gust shapes (:class:`flexase.aero.gust.GustShape` constructors, centred on the
@@ -40,10 +41,14 @@ GUST_SHAPES = tuple(GUST_SHAPE_CODES)
 """The spatial gust shapes, in code order."""
 NO_GUST_CODE = 0
 """``gust_shape`` code of "no gust shape" (:class:`Gust` ``None``)."""
-GUST_KINDS = ("darpa", "one_minus_cosine")
-"""Time profiles: ``"darpa"`` (eq. 45, duration ``t_g_s``) and ``"one_minus_cosine"`` (a
+GUST_KINDS = ("darpa", "one_minus_cosine", "von_karman")
+"""Time profiles: ``"darpa"`` (eq. 45, duration ``t_g_s``), ``"one_minus_cosine"`` (a
 discrete 1-cos gust of gradient length H met at airspeed V, ``t_g = 2 H / V``: the same
-profile, :func:`flexase.aero.gust.one_minus_cosine_intensity`)."""
+profile, :func:`flexase.aero.gust.one_minus_cosine_intensity`) and ``"von_karman"``
+(continuous turbulence of r.m.s. ``sigma_m_s`` and scale length ``scale_length_m`` from
+seeded white noise, a record of ``t_g_s``: :func:`flexase.aero.turbulence.turbulence_of`)."""
+DEFAULT_SCALE_LENGTH_M = 762.0
+"""Default von Karman scale length [m] (2500 ft, CS-25.341(b))."""
 DEFAULT_MAX_STEP_S = 0.01
 """Default largest internal integration step of the plant [s]."""
 MODAL_BOUND = 1e6
@@ -126,7 +131,16 @@ GUST_FIELDS = (
     Field("gust_start_s", "s", "Real", "DARPA gust onset time"),
 )
 """The gust's FMU parameters (``gust_shape`` code, strength, duration, onset)."""
-_GF = {f.name: f for f in GUST_FIELDS}
+TURBULENCE_FIELDS = (
+    Field("sigma_m_s", "m/s", "Real", "von Karman turbulence r.m.s. vertical velocity (> 0: turbulence of "
+          "duration t_g_s from gust_start_s instead of the DARPA gust; 0 = none)", minimum=0.0),
+    Field("scale_length_m", "m", "Real", "von Karman turbulence scale length L, > 0", minimum=0.0, exclusive=True),
+    Field("seed", "", "Integer", "seed of the von Karman turbulence's white noise, >= 0", minimum=0),
+    Field("fade_in_s", "s", "Real", "half-cosine fade-in of the von Karman turbulence, >= 0", minimum=0.0),
+)
+"""The von Karman turbulence's FMU parameters (after ``max_step_s``: the earlier value
+references stay as they were)."""
+_GF = {f.name: f for f in (*GUST_FIELDS, *TURBULENCE_FIELDS)}
 _GRADIENT_LENGTH = Field("gradient_length_m", "m", "Real", "gradient length H of a 1-cos gust, > 0",
                          minimum=0.0, exclusive=True, fmu=False)
 _AIRSPEED = Field("airspeed_m_s", "m/s", "Real", "airspeed", minimum=0.0, exclusive=True, fmu=False)
@@ -148,26 +162,46 @@ def gust_shape_code(shape: str | None) -> int:
         raise InputError(f"gust_shape = {shape!r} out of range: one of {GUST_SHAPES} or None") from None
 
 
-def gust_from_code(code, u_g_m_s=0.0, t_g_s=1.0, gust_start_s=0.0, error=InputError) -> "Gust | None":
-    """The gust of the FMU parameter values (``gust_shape`` code 0: None).
+def gust_from_code(code, u_g_m_s=0.0, t_g_s=1.0, gust_start_s=0.0, error=InputError, *, sigma_m_s=0.0,
+                   scale_length_m=DEFAULT_SCALE_LENGTH_M, seed=0, fade_in_s=0.0) -> "Gust | None":
+    """The gust of the FMU parameter values (``gust_shape`` code 0: None); ``sigma_m_s > 0``
+    makes it von Karman turbulence (:meth:`Gust.von_karman`, a record of ``t_g_s``).
 
     Raises
     ------
     InputError (or ``error``)
-        A code outside :data:`GUST_SHAPE_CODES` or a value out of range (named).
+        A code outside :data:`GUST_SHAPE_CODES` or a value out of range (named); both a
+        DARPA strength and a turbulence intensity.
     """
     shapes = {v: k for k, v in GUST_SHAPE_CODES.items()}
     code = _integer(code, _GF["gust_shape"], error)
+    sigma = _number(sigma_m_s, _GF["sigma_m_s"], error)
     if code == NO_GUST_CODE:
         if _number(u_g_m_s, _GF["u_g_m_s"], error) != 0.0:
             raise error("u_g_m_s != 0 needs a gust_shape")
+        if sigma != 0.0:
+            raise error("sigma_m_s != 0 needs a gust_shape")
         return None
     if code not in shapes:
         raise error(f"gust_shape = {code} out of range: must be one of {[NO_GUST_CODE, *sorted(shapes)]}")
     try:
+        if sigma > 0.0:
+            if _number(u_g_m_s, _GF["u_g_m_s"], error) != 0.0:
+                raise error(f"u_g_m_s = {u_g_m_s:g} and sigma_m_s = {sigma:g}: one gust kind at a time (a DARPA "
+                            "gust, or turbulence with u_g_m_s = 0)")
+            return Gust.von_karman(sigma, scale_length_m, _integer(seed, _GF["seed"], error), t_g_s,
+                                   fade_in_s=fade_in_s, gust_start_s=gust_start_s, shape=shapes[code])
         return Gust(u_g_m_s=u_g_m_s, t_g_s=t_g_s, gust_start_s=gust_start_s, shape=shapes[code])
     except InputError as exc:
         raise error(str(exc)) from None
+
+
+def gust_from_parameters(values: dict, error=InputError) -> "Gust | None":
+    """:func:`gust_from_code` of the plant FMU's parameter values by name (:data:`GUST_FIELDS`
+    and :data:`TURBULENCE_FIELDS`; absent turbulence fields: none)."""
+    turbulence = {f.name: values[f.name] for f in TURBULENCE_FIELDS if f.name in values}
+    return gust_from_code(values["gust_shape"], values["u_g_m_s"], values["t_g_s"], values["gust_start_s"],
+                          error, **turbulence)
 
 
 @dataclass(frozen=True)
@@ -185,11 +219,15 @@ class Gust:
         Onset time [s].
     shape : {"cosine", "one_minus_cos", "uniform"}
         Spatial shape (:data:`GUST_SHAPES`).
-    kind : {"darpa", "one_minus_cosine"}
+    kind : {"darpa", "one_minus_cosine", "von_karman"}
         Time profile (:data:`GUST_KINDS`); a ``one_minus_cosine`` gust is built by
-        :meth:`one_minus_cosine` from its gradient length.
+        :meth:`one_minus_cosine` from its gradient length, a ``von_karman`` one by
+        :meth:`von_karman` (then ``t_g_s`` is the record's length and ``u_g_m_s`` is 0).
     gradient_length_m : float or None
-        Gradient length H [m] of a ``one_minus_cosine`` gust (None for ``darpa``).
+        Gradient length H [m] of a ``one_minus_cosine`` gust (None for the others).
+    sigma_m_s, scale_length_m, seed, fade_in_s : float, float, int, float or None
+        Of a ``von_karman`` gust only (None for the others): r.m.s. vertical velocity
+        [m/s] > 0, scale length L [m] > 0, white-noise seed >= 0, half-cosine fade-in [s].
 
     Raises
     ------
@@ -210,6 +248,10 @@ class Gust:
     shape: str = "cosine"
     kind: str = "darpa"
     gradient_length_m: float | None = None
+    sigma_m_s: float | None = None
+    scale_length_m: float | None = None
+    seed: int | None = None
+    fade_in_s: float | None = None
 
     def __post_init__(self):
         for name in ("u_g_m_s", "t_g_s", "gust_start_s"):
@@ -224,6 +266,24 @@ class Gust:
                              f"(kind = {self.kind!r}, gradient_length_m = {self.gradient_length_m!r})")
         if self.gradient_length_m is not None:
             object.__setattr__(self, "gradient_length_m", _number(self.gradient_length_m, _GRADIENT_LENGTH))
+        turbulence = ("sigma_m_s", "scale_length_m", "seed", "fade_in_s")
+        if self.kind != "von_karman":
+            given = [n for n in turbulence if getattr(self, n) is not None]
+            if given:
+                raise InputError(f"{given[0]}: given for a von_karman gust only (kind = {self.kind!r})")
+            return
+        if self.u_g_m_s != 0.0:
+            raise InputError(f"u_g_m_s = {self.u_g_m_s:g}: a von_karman gust has no DARPA strength (give 0)")
+        if self.sigma_m_s is None or self.scale_length_m is None or self.seed is None:
+            raise InputError("sigma_m_s, scale_length_m and seed: required for a von_karman gust")
+        sigma = _number(self.sigma_m_s, _GF["sigma_m_s"])
+        if sigma <= 0.0:
+            raise InputError(f"sigma_m_s = {sigma:g} out of range: must be > 0 for a von_karman gust")
+        object.__setattr__(self, "sigma_m_s", sigma)
+        object.__setattr__(self, "scale_length_m", _number(self.scale_length_m, _GF["scale_length_m"]))
+        object.__setattr__(self, "seed", _integer(self.seed, _GF["seed"]))
+        object.__setattr__(self, "fade_in_s", _number(0.0 if self.fade_in_s is None else self.fade_in_s,
+                                                      _GF["fade_in_s"]))
 
     @classmethod
     def one_minus_cosine(cls, u_g_m_s: float, gradient_length_m: float, airspeed_m_s: float, *,
@@ -241,6 +301,21 @@ class Gust:
         return cls(u_g_m_s=u_g_m_s, t_g_s=2.0 * h / v, gust_start_s=gust_start_s, shape=shape,
                    kind="one_minus_cosine", gradient_length_m=h)
 
+    @classmethod
+    def von_karman(cls, sigma_m_s: float, scale_length_m: float, seed: int, duration_s: float, *,
+                   fade_in_s: float = 0.0, gust_start_s: float = 0.0, shape: str = "uniform") -> "Gust":
+        """Von Karman vertical turbulence (:mod:`flexase.aero.turbulence`): r.m.s. sigma [m/s]
+        > 0, scale length L [m] > 0, white-noise ``seed`` >= 0, a record of ``duration_s`` [s]
+        from ``gust_start_s`` (zero after it), faded in over ``fade_in_s`` [s].
+
+        Raises
+        ------
+        flexase.errors.InputError
+            A field out of range (named).
+        """
+        return cls(u_g_m_s=0.0, t_g_s=duration_s, gust_start_s=gust_start_s, shape=shape, kind="von_karman",
+                   sigma_m_s=sigma_m_s, scale_length_m=scale_length_m, seed=seed, fade_in_s=fade_in_s)
+
     @staticmethod
     def none() -> None:
         """No gust (no gust shape: the plant takes no gust input): ``None``."""
@@ -252,16 +327,21 @@ class Gust:
         return GUST_SHAPE_CODES[self.shape]
 
     def fmu_parameters(self) -> dict:
-        """The plant FMU's gust parameters (:data:`GUST_FIELDS`): ``gust_shape`` code,
-        ``u_g_m_s``, ``t_g_s``, ``gust_start_s``."""
+        """The plant FMU's gust parameters (:data:`GUST_FIELDS`, then :data:`TURBULENCE_FIELDS`):
+        ``gust_shape`` code, ``u_g_m_s``, ``t_g_s``, ``gust_start_s``, ``sigma_m_s`` (0: no
+        turbulence), ``scale_length_m``, ``seed``, ``fade_in_s``."""
+        turbulence = self.kind == "von_karman"
         return {"gust_shape": self.shape_code, "u_g_m_s": self.u_g_m_s, "t_g_s": self.t_g_s,
-                "gust_start_s": self.gust_start_s}
+                "gust_start_s": self.gust_start_s, "sigma_m_s": self.sigma_m_s if turbulence else 0.0,
+                "scale_length_m": self.scale_length_m if turbulence else DEFAULT_SCALE_LENGTH_M,
+                "seed": self.seed if turbulence else 0, "fade_in_s": self.fade_in_s if turbulence else 0.0}
 
     @staticmethod
     def fmu_parameters_of(gust: "Gust | None") -> dict:
         """:meth:`fmu_parameters` of ``gust``, ``None`` included (``gust_shape`` 0)."""
         if gust is None:
-            return {"gust_shape": NO_GUST_CODE, "u_g_m_s": 0.0, "t_g_s": 1.0, "gust_start_s": 0.0}
+            return {"gust_shape": NO_GUST_CODE, "u_g_m_s": 0.0, "t_g_s": 1.0, "gust_start_s": 0.0, "sigma_m_s": 0.0,
+                    "scale_length_m": DEFAULT_SCALE_LENGTH_M, "seed": 0, "fade_in_s": 0.0}
         return gust.fmu_parameters()
 
 
@@ -281,6 +361,7 @@ PLANT_FIELDS = (
     Field("max_step_s", "s", "Real", "largest internal integration step, > 0", minimum=0.0, exclusive=True),
     Field("modal_bound", "", "Real", "divergence bound on |q1|, |q2|, |qa|, > 0", minimum=0.0,
           exclusive=True, fmu=False),
+    *TURBULENCE_FIELDS,
 )
 """Every plant parameter, the gust's as its FMU parameters (:data:`GUST_FIELDS`)."""
 _PF = {f.name: f for f in PLANT_FIELDS}
@@ -347,6 +428,7 @@ class PlantParameters:
     def fmu_values(self) -> dict:
         """The plant FMU's parameter values of these parameters (:data:`FMU_PARAMETERS`
         without ``start_at_trim``), by name."""
-        return {"airspeed_m_s": self.airspeed_m_s, "air_density_kg_m3": self.air_density_kg_m3,
-                "payload_kg": self.payload_kg, "n_modes": self.n_modes, **Gust.fmu_parameters_of(self.gust),
-                "max_step_s": self.max_step_s}
+        values = {"airspeed_m_s": self.airspeed_m_s, "air_density_kg_m3": self.air_density_kg_m3,
+                  "payload_kg": self.payload_kg, "n_modes": self.n_modes, **Gust.fmu_parameters_of(self.gust),
+                  "max_step_s": self.max_step_s}
+        return {f.name: values[f.name] for f in FMU_PARAMETERS if f.name in values}

@@ -51,8 +51,8 @@ import numpy as np
 
 from flexase.errors import InputError
 
-__all__ = ["FIT_BAND_TAU_OMEGA", "POLES", "VON_KARMAN_A", "ZEROS", "VonKarmanTurbulence", "filter_psd",
-           "filter_state_space", "fit_error", "von_karman_psd"]
+__all__ = ["FIT_BAND_TAU_OMEGA", "POLES", "SAMPLE_INTERVAL_S", "VON_KARMAN_A", "ZEROS", "VonKarmanTurbulence",
+           "filter_psd", "filter_state_space", "fit_error", "sample_interval_s", "turbulence_of", "von_karman_psd"]
 
 VON_KARMAN_A = 1.339
 """The von Karman constant a of the spectrum's break, ``1.339 = Gamma(1/3)/(sqrt(pi) Gamma(5/6))``."""
@@ -66,6 +66,14 @@ FIT_BAND_TAU_OMEGA = 5000.0
 """Upper end of the band in ``tau omega`` where the filter matches von Karman (0.11%)."""
 ALIAS_FRACTION = 0.1
 """Fraction of the Nyquist frequency below which the sampled spectrum is claimed."""
+SAMPLE_INTERVAL_S = 0.01
+"""Longest sample interval of a record run through a plant [s] (:func:`sample_interval_s`)."""
+
+
+def sample_interval_s(step_s: float) -> float:
+    """The sample interval [s] of a record run at integration step ``step_s`` [s]: the step,
+    at most :data:`SAMPLE_INTERVAL_S`."""
+    return min(float(step_s), SAMPLE_INTERVAL_S)
 
 
 def _positive(name: str, value) -> float:
@@ -294,3 +302,22 @@ class VonKarmanTurbulence:
         """The intensities (1,) [m/s] at time ``t`` [s]: a ``gust(t)`` of
         :meth:`flexase.synthesis.closed_loop.ClosedLoop.simulate` (uniform shape)."""
         return np.array([float(self.intensity(t))])
+
+
+def turbulence_of(gust, airspeed_m_s: float, step_s: float) -> "VonKarmanTurbulence | None":
+    """The record of a ``von_karman`` :class:`flexase.params.Gust` met at ``airspeed_m_s``
+    [m/s] and run at step ``step_s`` [s] (samples every :func:`sample_interval_s`; from
+    ``gust.gust_start_s`` for ``gust.t_g_s``), or None for any other gust (or None).  The
+    plant's gust building and a campaign's in-process route both make the record here, so
+    a seed gives the same velocities on every route.
+
+    Raises
+    ------
+    InputError
+        An airspeed or step out of range.
+    """
+    if gust is None or gust.kind != "von_karman":
+        return None
+    return VonKarmanTurbulence(gust.sigma_m_s, gust.scale_length_m, airspeed_m_s, seed=gust.seed,
+                               duration_s=gust.t_g_s, sample_interval_s=sample_interval_s(step_s),
+                               start_s=gust.gust_start_s, fade_in_s=gust.fade_in_s)

@@ -53,6 +53,7 @@ from os import PathLike
 import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
+from flexase.aero.turbulence import turbulence_of
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.compiled import fast_step
@@ -210,6 +211,7 @@ class AircraftPlant:
         modes = modal_basis(self.structure, p.n_modes)
         shapes = [] if p.gust is None else [getattr(GustShape, p.gust.shape)()]
         self.system = AeroelasticSystem(self.structure, modes, gust_shapes=shapes)
+        self.turbulence = turbulence_of(p.gust, p.airspeed_m_s, p.max_step_s)  # von Karman record, or None
         self.measurements = MeasurementSet(self.system)
         clash = set(self.measurements.names) & (set(RIGID_BODY_OUTPUTS) | {"diverged"})
         if clash:
@@ -294,11 +296,14 @@ class AircraftPlant:
         return u, float(self._u[-1])
 
     def gust_intensity(self, t: float) -> float:
-        """Total gust intensity [m/s] at time ``t`` [s] (DARPA gust + external input)."""
+        """Total gust intensity [m/s] at time ``t`` [s] (DARPA gust or von Karman turbulence,
+        plus the external input)."""
         g = self.parameters.gust
         darpa = 0.0
         if g is not None and g.u_g_m_s != 0.0:
             darpa = float(darpa_intensity(t - g.gust_start_s, g.t_g_s, g.u_g_m_s))
+        if self.turbulence is not None:
+            darpa += float(self.turbulence.intensity(t))
         return darpa + float(self._u[-1])
 
     # -------------------------------------------------------------- initialisation

@@ -130,7 +130,8 @@ def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant)
     def turned_away(t, x):
         return bool(attitude_change_deg(x[lay.quat], quat_trim) > limit)
 
-    sim = loop.simulate(settings.t_end_s, settings.step_s, gust=lambda t: [case.intensity(t)], stop=turned_away)
+    intensity = case.gust_function(settings.step_s)  # a plain function of time (turbulence too)
+    sim = loop.simulate(settings.t_end_s, settings.step_s, gust=lambda t: [float(intensity(t))], stop=turned_away)
     run = sim.integration
     states = run.x[:, :loop.n_plant]
     attitude = attitude_change_deg(states[:, lay.quat], quat_trim)

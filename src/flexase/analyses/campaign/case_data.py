@@ -21,7 +21,7 @@ from flexase.dynamics.actuators import ActuatorLimits
 from flexase.model import flight_override, load_model, with_payload
 from flexase.params import GUST_KINDS, Gust
 
-__all__ = ["CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS", "OUTCOMES",
+__all__ = ["CAMPAIGN_GUST_KINDS", "CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS", "OUTCOMES",
            "SETTLE_WINDOW", "actuator_limits", "attitude_change_deg", "bending_moment_name", "case_model",
            "classify", "limits_option", "peak", "settle_ratio"]
 
@@ -29,6 +29,12 @@ CASE_STATUSES = ("completed", "diverged", "error")
 OUTCOMES = ("returned", "diverged", "undecided")
 SETTLE_WINDOW = 0.2
 """Fraction of the run, at its end, in which a case must have settled to count as returned."""
+CAMPAIGN_GUST_KINDS = (*GUST_KINDS, "tuned_one_minus_cosine")
+"""The gust kinds of a campaign: the plant's (:data:`flexase.params.GUST_KINDS`) and the
+tuned 1-cos family (a ``one_minus_cosine`` gust of ``U = U_ref (H / H_ref)^(1/6)``)."""
+TURBULENCE_FIELDS = ("sigma_m_s", "scale_length_m", "seed", "fade_in_s")
+"""The :class:`CaseParameters` fields of a ``von_karman`` case only (left out of its id
+when None, so the ids of the other kinds' cases are those of earlier versions)."""
 
 
 @dataclass(frozen=True)
@@ -39,15 +45,19 @@ class CaseParameters:
     ----------
     payload_kg : float
     airspeed_m_s : float
-    gust_kind : {"darpa", "one_minus_cosine"}
+    gust_kind : {"darpa", "one_minus_cosine", "von_karman", "tuned_one_minus_cosine"}
+        :data:`CAMPAIGN_GUST_KINDS`.
     gust_shape : {"cosine", "one_minus_cos", "uniform"}
         Spanwise shape (:data:`flexase.params.GUST_SHAPES`), centred on the reference node.
     u_g_m_s : float
-        Strength [m/s] (> 0 blows down, eq. 45).
+        Strength [m/s] (> 0 blows down, eq. 45; a tuned gust's U(H), signed; 0 for turbulence).
     t_g_s : float or None
-        DARPA gust duration [s] (``darpa`` only).
+        DARPA gust duration [s] (``darpa``), or the turbulence record's length (``von_karman``).
     gradient_length_m : float or None
-        Gradient length H [m] of a 1-cos gust (``one_minus_cosine`` only; it lasts 2 H / V).
+        Gradient length H [m] of a 1-cos gust (the 1-cos kinds only; it lasts 2 H / V).
+    sigma_m_s, scale_length_m, seed, fade_in_s : float, float, int, float or None
+        Von Karman turbulence (``von_karman`` only): r.m.s. vertical velocity [m/s], scale
+        length [m], white-noise seed, half-cosine fade-in [s].
     """
 
     payload_kg: float
@@ -57,13 +67,31 @@ class CaseParameters:
     u_g_m_s: float
     t_g_s: float | None = None
     gradient_length_m: float | None = None
+    sigma_m_s: float | None = None
+    scale_length_m: float | None = None
+    seed: int | None = None
+    fade_in_s: float | None = None
 
     @property
     def gust(self) -> Gust:
         """The case's gust as a :class:`flexase.params.Gust` (starting at t = 0)."""
         if self.gust_kind == "darpa":
             return Gust(u_g_m_s=self.u_g_m_s, t_g_s=self.t_g_s, shape=self.gust_shape)
+        if self.gust_kind == "von_karman":
+            return Gust.von_karman(self.sigma_m_s, self.scale_length_m, self.seed, self.t_g_s,
+                                   fade_in_s=self.fade_in_s, shape=self.gust_shape)
         return Gust.one_minus_cosine(self.u_g_m_s, self.gradient_length_m, self.airspeed_m_s, shape=self.gust_shape)
+
+    def gust_function(self, step_s: float):
+        """The gust intensity [m/s] as a plain function of time ``w(t)`` (positive up per unit
+        shape) of a run at step ``step_s`` [s]: the turbulence record is sampled at
+        :func:`flexase.aero.turbulence.sample_interval_s` of the step, as in the plant."""
+        from flexase.aero.turbulence import turbulence_of
+
+        record = turbulence_of(self.gust, self.airspeed_m_s, step_s)
+        if record is None:
+            return self.intensity
+        return record.intensity
 
     @property
     def duration_s(self) -> float:
@@ -76,7 +104,10 @@ class CaseParameters:
         return self.airspeed_m_s * self.duration_s
 
     def intensity(self, t):
-        """Gust intensity [m/s] at time(s) ``t`` [s] (:mod:`flexase.aero.gust`)."""
+        """Gust intensity [m/s] at time(s) ``t`` [s] (:mod:`flexase.aero.gust`) of a discrete
+        gust (turbulence: :meth:`gust_function`)."""
+        if self.gust_kind == "von_karman":
+            raise ValueError("a von_karman case's intensity depends on the step: use gust_function(step_s)")
         if self.gust_kind == "darpa":
             return darpa_intensity(t, self.t_g_s, self.u_g_m_s)
         return one_minus_cosine_intensity(t, self.gradient_length_m, self.airspeed_m_s, self.u_g_m_s)

@@ -39,39 +39,30 @@ from itertools import product
 from pathlib import Path
 
 from flexase import limits as resource
-from flexase.analyses.campaign.case_data import SETTLE_WINDOW, CaseParameters, limits_option
+from flexase.analyses.campaign.case_data import TURBULENCE_FIELDS, CaseParameters, limits_option
+from flexase.analyses.campaign.gust_tables import GUST_KEYS, GustAxes, gust_axes, gust_count
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
 from flexase.model import load_model, values
 from flexase.model.source import read_document
-from flexase.params import GUST_KINDS, GUST_SHAPES
+from flexase.params import GUST_SHAPES
 from flexase.synthesis.spec import default_spec_path, load_design_spec
 
-__all__ = ["CampaignSpec", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
+__all__ = ["CampaignSpec", "GustAxes", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
 
 ROUTES = ("in-process", "fmu")
 SPEC_TABLES = {
     "campaign": (("model", "controller", "t_end_s"),
-                 ("route", "n_modes", "step_s", "attitude_limit_deg", "settle_fraction", "bending_moment")),
+                 ("route", "n_modes", "step_s", "attitude_limit_deg", "settle_fraction", "bending_moment",
+                  "stations")),
     "grid": (("gust",), ("payload_kg", "airspeed_m_s")),
-    "grid.gust": (("kind", "u_g_m_s"), ("t_g_s", "gradient_length_m", "shape")),
+    "grid.gust": (("kind",), tuple(dict.fromkeys(k for r, o in GUST_KEYS.values() for k in (*r, *o)))),
     "design": ((), ("payload_kg", "spec")),
     "limits": ((), ("deflection_deg", "rate_deg_s", "bandwidth_rad_s")),
     "fmu": (("plant", "controller"), ()),
 }
 """(required, optional) keys of every table of a spec file."""
-
-
-@dataclass(frozen=True)
-class GustAxes:
-    """One ``[[grid.gust]]`` table: its kind, shape and value lists."""
-
-    kind: str
-    shape: str
-    u_g_m_s: tuple
-    t_g_s: tuple = ()
-    gradient_length_m: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -92,6 +83,10 @@ class CampaignSpec:
     bending_moment : str or None
     payloads_kg, airspeeds_m_s : tuple of float
     gusts : tuple of GustAxes
+    stations : tuple of str
+        The load stations monitored in every case (``campaign.stations``, default every
+        station of the model: :mod:`flexase.analyses.loads.stations`); ``loads`` their
+        loads' names and ``load_stations`` the station of each.
     plant_fmu, controller_fmu : Path or None
         Prebuilt FMUs of the ``fmu`` route (None: a worker builds them).
     design_spec : Path or None
@@ -120,15 +115,17 @@ class CampaignSpec:
     controller_fmu: Path | None = None
     design_spec: Path | None = None
     options: dict = field(default_factory=dict)
+    stations: tuple = ()
+    loads: tuple = ()
+    load_stations: tuple = ()
 
     def cases(self) -> list[CaseParameters]:
         """Every case of the grid, payload outermost (cases sharing a plant are adjacent)."""
         cases, seen = [], set()
         for payload, airspeed in product(self.payloads_kg, self.airspeeds_m_s):
             for gust in self.gusts:
-                for u_g, length in product(gust.u_g_m_s, gust.t_g_s or gust.gradient_length_m):
-                    timing = {"t_g_s": length} if gust.kind == "darpa" else {"gradient_length_m": length}
-                    case = CaseParameters(payload, airspeed, gust.kind, gust.shape, u_g, **timing)
+                for fields_ in gust.case_fields():
+                    case = CaseParameters(payload, airspeed, gust.kind, gust.shape, **fields_)
                     if case not in seen:
                         seen.add(case)
                         cases.append(case)
@@ -138,7 +135,8 @@ class CampaignSpec:
 def case_id(case: CaseParameters, identity: dict) -> str:
     """A stable 16-hex-digit id of ``case`` under the campaign ``identity`` (a JSON-able dict
     of everything else the result depends on)."""
-    text = json.dumps({"case": asdict(case), "campaign": identity}, sort_keys=True, separators=(",", ":"))
+    parameters = {k: v for k, v in asdict(case).items() if not (k in TURBULENCE_FIELDS and v is None)}
+    text = json.dumps({"case": parameters, "campaign": identity}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -201,8 +199,7 @@ def _check_grid(path: Path, grid: dict, entries: list) -> None:
     """Refuse a grid of more cases than :data:`flexase.limits.POINTS` from the lengths of its
     lists, before any list is validated or any case made."""
     count = _length(grid.get("payload_kg", 0.0)) * _length(grid.get("airspeed_m_s", 0.0)) * sum(
-        _length(e.get("u_g_m_s", 0.0)) * _length(e.get("t_g_s", e.get("gradient_length_m", 0.0)))
-        for e in entries if isinstance(e, dict))
+        gust_count(e) for e in entries if isinstance(e, dict))
     resource.check_count(resource.POINTS, count, f"{path}: grid: a campaign of payloads x airspeeds x gusts",
                          "split the grid into several campaigns (or raise the limit)")
 
@@ -273,23 +270,8 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     entries = values.tables(grid["gust"], "grid.gust", nonempty=True)
     _check_grid(path, grid, entries)
     for i, entry in enumerate(entries):
-        where = f"grid.gust[{i}]"
-        values.table(entry, where, *SPEC_TABLES["grid.gust"])
-        kind = values.choice(entry["kind"], f"{where}.kind", GUST_KINDS)
-        timing = "t_g_s" if kind == "darpa" else "gradient_length_m"
-        other = "gradient_length_m" if kind == "darpa" else "t_g_s"
-        if other in entry:
-            raise values.Invalid(f"{where}.{other}", f"not a key of a {kind!r} gust (give {timing})")
-        if timing not in entry:
-            raise values.Invalid(f"{where}.{timing}", f"missing required key '{timing}' of a {kind!r} gust")
-        lengths = _values(entry[timing], f"{where}.{timing}", minimum=0.0, exclusive=True)
-        axes = GustAxes(kind, values.choice(entry.get("shape", "cosine"), f"{where}.shape", GUST_SHAPES),
-                        _values(entry["u_g_m_s"], f"{where}.u_g_m_s"), **{timing: lengths})
-        longest = max(lengths) if kind == "darpa" else 2.0 * max(lengths) / min(airspeeds)
-        if longest >= (1.0 - SETTLE_WINDOW) * t_end:
-            raise values.Invalid(f"{where}.{timing}", f"the longest gust lasts {longest:g} s: the last "
-                                 f"{SETTLE_WINDOW:.0%} of the run (t_end_s = {t_end:g}) must come after it")
-        gusts.append(axes)
+        gusts.append(gust_axes(entry, f"grid.gust[{i}]", airspeeds, t_end))
+    stations, loads, load_stations = _stations(model, top.get("stations"))
 
     design, design_spec = {}, None
     if "design" in data and controller_path is not None:
@@ -331,4 +313,25 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
                         n_modes=n_modes, step_s=step, t_end_s=t_end, attitude_limit_deg=limit, settle_fraction=settle,
                         bending_moment=moment, payloads_kg=payloads, airspeeds_m_s=airspeeds, gusts=tuple(gusts),
                         design=design, plant_fmu=plant_fmu, controller_fmu=controller_fmu,
-                        design_spec=design_spec, options=options)
+                        design_spec=design_spec, options=options, stations=stations, loads=loads,
+                        load_stations=load_stations)
+
+
+def _stations(model, asked) -> tuple:
+    """(station names, load names, each load's station) of ``campaign.stations`` (default:
+    every load station of the model, none if it has no load measurement)."""
+    from flexase.analyses.loads.stations import stations_of
+
+    if asked is not None:
+        if not isinstance(asked, list) or not asked or not all(isinstance(n, str) for n in asked):
+            raise values.Invalid("campaign.stations", "expected a non-empty array of station names")
+        if len(set(asked)) != len(asked):
+            raise values.Invalid("campaign.stations", f"a station named twice ({asked})")
+    try:
+        chosen = stations_of(model, asked)
+    except InputError as exc:
+        if asked is None:  # a model without load measurements: no station columns
+            return (), (), ()
+        raise values.Invalid("campaign.stations", str(exc)) from None
+    return (tuple(st.name for st in chosen), tuple(n for st in chosen for n in st.loads),
+            tuple(st.name for st in chosen for _ in st.loads))
