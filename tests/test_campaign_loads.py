@@ -117,3 +117,167 @@ def test_a_spec_that_cannot_be_simulated_is_refused_naming_the_key(models_dir, c
     message = capsys.readouterr().err
     assert message.count("\n") == 1 and f"{path}: {key}: " in message
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------------------
+# station columns
+# --------------------------------------------------------------------------------------
+STATION_MEASUREMENTS = "".join(
+    f'\n[[measurement]]\nname = "{q}_{s}"\nnode_set = "{n}"\nquantity = "{q}"\n'
+    for q, s, n in (("M1", "mid", "midspan"), ("f3", "y12", "y12"), ("M1", "y12", "y12"), ("M2", "y12", "y12")))
+
+
+@pytest.fixture(scope="module")
+def station_model(models_dir, tmp_path_factory):
+    """The flying wing with load stations ``midspan`` (M2_mid, M1_mid) and ``y12`` (12 m
+    outboard: f3, M1, M2)."""
+    text = (models_dir / "flying_wing.toml").read_text()
+    text = text.replace('tip = [{ beam = "wing", index = -1 }]',
+                        'y12 = [{ beam = "wing", index = 80 }]\ntip = [{ beam = "wing", index = -1 }]')
+    path = tmp_path_factory.mktemp("stations") / "flying_wing.toml"
+    path.write_text(text + STATION_MEASUREMENTS)
+    return path
+
+
+def _settings(model, controller, stations, *, t_end, step=0.05, route="in-process", **kwargs):
+    from flexase.analyses.campaign.case_data import CaseSettings
+
+    return CaseSettings(model.read_bytes(), model.name, controller.read_bytes(), 16, step, t_end, route=route,
+                        stations=tuple(stations), **kwargs)
+
+
+def test_a_case_records_each_station_load_s_extremes_and_correlated_loads(station_model, controller16):
+    """A tuned up-gust and a turbulence case on the in-process route: per load its largest
+    and smallest value with their times, its trim value and the station's other loads at
+    those instants.  Checked against the bending moment's own path (the M2_mid measurement,
+    :class:`MeasurementSet`, gives peak_M2_change_N_m): the station column's extreme less the
+    trim is that signed peak."""
+    from flexase.analyses.campaign import run_case
+    from flexase.analyses.loads.monitor import column_names
+
+    spec = spec_from_dict(_data(station_model.parent, controller16, [
+        {**TUNED, "H_min_m": 10.0, "H_max_m": 10.0, "count": 1},
+        {**TURBULENCE, "sigma_m_s": 1.0, "seeds": 4, "duration_s": 4.0}], t_end=6.0), station_model.parent / "x")
+    assert spec.stations == ("midspan", "y12")
+    assert spec.loads == ("M2_mid", "M1_mid", "f3_y12", "M1_y12", "M2_y12")
+    settings = _settings(station_model, controller16, spec.stations, t_end=6.0)
+    for case in spec.cases():
+        result = run_case(case, settings)
+        assert result.status == "completed", result.message
+        loads = result.loads
+        assert list(loads) == column_names(spec.loads, spec.load_stations)
+        assert "M2_mid_max__M1_mid" in loads and "M2_y12_min__f3_y12" in loads and "M2_mid_max__M2_y12" not in loads
+        up, down = loads["M2_mid_max"] - loads["M2_mid_trim"], loads["M2_mid_min"] - loads["M2_mid_trim"]
+        signed = up if abs(up) >= abs(down) else down
+        assert signed == pytest.approx(result.peak_M2_change_N_m, rel=1e-9, abs=1e-6)
+        for name in spec.loads:
+            assert loads[f"{name}_min"] <= loads[f"{name}_trim"] <= loads[f"{name}_max"]
+            assert 0.0 <= loads[f"{name}_t_min_s"] <= 6.0 and 0.0 <= loads[f"{name}_t_max_s"] <= 6.0
+        for which in ("max", "min"):
+            assert loads["M1_y12_min"] <= loads[f"M2_y12_{which}__M1_y12"] <= loads["M1_y12_max"]
+        # an up-gust bends the wing up: M2 < 0 carries the lift, so the largest bending is the minimum
+        assert loads["M2_mid_min"] < loads["M2_mid_trim"] < 0.0
+
+
+@pytest.fixture(scope="module")
+def scheduler(tmp_path_factory):
+    """``dask scheduler`` and ``dask worker`` (2 single-threaded worker processes) on 127.0.0.1."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import time
+
+    folder = tmp_path_factory.mktemp("dask")
+    address_file = folder / "scheduler.json"
+    dask = Path(sys.executable).parent / "dask"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}
+    logs = [open(folder / f"{name}.log", "w") for name in ("scheduler", "worker")]
+    started = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                 "--scheduler-file", str(address_file)], env=env, stdout=logs[0],
+                                stderr=subprocess.STDOUT)]
+    try:
+        deadline, address = time.monotonic() + 120, None
+        while address is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+            try:
+                address = json.loads(address_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                continue  # not written yet
+        started.append(subprocess.Popen([str(dask), "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                         "--host", "127.0.0.1", "--no-dashboard"], env=env, stdout=logs[1],
+                                        stderr=subprocess.STDOUT))
+        from distributed import Client
+
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=180)
+        yield address
+    finally:
+        for process in reversed(started):
+            process.terminate()
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        for log in logs:
+            log.close()
+
+
+def _csv_rows(path):
+    import csv
+
+    with open(path, newline="") as fh:
+        return [r for r in csv.DictReader(fh) if r.get("status") in ("completed", "diverged", "error")]
+
+
+def test_a_killed_campaign_of_the_new_kinds_resumes_one_row_per_case(station_model, controller16, scheduler,
+                                                                      tmp_path):
+    """``flexase campaign --scheduler`` of tuned gusts and turbulence, SIGKILLed after its
+    first row; a wide row cut short by the kill is moved aside on the rerun, which runs
+    only the missing cases: one row per case id, each with its station columns."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import default_signals
+    from flexase.analyses.campaign.engine import load_columns
+    from flexase.analyses.campaign.results import COLUMNS
+
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(_toml(_data(station_model.parent, controller16, [
+        {**TUNED, "H_min_m": 3.0, "H_max_m": 30.0, "count": 3},
+        {**TURBULENCE, "sigma_m_s": 1.0, "seeds": [1, 2], "duration_s": 8.0}], t_end=12.0)))
+    spec = load_spec(spec_path)
+    out = tmp_path / "out"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+
+    def campaign():
+        return subprocess.Popen([sys.executable, "-m", "flexase.cli", "campaign", str(spec_path), "--scheduler",
+                                 scheduler, "--out", str(out), "--json"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env, cwd=REPO, preexec_fn=default_signals)
+
+    first = campaign()
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and first.poll() is None:
+        if (out / "results.csv").is_file() and len(_csv_rows(out / "results.csv")) >= 1:
+            break
+        time.sleep(0.1)
+    first.send_signal(signal.SIGKILL)
+    first.communicate(timeout=60)
+    kept = _csv_rows(out / "results.csv")
+    assert 1 <= len(kept) < 5
+    header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert header == [*COLUMNS, *load_columns(spec)] and "M2_y12_max__M1_y12" in header
+    with open(out / "results.csv", "a") as fh:  # a wide row cut short by the kill
+        fh.write(",".join(kept[0][c] for c in header[:len(COLUMNS) + 7]))
+    second = campaign()
+    stdout, stderr = second.communicate(timeout=900)
+    assert second.returncode == 0, stderr[-2000:]
+    assert "damaged row" in stderr and (out / "results.csv.damaged-1").is_file()
+    rows = _csv_rows(out / "results.csv")
+    assert len(rows) == 5 and len({r["case_id"] for r in rows}) == 5
+    assert {r["case_id"] for r in rows} >= {r["case_id"] for r in kept}
+    assert all(r["status"] == "completed" and float(r["M2_y12_min"]) < float(r["M2_y12_trim"]) for r in rows)
+    assert sorted(r["gust_kind"] for r in rows) == ["tuned_one_minus_cosine"] * 3 + ["von_karman"] * 2

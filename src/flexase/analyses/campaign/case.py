@@ -55,7 +55,8 @@ import numpy as np
 from flexase.aero.gust import GustShape
 from flexase.analyses.campaign.case_data import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
                                                  actuator_limits, attitude_change_deg, bending_moment_name,
-                                                 case_model, classify, peak, settle_ratio)
+                                                 case_model, classify, peak, settle_ratio, station_loads)
+from flexase.analyses.loads.stations import LoadOperator, stations_of
 from flexase.analyses.campaign.worker import WORKER, digest
 from flexase.dynamics import kinematics as kin
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg
@@ -73,7 +74,8 @@ __all__ = ["plant_key", "run_case", "tip_height", "trim_commands"]
 def plant_key(case: CaseParameters, settings: CaseSettings) -> tuple:
     """What a worker's plant depends on."""
     return (settings.route, digest(settings.model_file), digest(settings.controller_file), settings.n_modes,
-            case.payload_kg, case.airspeed_m_s, case.gust_shape, repr(sorted(settings.options.items())))
+            case.payload_kg, case.airspeed_m_s, case.gust_shape, repr(sorted(settings.options.items())),
+            settings.stations)
 
 
 def trim_commands(controller, system, u_trim: np.ndarray) -> np.ndarray:
@@ -93,6 +95,8 @@ class _Plant:
     bending_moment: object
     tip_node: int | None
     flap_columns: list
+    loads: object = None  # LoadOperator of the monitored stations, or None
+    trim_loads: object = None
 
 
 def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
@@ -109,7 +113,11 @@ def _build_loop(case: CaseParameters, settings: CaseSettings) -> _Plant:
         raise InputError(f"bending_moment = {moment!r}: not a measurement of {model.name}")
     tip = structure.mesh.node(model.node_sets["tip"][0]) if "tip" in model.node_sets else None
     flaps = [j for j, name in enumerate(controller.output_names) if name.endswith("_deg")]
-    return _Plant(loop, MeasurementSet(system, chosen) if chosen else None, tip, flaps)
+    operator = trim_loads = None
+    if settings.stations:
+        operator = LoadOperator(system, stations_of(model, settings.stations))
+        trim_loads = operator.history(trim.state[None])[0]
+    return _Plant(loop, MeasurementSet(system, chosen) if chosen else None, tip, flaps, operator, trim_loads)
 
 
 def tip_height(system, x: np.ndarray, tip: int) -> float:
@@ -144,7 +152,9 @@ def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant)
     completed = run.status == "completed"
     ratio = settle_ratio(run.t, sim.outputs - loop.controller.y0, SETTLE_WINDOW) if completed else math.nan
     status, outcome = classify(completed, run.success, float(attitude.max()), ratio, settings)
-    return CaseResult(
+    loads = {} if plant.loads is None else station_loads(
+        run.t, plant.loads.history(states), plant.loads.names, plant.loads.station_of, plant.trim_loads)
+    return CaseResult(loads=loads,
         status=status, outcome=outcome, message=run.status, t_end_s=float(run.t[-1]),
         peak_M2_change_N_m=peak(moment - moment[0]), peak_tip_deflection_change_m=tip,
         peak_attitude_change_deg=float(attitude.max()), peak_flap_deg=peak(sim.commands[:, plant.flap_columns]),

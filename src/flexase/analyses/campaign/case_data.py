@@ -23,7 +23,7 @@ from flexase.params import GUST_KINDS, Gust
 
 __all__ = ["CAMPAIGN_GUST_KINDS", "CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS", "OUTCOMES",
            "SETTLE_WINDOW", "actuator_limits", "attitude_change_deg", "bending_moment_name", "case_model",
-           "classify", "limits_option", "peak", "settle_ratio"]
+           "classify", "limits_option", "peak", "settle_ratio", "station_loads"]
 
 CASE_STATUSES = ("completed", "diverged", "error")
 OUTCOMES = ("returned", "diverged", "undecided")
@@ -132,6 +132,8 @@ class CaseSettings:
         Classification (see :func:`flexase.analyses.campaign.case.run_case`).
     bending_moment : str or None
         Measurement of the root bending moment (None: the first ``M2`` measurement).
+    stations : tuple of str
+        The load stations monitored (:mod:`flexase.analyses.loads.stations`; empty: none).
     plant_fmu, controller_fmu : FileRef or None
         The FMUs of the ``fmu`` route, stored in the worker process
         (:meth:`flexase.analyses.campaign.worker.WorkerCache.materialise`;
@@ -155,6 +157,7 @@ class CaseSettings:
     plant_fmu: "FileRef | None" = None
     controller_fmu: "FileRef | None" = None
     options: dict = field(default_factory=dict)
+    stations: tuple = ()
 
 
 @dataclass
@@ -181,6 +184,10 @@ class CaseResult:
         Of which building and trimming the plant (0 when the worker had it) [s].
     worker : str
         ``host:pid`` of the worker process.
+    loads : dict
+        The station columns (:func:`flexase.analyses.loads.monitor.flat_columns`: each
+        monitored load's peak and minimum [N, N m] with their times [s], its trim value and
+        the station's other loads at those instants); empty for an error.
     """
 
     status: str
@@ -197,6 +204,7 @@ class CaseResult:
     cpu_s: float = math.nan
     setup_s: float = 0.0
     worker: str = ""
+    loads: dict = field(default_factory=dict)
 
 
 def attitude_change_deg(quat: np.ndarray, quat_trim: np.ndarray) -> np.ndarray:
@@ -270,3 +278,14 @@ def bending_moment_name(model, asked: str | None) -> str | None:
     return next((m.name for m in model.measurements if m.quantity == "M2"), None)
 
 
+
+
+def station_loads(t, loads, names, station_of, trim) -> dict:
+    """The station columns of a case (:func:`flexase.analyses.loads.monitor.flat_columns`) of
+    the total loads ``loads`` (m, n_loads) [N, N m] at times ``t`` (m,) [s] and the trim
+    loads ``trim`` (n_loads,); {} without loads."""
+    from flexase.analyses.loads.monitor import case_loads, flat_columns
+
+    if not len(names):
+        return {}
+    return flat_columns(case_loads(t, loads, names, station_of, trim))

@@ -48,6 +48,7 @@ from flexase.analyses.campaign.preparation import build_fmus, design_controller
 from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.campaign.worker import FileRef, digest
+from flexase.analyses.loads.monitor import column_names
 from flexase.analyses.report import Report, detail
 from flexase.errors import ClusterError, FlexaseError, InputError
 from flexase.io import plots as figures
@@ -99,12 +100,17 @@ class CampaignReport(Report):
     out: Path = detail()
 
 
+def load_columns(spec: CampaignSpec) -> list:
+    """The station columns of ``spec``'s results (:func:`flexase.analyses.loads.monitor.column_names`)."""
+    return column_names(spec.loads, spec.load_stations)
+
+
 def campaign_identity(spec: CampaignSpec, model_file: bytes, controller_file: bytes | None) -> dict:
     """What, besides its parameters, a case's result depends on (goes into its ``case_id``)."""
     identity = {"model": digest(model_file), "route": spec.route, "n_modes": spec.n_modes, "step_s": spec.step_s,
                 "t_end_s": spec.t_end_s, "attitude_limit_deg": spec.attitude_limit_deg,
                 "settle_fraction": spec.settle_fraction, "bending_moment": spec.bending_moment,
-                "options": spec.options,
+                "options": spec.options, "stations": list(spec.stations),
                 "controller": digest(controller_file) if controller_file is not None else {"design": _design(spec)}}
     if spec.plant_fmu is not None:
         identity["fmus"] = [digest(spec.plant_fmu.read_bytes()), digest(spec.controller_fmu.read_bytes())]
@@ -336,7 +342,7 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
     identity = campaign_identity(spec, model_file, controller_file)
     cases = spec.cases()
     ids = [case_id(c, identity) for c in cases]
-    results = ResultsFile(out / "results.csv")
+    results = ResultsFile(out / "results.csv", load_columns(spec))
     for text in results.warnings:
         if on_warning is not None:
             on_warning(text)
@@ -400,7 +406,7 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
                             n_modes=spec.n_modes, step_s=spec.step_s, t_end_s=spec.t_end_s, route=spec.route,
                             attitude_limit_deg=spec.attitude_limit_deg, settle_fraction=spec.settle_fraction,
                             bending_moment=spec.bending_moment, plant_fmu=refs[0], controller_fmu=refs[1],
-                            options=dict(spec.options))
+                            options=dict(spec.options), stations=spec.stations)
     # Each task carries its settings (the model and controller files, ~10 kB; the FMUs go by
     # the plugin).  No more cases are submitted than the cluster has worker threads: each
     # worker holds the one case it runs, so a worker that dies is charged with that case only,

@@ -23,7 +23,9 @@ import numpy as np
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from flexase.analyses.campaign.case_data import (SETTLE_WINDOW, CaseParameters, CaseResult, CaseSettings,
-                                                 bending_moment_name, case_model, classify, peak, settle_ratio)
+                                                 bending_moment_name, case_model, classify, peak, settle_ratio,
+                                                 station_loads)
+from flexase.analyses.loads.stations import stations_of
 from flexase.analyses.campaign.worker import WORKER
 from flexase.fmi.controller_file import load_controller
 from flexase.fmi.cosim import cosimulate
@@ -112,7 +114,13 @@ def run_fmu_case(case: CaseParameters, settings: CaseSettings, fmus: tuple) -> C
     status, outcome = classify(completed, result.completed or bool(beyond.size), float(attitude[:rows].max()),
                                ratio, settings)
     m2 = result[moment][:rows] if moment is not None else np.full(rows, math.nan)
-    return CaseResult(
+    loads = {}
+    if settings.stations:  # the plant FMU outputs every measurement of the model: the loads among them
+        stations = stations_of(model, settings.stations)
+        names = [n for st in stations for n in st.loads]
+        history = np.column_stack([result[n][:rows] for n in names])
+        loads = station_loads(t, history, names, [st.name for st in stations for _ in st.loads], history[0])
+    return CaseResult(loads=loads,
         status=status, outcome=outcome, message=message, t_end_s=float(t[-1]),
         peak_M2_change_N_m=peak(m2 - m2[0]), peak_attitude_change_deg=float(attitude[:rows].max()),
         peak_flap_deg=peak(np.column_stack([result[n][:rows] for n in flaps])) if flaps else math.nan,

@@ -4,7 +4,10 @@ finishes, read back on a rerun to skip the recorded cases.
 Columns (:data:`COLUMNS`): ``case_id``, the case parameters (``payload_kg``,
 ``airspeed_m_s``, ``gust_kind``, ``gust_shape``, ``u_g_m_s``, ``t_g_s``,
 ``gradient_length_m``; the timing that does not apply is empty), ``gust_duration_s``,
-``gust_length_m``, then the fields of :class:`flexase.analyses.campaign.case_data.CaseResult`.
+``gust_length_m``, then the fields of :class:`flexase.analyses.campaign.case_data.CaseResult`,
+then the station columns of the campaign's monitored loads (``<load>_max``, ``_t_max_s``,
+``_min``, ``_t_min_s``, ``_trim``, ``<load>_max__<other>`` ...:
+:func:`flexase.analyses.loads.monitor.column_names`).
 Numbers are written with 17 significant digits (exact round trip); NaN as an empty field.
 Every row is one line (messages are made one line), so a damaged line cannot hide the
 next: a line that is not a whole row (cut short by a killed process, an unclosed quote, a
@@ -28,9 +31,13 @@ from flexase.errors import InputError
 __all__ = ["COLUMNS", "NUMERIC", "ResultsFile"]
 
 PARAMETER_COLUMNS = [f.name for f in fields(CaseParameters)]
-COLUMNS = ["case_id", *PARAMETER_COLUMNS, "gust_duration_s", "gust_length_m", *[f.name for f in fields(CaseResult)]]
+COLUMNS = ["case_id", *PARAMETER_COLUMNS, "gust_duration_s", "gust_length_m",
+           *[f.name for f in fields(CaseResult) if f.name != "loads"]]
+"""The columns of every campaign; the station columns of its monitored loads follow them."""
 NUMERIC = {"payload_kg", "airspeed_m_s", "u_g_m_s", "t_g_s", "gradient_length_m", "gust_duration_s", "gust_length_m",
-           "t_end_s", "settle_ratio", "wall_s", "cpu_s", "setup_s"} | {c for c in COLUMNS if c.startswith("peak_")}
+           "sigma_m_s", "scale_length_m", "seed", "fade_in_s", "t_end_s", "settle_ratio", "wall_s", "cpu_s",
+           "setup_s"} | {c for c in COLUMNS if c.startswith("peak_")}
+"""The numeric columns of :data:`COLUMNS` (the station columns are all numeric)."""
 STATUSES = ("completed", "diverged", "error")
 
 
@@ -42,35 +49,35 @@ def _text(value) -> str:
     return str(value)
 
 
-def _parsed(row: dict) -> dict:
+def _parsed(row: dict, numeric=NUMERIC) -> dict:
     out = {}
     for key, text in row.items():
-        if key in NUMERIC:
+        if key in numeric:
             out[key] = float(text) if text not in ("", None) else math.nan
         else:
             out[key] = text
     return out
 
 
-def _row(line: str) -> tuple[dict | None, str]:
+def _row(line: str, columns=COLUMNS, numeric=NUMERIC) -> tuple[dict | None, str]:
     """One line of the file as a parsed row, or (None, what is wrong with it)."""
     try:
         (fields_,) = list(csv.reader([line], strict=True))
     except (csv.Error, ValueError):
         return None, "cut short or an unclosed quote"
-    if len(fields_) != len(COLUMNS):
-        return None, f"{len(fields_)} fields instead of {len(COLUMNS)} (cut short?)"
-    row = dict(zip(COLUMNS, fields_))
+    if len(fields_) != len(columns):
+        return None, f"{len(fields_)} fields instead of {len(columns)} (cut short?)"
+    row = dict(zip(columns, fields_))
     if not row["case_id"]:
         return None, "no case_id"
     if row["status"] not in STATUSES:
         return None, f"status {row['status'][:20]!r} is not one of {', '.join(STATUSES)}"
-    for key in NUMERIC:
+    for key in numeric:
         try:
             float(row[key] or "nan")
         except ValueError:
             return None, f"{key} = {row[key][:20]!r} is not a number"
-    return _parsed(row), ""
+    return _parsed(row, numeric), ""
 
 
 def _free(path: Path) -> Path:
@@ -87,6 +94,9 @@ class ResultsFile:
     ----------
     path : Path
         ``DIR/results.csv``; created with its header on the first :meth:`append`.
+    load_columns : sequence of str
+        The station columns after :data:`COLUMNS` (numeric;
+        :func:`flexase.analyses.loads.monitor.column_names`).
 
     Attributes
     ----------
@@ -104,8 +114,10 @@ class ResultsFile:
         regular file, or a file that cannot be read or written.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, load_columns=()):
         self.path = Path(path)
+        self.columns = [*COLUMNS, *load_columns]
+        self.numeric = NUMERIC | set(load_columns)
         self.rows: dict[str, dict] = {}
         self.warnings: list[str] = []
         self._handle = None
@@ -121,14 +133,14 @@ class ResultsFile:
         lines = [line + "\n" for line in text.split("\n")]  # only "\n" ends a row, not "\u2028"
         lines[-1] = lines[-1][:-1]
         header = next(csv.reader([lines[0]]), [])
-        if header != COLUMNS:
+        if header != self.columns:
             raise InputError(f"{self.path}: not a results file of this campaign format (columns "
                              f"{header[:4]}...); use another --out folder")
         kept, damaged = [lines[0]], []
         for number, line in enumerate(lines[1:], start=2):
             if not line.strip():
                 continue
-            row, reason = _row(line.rstrip("\r\n"))
+            row, reason = _row(line.rstrip("\r\n"), self.columns, self.numeric)
             if row is None or not line.endswith("\n"):
                 damaged.append((number, line, reason or "cut short (no end of line)"))
             else:
@@ -170,14 +182,17 @@ class ResultsFile:
             return
         try:
             with self.path.open("w", newline="", encoding="utf-8") as fh:
-                csv.writer(fh).writerow(COLUMNS)
+                csv.writer(fh).writerow(self.columns)
         except OSError as exc:
             raise InputError(f"{self.path}: cannot write it ({exc.strerror or exc})") from None
 
     def append(self, cid: str, case: CaseParameters, result: CaseResult) -> dict:
         """Write one row (flushed at once) and return it as a dict (numbers as floats)."""
+        outcome = asdict(result)
+        loads = outcome.pop("loads")
         row = {"case_id": cid, **asdict(case), "gust_duration_s": case.duration_s,
-               "gust_length_m": case.gust_length_m, **asdict(result)}
+               "gust_length_m": case.gust_length_m, **outcome, **{c: loads.get(c, math.nan) for c in
+                                                                 self.columns[len(COLUMNS):]}}
         row["message"] = " ".join(str(row["message"]).split())  # one line
         if self._handle is None:
             new = not self.path.is_file() or self.path.stat().st_size == 0
@@ -186,12 +201,12 @@ class ResultsFile:
             self._handle = self.path.open("a", newline="", encoding="utf-8")
             self._writer = csv.writer(self._handle)
             if new:
-                self._writer.writerow(COLUMNS)
+                self._writer.writerow(self.columns)
             elif cut:
                 self._handle.write("\r\n")  # end the row cut short, which reading skips
-        self._writer.writerow([_text(row[c]) for c in COLUMNS])
+        self._writer.writerow([_text(row[c]) for c in self.columns])
         self._handle.flush()
-        parsed = _parsed({c: _text(row[c]) for c in COLUMNS})
+        parsed = _parsed({c: _text(row[c]) for c in self.columns}, self.numeric)
         self.rows[cid] = parsed
         return parsed
 

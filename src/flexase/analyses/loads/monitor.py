@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CaseLoads", "case_loads", "flat_columns"]
+__all__ = ["CaseLoads", "case_loads", "column_names", "flat_columns"]
 
 
 @dataclass(frozen=True)
@@ -102,3 +102,14 @@ def flat_columns(result: CaseLoads) -> dict:
                 if other != name:
                     row[f"{name}_{which}__{other}"] = value
     return row
+
+
+def column_names(names, station_of) -> list:
+    """The keys of :func:`flat_columns` for loads ``names`` at stations ``station_of``, in
+    its order (a results table's header, before any case has run)."""
+    out = []
+    for name, station in zip(names, station_of):
+        out += [f"{name}_max", f"{name}_t_max_s", f"{name}_min", f"{name}_t_min_s", f"{name}_trim"]
+        others = [o for o, s in zip(names, station_of) if s == station and o != name]
+        out += [f"{name}_{which}__{o}" for which in ("max", "min") for o in others]
+    return out
