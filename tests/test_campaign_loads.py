@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flexase.analyses.campaign import case_id, load_spec, spec_from_dict
+from flexase.analyses.campaign import case_id, load_spec, run_campaign, spec_from_dict
 from flexase.analyses.campaign.engine import campaign_identity
 from flexase.cli import main
 from flexase.errors import SpecError
@@ -281,3 +281,63 @@ def test_a_killed_campaign_of_the_new_kinds_resumes_one_row_per_case(station_mod
     assert {r["case_id"] for r in rows} >= {r["case_id"] for r in kept}
     assert all(r["status"] == "completed" and float(r["M2_y12_min"]) < float(r["M2_y12_trim"]) for r in rows)
     assert sorted(r["gust_kind"] for r in rows) == ["tuned_one_minus_cosine"] * 3 + ["von_karman"] * 2
+
+
+# --------------------------------------------------------------------------------------
+# turbulence on both routes
+# --------------------------------------------------------------------------------------
+def test_the_plant_builds_the_same_turbulence_record_as_the_in_process_route(station_model):
+    """The FMU route hands the case's gust to the plant FMU as parameters
+    (:meth:`Gust.fmu_parameters`); the plant FMU reads them back
+    (:func:`flexase.params.gust_from_parameters`) and the plant builds the record: its gust
+    intensity at every time is the in-process route's, bit for bit, per seed."""
+    from flexase.analyses.campaign.case_data import CaseParameters
+    from flexase.params import gust_from_parameters
+    from flexase.runtime.plant import AircraftPlant
+
+    t = np.linspace(-0.5, 9.0, 1901)
+    records = []
+    for seed in (1, 2):
+        case = CaseParameters(227.0, 12.2, "von_karman", "uniform", 0.0, t_g_s=8.0, sigma_m_s=1.0,
+                              scale_length_m=100.0, seed=seed, fade_in_s=2.0)
+        parameters = case.gust.fmu_parameters()
+        plant = AircraftPlant(station_model, n_modes=16, gust=gust_from_parameters(parameters), max_step_s=0.02)
+        fmu_record = np.array([plant.gust_intensity(x) for x in t])
+        in_process = np.array([float(case.gust_function(0.02)(x)) for x in t])
+        assert np.array_equal(fmu_record, in_process)
+        assert np.ptp(in_process) > 0.3 and np.all(in_process[(t > 8.0) | (t < 0.0)] == 0.0)
+        records.append(in_process)
+    assert np.max(np.abs(records[0] - records[1])) > 0.3  # another seed, another record
+
+
+def test_turbulence_gives_the_same_loads_on_the_fmu_and_in_process_routes(station_model, controller16, scheduler,
+                                                                           tmp_path):
+    """A closed-loop turbulence case (sigma = 1 m/s, 4 s record) through the built FMUs
+    (fmpy) and in process: the station loads' increments from the trim agree within 2%
+    (the DARPA comparison of test_campaign allows 8% for the commands held over the step;
+    measured here 5e-4), and another seed's differ by more than ten times that, so the
+    FMU ran this seed's record."""
+    from distributed import Client
+
+    def data(seed, **campaign):
+        return _data(station_model.parent, controller16, [{**TURBULENCE, "sigma_m_s": 1.0, "seeds": [seed],
+                                                           "duration_s": 4.0}], t_end=6.0, step_s=0.02, **campaign)
+
+    with Client(scheduler, timeout="60s") as client:
+        runs = {}
+        for name, seed, route in (("a", 1, "in-process"), ("b", 1, "fmu"), ("c", 2, "in-process")):
+            spec = spec_from_dict(data(seed, route=route), tmp_path / name)
+            (runs[name],) = run_campaign(spec, tmp_path / name, client=client, plots=False).rows
+    a, b, c = runs["a"], runs["b"], runs["c"]
+    assert a["status"] == b["status"] == c["status"] == "completed", (a["message"], b["message"])
+    assert (tmp_path / "b" / "fmu" / "FlexibleAircraft.fmu").is_file()
+    routes, seeds = [], []
+    for load in ("M2_mid", "M2_y12", "M1_y12"):
+        assert b[f"{load}_trim"] == pytest.approx(a[f"{load}_trim"], rel=1e-3), load
+        for which in ("max", "min"):
+            mine, theirs, other = (r[f"{load}_{which}"] - r[f"{load}_trim"] for r in (a, b, c))
+            assert theirs == pytest.approx(mine, rel=0.02), (load, which)  # measured: 5e-4 at most
+            routes.append(abs(theirs / mine - 1.0))
+            seeds.append(abs(other / mine - 1.0))
+    assert min(seeds) > 10.0 * max(routes)  # measured: 0.08-0.94 against 5e-4
+    assert b["peak_M2_change_N_m"] == pytest.approx(a["peak_M2_change_N_m"], rel=0.08)

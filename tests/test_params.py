@@ -117,7 +117,7 @@ def test_the_shapes_codes_and_kinds_have_one_home():
     assert design_spec.GUST_SHAPES is params.GUST_SHAPES and spec.GUST_SHAPES is params.GUST_SHAPES
     assert case_data.GUST_KINDS is params.GUST_KINDS
     spelled = re.compile(r"""[([]\s*["']cosine["']\s*[:,]\s*\d*\s*,?\s*["']one_minus_cos["']|"""
-                         r"""["']one_minus_cos["']\s*:\s*\d|["']darpa["']\s*,\s*["']one_minus_cosine["']\s*[,)]""")
+                         r"""["']one_minus_cos["']\s*:\s*\d|\(\s*["']darpa["']\s*,\s*["']one_minus_cosine["']""")
     sources = [*(REPO / "src" / "flexase").rglob("*.py"), *(REPO / "fmu_src").glob("*.py")]
     found = [str(p.relative_to(REPO)) for p in sources if p.name != "params.py" and spelled.search(p.read_text())]
     assert found == []

@@ -23,7 +23,9 @@ Inputs (absolute values, held constant over a ``do_step``):
   ``darpa(t) = darpa_intensity(t - gust_start_s, t_g_s, u_g_m_s)`` (paper eq. 45;
   ``u_g_m_s > 0`` blows down, see :mod:`flexase.aero.gust`) and ``shape`` one of
   :data:`flexase.params.GUST_SHAPES` centred on the reference node; a positive
-  ``gust_velocity_m_s`` blows up (the shapes are upward per unit intensity).
+  ``gust_velocity_m_s`` blows up (the shapes are upward per unit intensity).  A
+  ``von_karman`` gust replaces ``darpa(t)`` by its turbulence record
+  (:func:`flexase.aero.turbulence.turbulence_of`, a plain function of time).
 
 Outputs (:meth:`AircraftPlant.outputs`): the model's measurements
 (:mod:`flexase.dynamics.measurements`, Psi relative to the initial state), the reference node's

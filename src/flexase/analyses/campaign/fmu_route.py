@@ -3,9 +3,12 @@ FMUs with fmpy (:func:`flexase.fmi.cosim.cosimulate`), so a campaign exercises t
 artefacts.
 
 The case's payload, airspeed, basis, gust shape and gust go in as the plant FMU's
-parameters; both gust kinds use the FMU's built-in DARPA gust (a 1-cos gust of gradient
+parameters; the discrete kinds use the FMU's built-in DARPA gust (a 1-cos gust of gradient
 length H at airspeed V is the DARPA profile of duration 2 H / V, evaluated inside the
-plant's steps rather than held over a communication step).  The communication step and
+plant's steps rather than held over a communication step), and von Karman turbulence the
+FMU's generator (parameters ``sigma_m_s``, ``scale_length_m``, ``seed``, ``fade_in_s``:
+the same record as in process, :func:`flexase.aero.turbulence.turbulence_of`).  The
+station loads come from the FMU's measurement outputs.  The communication step and
 the plant's internal step are both ``step_s``.  The handshake starts the plant at its trim
 and sets the controller's operating points (``y0`` and ``u0``) to it.
 
