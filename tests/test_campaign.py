@@ -24,7 +24,7 @@ from flexase.errors import SpecError
 
 REPO = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).parent / "dask"
-SUMMARY_KEYS = {"cases", "completed", "diverged", "errors", "skipped", "files"}
+SUMMARY_KEYS = {"cases", "completed", "diverged", "errors", "skipped", "files", "search"}
 
 
 def _spec(models_dir, controller, *, u_g=(1.0,), t_g=(1.0,), t_end=3.0, **campaign):

@@ -341,3 +341,63 @@ def test_turbulence_gives_the_same_loads_on_the_fmu_and_in_process_routes(statio
             seeds.append(abs(other / mine - 1.0))
     assert min(seeds) > 10.0 * max(routes)  # measured: 0.08-0.94 against 5e-4
     assert b["peak_M2_change_N_m"] == pytest.approx(a["peak_M2_change_N_m"], rel=0.08)
+
+
+# --------------------------------------------------------------------------------------
+# the worst-case search
+# --------------------------------------------------------------------------------------
+def test_the_search_runs_on_the_engine_and_is_set_beside_the_grid(station_model, controller16, scheduler, tmp_path):
+    """``[search]``: Brent's bounded search over H of the tuned family, each evaluation a
+    case on the cluster recorded with role ``search``; the summary's optimum is the best of
+    its evaluations' rows and its grid best the best grid row of the family (both read
+    back from results.csv here); a rerun replays the search from the rows and runs nothing."""
+    import csv
+
+    from distributed import Client
+
+    data = _data(station_model.parent, controller16, [{**TUNED, "H_min_m": 3.0, "H_max_m": 30.0, "count": 4}],
+                 t_end=10.0)
+    data["search"] = {"load": "M2_y12", "sense": "min", "max_evaluations": 6}
+    spec = spec_from_dict(data, tmp_path / "spec.toml")
+    with Client(scheduler, timeout="60s") as client:
+        report = run_campaign(spec, tmp_path / "out", client=client, plots=False)
+        with open(tmp_path / "out" / "results.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        seen = []
+        again = run_campaign(spec, tmp_path / "out", client=client, plots=False,
+                             on_case=lambda row, skipped: seen.append(skipped))
+    grid = [r for r in rows if r["role"] == "grid"]
+    search = [r for r in rows if r["role"] == "search"]
+    assert len(grid) == 4 and 3 <= len(search) <= 6 and all(r["status"] == "completed" for r in rows)
+    (result,) = report.search
+    assert [e[0] for e in result["evaluations"]] == pytest.approx([float(r["gradient_length_m"]) for r in search])
+    assert [e[1] for e in result["evaluations"]] == [float(r["M2_y12_min"]) for r in search]
+    best = min(search, key=lambda r: float(r["M2_y12_min"]))
+    assert result["found"] == {"gradient_length_m": float(best["gradient_length_m"]),
+                               "value": float(best["M2_y12_min"])}
+    best_grid = min(grid, key=lambda r: float(r["M2_y12_min"]))
+    assert result["grid_best"] == {"gradient_length_m": float(best_grid["gradient_length_m"]),
+                                   "value": float(best_grid["M2_y12_min"])}
+    assert result["search_beats_grid"] == (result["found"]["value"] <= result["grid_best"]["value"])
+    assert 3.0 <= result["found"]["gradient_length_m"] <= 30.0
+    for r in search:  # the family's U(H) at the searched H
+        assert float(r["u_g_m_s"]) == pytest.approx(-2.0 * (float(r["gradient_length_m"]) / 30.0) ** (1 / 6))
+    assert again.search == report.search and seen == [True] * 4 and again.skipped == 4
+    assert report.to_dict()["search"] == report.search
+
+
+@pytest.mark.parametrize("search, gusts, key, reason", [
+    ({"load": "M3_tip"}, [TUNED], "search.load", "not a monitored load"),
+    ({"load": "M2_mid", "H_max_m": 200.0}, [TUNED], "search.H_max_m", "must come after it"),
+    ({"load": "M2_mid", "H_min_m": 10.0, "H_max_m": 10.0}, [TUNED], "search.H_max_m", "must be >"),
+    ({"load": "M2_mid"}, [TURBULENCE], "search", "tuned_one_minus_cosine"),
+    ({"load": "M2_mid", "gust": 0}, [TURBULENCE, TUNED], "search.gust", "not a tuned_one_minus_cosine table"),
+    ({"load": "M2_mid", "max_evaluations": 2}, [TUNED], "search.max_evaluations", ">= 3"),
+    ({"load": "M2_mid", "sense": "abs"}, [TUNED], "search.sense", "must be one of"),
+    ({"load": "M2_mid", "H": 3}, [TUNED], "search.H", "unknown key"),
+])
+def test_a_search_that_cannot_run_is_refused_naming_the_key(models_dir, controller16, search, gusts, key, reason):
+    data = {**_data(models_dir, controller16, gusts), "search": search}
+    with pytest.raises(SpecError) as err:
+        spec_from_dict(data, "test")
+    assert err.value.where == key and reason in err.value.reason, err.value

@@ -66,6 +66,8 @@ def cmd_campaign(args) -> int:
     out = Path(args.out) if args.out is not None else Path("out") / "campaign" / Path(args.spec).stem
     bar = ProgressBar()
     bar.total = len(spec.cases())
+    if spec.search is not None:  # at most this many search runs more
+        bar.total += spec.search.max_evaluations * len(spec.payloads_kg) * len(spec.airspeeds_m_s)
     where = f"the scheduler at {args.scheduler}" if args.scheduler else \
         f"a local cluster of {args.workers or 'one worker per core'}{' workers' if args.workers else ''}"
     note(f"{bar.total} cases into {out} on {where}")
@@ -78,10 +80,17 @@ def cmd_campaign(args) -> int:
     except ClusterError as err:
         print(f"\nflexase: error: {err}" if bar.tty else f"flexase: error: {err}", file=sys.stderr)
         return CLUSTER_FAILED
-    if bar.skipped == bar.total:
+    if bar.skipped == bar.done:  # nothing ran: draw the bar once
         bar.draw()
-    print_report(r, args.json, f"{r.cases} cases: {r.completed} completed, {r.diverged} diverged, {r.errors} errors "
-                               f"({r.skipped} recorded before, skipped); wrote {', '.join(r.files)} to {out}")
+    text = (f"{r.cases} cases: {r.completed} completed, {r.diverged} diverged, {r.errors} errors "
+            f"({r.skipped} recorded before, skipped); wrote {', '.join(r.files)} to {out}")
+    for s in r.search or ():
+        grid = s["grid_best"]
+        text += (f"\nsearch at {s['payload_kg']:g} kg, {s['airspeed_m_s']:g} m/s: {s['sense']} {s['load']} = "
+                 f"{s['found']['value']:.6g} at H = {s['found']['gradient_length_m']:.4g} m "
+                 f"({len(s['evaluations'])} runs); grid best "
+                 + ("none" if grid is None else f"{grid['value']:.6g} at H = {grid['gradient_length_m']:.4g} m"))
+    print_report(r, args.json, text)
     return 0
 
 

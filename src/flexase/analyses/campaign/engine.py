@@ -46,6 +46,7 @@ from flexase.analyses.campaign.cluster import connect, wait_any, wait_for_worker
 from flexase.analyses.campaign.folder import FolderLock, owned_file, write_owned
 from flexase.analyses.campaign.preparation import build_fmus, design_controller
 from flexase.analyses.campaign.results import ResultsFile
+from flexase.analyses.campaign.search import NeedsRun, run_searches, search_case
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.campaign.worker import FileRef, digest
 from flexase.analyses.loads.monitor import column_names
@@ -85,8 +86,11 @@ class CampaignReport(Report):
         Cases found recorded at the start, not run again.
     files : list of str
         Written into the campaign folder.
+    search : list of dict or None
+        The ``[search]``'s result per payload and airspeed, its optimum against the grid's
+        best (:func:`flexase.analyses.campaign.search.run_searches`); None without it.
     rows : list of dict
-        One row per recorded case, in grid order (not a JSON key).
+        One row per recorded case, in grid order, then the search's rows (not a JSON key).
     out : Path
     """
 
@@ -96,6 +100,7 @@ class CampaignReport(Report):
     errors: int
     skipped: int
     files: list
+    search: list | None = None
     rows: list = detail()
     out: Path = detail()
 
@@ -362,14 +367,41 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         for i in ids:
             if i in recorded:
                 on_case(results.rows[i], True)
+    fresh: set = set()  # search cases run now (a retried error is not retried twice)
+
+    def recorded_row(case):
+        cid = case_id(case, identity)
+        row = results.rows.get(cid)
+        if row is None or (retry_errors and row["status"] == "error" and cid not in fresh):
+            raise NeedsRun(cid)
+        return row
+
+    searching = False
+    if spec.search is not None:
+        try:
+            run_searches(spec, recorded_row, {})
+        except NeedsRun:
+            searching = True
     try:
-        if pending:
+        if pending or searching:
             with (contextlib.nullcontext(client) if client is not None
                   else start_client(workers, scheduler)) as active:
-                _run(spec, active, out, pending, results, model_file, controller_file, on_case)
+                _run(spec, active, out, pending, results, model_file, controller_file, on_case,
+                     (identity, recorded_row, fresh) if searching else None)
     finally:
         results.close()
     rows = [results.rows[i] for i in ids if i in results.rows]
+    searches = None
+    if spec.search is not None:
+        family = spec.gusts[spec.search.gust]
+        grid_rows = {(c.payload_kg, c.airspeed_m_s, c.gradient_length_m): results.rows[i] for i, c in zip(ids, cases)
+                     if i in results.rows and c.gust_kind == family.kind and c.gust_shape == family.shape
+                     and c.u_g_m_s == family.tuned_u_g_m_s(c.gradient_length_m)}
+        searches = run_searches(spec, recorded_row, grid_rows)
+        grid_ids = set(ids)
+        evaluated = dict.fromkeys(case_id(search_case(spec, p["payload_kg"], p["airspeed_m_s"], h), identity)
+                                  for p in searches for h, _ in p["evaluations"])
+        rows += [results.rows[i] for i in evaluated if i not in grid_ids]
     files = ["results.csv"]
     if spec.controller_path is None and (out / "controller.npz").is_file():
         files.append("controller.npz")
@@ -383,12 +415,12 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
                 raise InputError(f"{path}: cannot write the plot ({exc.strerror or exc}); every row is in "
                                  f"{out / 'results.csv'}") from None
         files += ["loads_envelope.png", "gust_map.png"]
-    count = {s: sum(r["status"] == s for r in rows) for s in ("completed", "diverged", "error")}
+    count = {s: sum(r["status"] == s and r["role"] == "grid" for r in rows) for s in ("completed", "diverged", "error")}
     return CampaignReport(cases=len(cases), completed=count["completed"], diverged=count["diverged"],
-                          errors=count["error"], skipped=skipped, files=files, rows=rows, out=out)
+                          errors=count["error"], skipped=skipped, files=files, search=searches, rows=rows, out=out)
 
 
-def _run(spec, client, out, pending, results, model_file, controller_file, on_case) -> None:
+def _run(spec, client, out, pending, results, model_file, controller_file, on_case, search=None) -> None:
     if controller_file is None:
         controller_file = _designed_controller(spec, client, out, model_file)
     run = uuid.uuid4().hex[:8]
@@ -451,6 +483,42 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
             submit_more()
         if stop():
             raise KeyboardInterrupt
+        if search is not None:
+            _search(client, settings, results, on_case, search, run, stop, futures, spec)
+
+
+def _search(client, settings, results, on_case, search, run, stop, futures, spec) -> None:
+    """Run the ``[search]``: each evaluation not recorded yet is one case on the cluster,
+    recorded with role ``search`` (``futures`` holds it while it runs, for the clean-up)."""
+    identity, recorded_row, fresh = search
+
+    def evaluate(case):
+        try:
+            return recorded_row(case)
+        except NeedsRun:
+            pass
+        cid = case_id(case, identity)
+        future = client.submit(run_case, case, settings, key=f"search-{cid}-{run}", pure=False)
+        futures[future] = (cid, case)
+        while not future.done():
+            if stop():
+                raise KeyboardInterrupt
+            wait_any(client, [future], "the campaign's search", interrupted=stop)
+        futures.pop(future)
+        try:
+            result = future.result()
+        except Exception as exc:  # noqa: BLE001 - the case's failure, or the cluster's
+            if _is_cluster_fault(exc):
+                raise ClusterError(f"the campaign's search: the cluster failed ({_cluster_reason(exc)}); a rerun "
+                                   "into the same folder resumes it") from None
+            result = _failure(exc)
+        fresh.add(cid)
+        row = results.append(cid, case, result, role="search")
+        if on_case is not None:
+            on_case(row, False)
+        return row
+
+    run_searches(spec, evaluate, {})
 
 
 def _release(client, futures: dict, plugin) -> None:

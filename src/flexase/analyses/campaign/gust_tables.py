@@ -15,13 +15,14 @@ run, so that the return to the trim can be judged.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from flexase.analyses.campaign.case_data import CAMPAIGN_GUST_KINDS, SETTLE_WINDOW
 from flexase.model import values
 from flexase.params import GUST_SHAPES
 
-__all__ = ["GUST_KEYS", "GustAxes", "gust_axes", "gust_count"]
+__all__ = ["GUST_KEYS", "GustAxes", "SearchSpec", "gust_axes", "gust_count", "search_spec"]
 
 GUST_KEYS = {
     "darpa": (("u_g_m_s", "t_g_s"), ("shape",)),
@@ -57,6 +58,13 @@ class GustAxes:
     scale_length_m: tuple = ()
     seeds: tuple = ()
     fade_in_s: float | None = None
+    u_ref_m_s: float | None = None
+    h_ref_m: float | None = None
+    direction: str | None = None
+
+    def tuned_u_g_m_s(self, gradient_length_m: float) -> float:
+        """A tuned family's ``u_g_m_s`` (signed, eq. 45's convention) at H [m]."""
+        return DIRECTIONS[self.direction] * self.u_ref_m_s * (gradient_length_m / self.h_ref_m) ** (1.0 / 6.0)
 
     def case_fields(self):
         """Each case's gust fields (dicts of :class:`CaseParameters` keywords)."""
@@ -188,6 +196,64 @@ def _tuned(entry: dict, where: str, shape: str, slowest: float, t_end: float) ->
         lengths = tuple(float(h) for h in family.grid(count))
         longest_key = f"{where}.H_max_m"
     _fits(2.0 * max(lengths) / slowest, longest_key, t_end, "the longest gust")
-    family = TunedGustFamily(u_ref, h_ref, min(lengths), max(lengths), slowest)
-    return GustAxes("tuned_one_minus_cosine", shape, gradient_length_m=lengths,
-                    u_g_m_s=tuple(DIRECTIONS[direction] * family.velocity_m_s(h) for h in lengths))
+    axes = GustAxes("tuned_one_minus_cosine", shape, gradient_length_m=lengths, u_ref_m_s=u_ref, h_ref_m=h_ref,
+                    direction=direction)
+    return dataclasses.replace(axes, u_g_m_s=tuple(axes.tuned_u_g_m_s(h) for h in lengths))
+
+
+@dataclass(frozen=True)
+class SearchSpec:
+    """The ``[search]`` table: the worst-case H of a tuned family, at every payload and
+    airspeed of the grid.
+
+    Attributes
+    ----------
+    load : str
+        The monitored load tuned (a station load of the campaign).
+    sense : {"max", "min"}
+        Its largest (``<load>_max``) or smallest (``<load>_min``) value over a run.
+    gust : int
+        Index of the ``[[grid.gust]]`` table of the family (``tuned_one_minus_cosine``).
+    h_min_m, h_max_m : float
+        The search range [m], 0 < H_min < H_max.
+    max_evaluations : int
+        Most runs of each search (>= 3).
+    """
+
+    load: str
+    sense: str
+    gust: int
+    h_min_m: float
+    h_max_m: float
+    max_evaluations: int
+
+
+def search_spec(table: dict, gusts: list, loads: tuple, slowest: float, t_end: float) -> SearchSpec:
+    """Validate the ``[search]`` table (keys checked by the caller).
+
+    Raises
+    ------
+    flexase.model.values.Invalid
+        A load that is not monitored, no tuned table, a bad range, a gust outlasting the run.
+    """
+    load = values.name(table["load"], "search.load")
+    if load not in loads:
+        raise values.Invalid("search.load", f"{load!r} is not a monitored load (monitored: "
+                                            f"{', '.join(loads) or 'none: the model has no f/M measurement'})")
+    sense = values.choice(table.get("sense", "max"), "search.sense", ("max", "min"))
+    tuned = [i for i, g in enumerate(gusts) if g.kind == "tuned_one_minus_cosine"]
+    if "gust" in table:
+        index = values.integer(table["gust"], "search.gust", minimum=0)
+        if index not in tuned:
+            raise values.Invalid("search.gust", f"grid.gust[{index}] is not a tuned_one_minus_cosine table "
+                                                f"(those are {tuned or 'none'})")
+    elif not tuned:
+        raise values.Invalid("search", "needs a [[grid.gust]] table of kind = \"tuned_one_minus_cosine\"")
+    else:
+        index = tuned[0]
+    lengths = gusts[index].gradient_length_m
+    h_min = values.number(table.get("H_min_m", min(lengths)), "search.H_min_m", minimum=0.0, exclusive=True)
+    h_max = values.number(table.get("H_max_m", max(lengths)), "search.H_max_m", minimum=h_min, exclusive=True)
+    _fits(2.0 * h_max / slowest, "search.H_max_m", t_end, "the longest gust of the search")
+    count = values.integer(table.get("max_evaluations", 16), "search.max_evaluations", minimum=3)
+    return SearchSpec(load, sense, index, h_min, h_max, count)

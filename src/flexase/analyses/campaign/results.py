@@ -1,7 +1,8 @@
 """``results.csv`` of a campaign: one row per case, appended (and flushed) as each case
 finishes, read back on a rerun to skip the recorded cases.
 
-Columns (:data:`COLUMNS`): ``case_id``, the case parameters (``payload_kg``,
+Columns (:data:`COLUMNS`): ``case_id``, ``role`` (``grid``, or ``search``: an evaluation
+of the worst-case search), the case parameters (``payload_kg``,
 ``airspeed_m_s``, ``gust_kind``, ``gust_shape``, ``u_g_m_s``, ``t_g_s``,
 ``gradient_length_m``; the timing that does not apply is empty), ``gust_duration_s``,
 ``gust_length_m``, then the fields of :class:`flexase.analyses.campaign.case_data.CaseResult`,
@@ -31,7 +32,9 @@ from flexase.errors import InputError
 __all__ = ["COLUMNS", "NUMERIC", "ResultsFile"]
 
 PARAMETER_COLUMNS = [f.name for f in fields(CaseParameters)]
-COLUMNS = ["case_id", *PARAMETER_COLUMNS, "gust_duration_s", "gust_length_m",
+ROLES = ("grid", "search")
+"""``role`` of a row: a case of the grid, or an evaluation of the ``[search]``."""
+COLUMNS = ["case_id", "role", *PARAMETER_COLUMNS, "gust_duration_s", "gust_length_m",
            *[f.name for f in fields(CaseResult) if f.name != "loads"]]
 """The columns of every campaign; the station columns of its monitored loads follow them."""
 NUMERIC = {"payload_kg", "airspeed_m_s", "u_g_m_s", "t_g_s", "gradient_length_m", "gust_duration_s", "gust_length_m",
@@ -186,11 +189,12 @@ class ResultsFile:
         except OSError as exc:
             raise InputError(f"{self.path}: cannot write it ({exc.strerror or exc})") from None
 
-    def append(self, cid: str, case: CaseParameters, result: CaseResult) -> dict:
-        """Write one row (flushed at once) and return it as a dict (numbers as floats)."""
+    def append(self, cid: str, case: CaseParameters, result: CaseResult, role: str = "grid") -> dict:
+        """Write one row (flushed at once) and return it as a dict (numbers as floats);
+        ``role`` one of :data:`ROLES`."""
         outcome = asdict(result)
         loads = outcome.pop("loads")
-        row = {"case_id": cid, **asdict(case), "gust_duration_s": case.duration_s,
+        row = {"case_id": cid, "role": role, **asdict(case), "gust_duration_s": case.duration_s,
                "gust_length_m": case.gust_length_m, **outcome, **{c: loads.get(c, math.nan) for c in
                                                                  self.columns[len(COLUMNS):]}}
         row["message"] = " ".join(str(row["message"]).split())  # one line

@@ -40,7 +40,7 @@ from pathlib import Path
 
 from flexase import limits as resource
 from flexase.analyses.campaign.case_data import TURBULENCE_FIELDS, CaseParameters, limits_option
-from flexase.analyses.campaign.gust_tables import GUST_KEYS, GustAxes, gust_axes, gust_count
+from flexase.analyses.campaign.gust_tables import GUST_KEYS, GustAxes, SearchSpec, gust_axes, gust_count, search_spec
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
@@ -61,6 +61,7 @@ SPEC_TABLES = {
     "design": ((), ("payload_kg", "spec")),
     "limits": ((), ("deflection_deg", "rate_deg_s", "bandwidth_rad_s")),
     "fmu": (("plant", "controller"), ()),
+    "search": (("load",), ("sense", "gust", "H_min_m", "H_max_m", "max_evaluations")),
 }
 """(required, optional) keys of every table of a spec file."""
 
@@ -87,6 +88,9 @@ class CampaignSpec:
         The load stations monitored in every case (``campaign.stations``, default every
         station of the model: :mod:`flexase.analyses.loads.stations`); ``loads`` their
         loads' names and ``load_stations`` the station of each.
+    search : SearchSpec or None
+        The ``[search]`` table: the worst-case H of a tuned family
+        (:mod:`flexase.analyses.campaign.search`).
     plant_fmu, controller_fmu : Path or None
         Prebuilt FMUs of the ``fmu`` route (None: a worker builds them).
     design_spec : Path or None
@@ -118,6 +122,7 @@ class CampaignSpec:
     stations: tuple = ()
     loads: tuple = ()
     load_stations: tuple = ()
+    search: SearchSpec | None = None
 
     def cases(self) -> list[CaseParameters]:
         """Every case of the grid, payload outermost (cases sharing a plant are adjacent)."""
@@ -205,7 +210,7 @@ def _check_grid(path: Path, grid: dict, entries: list) -> None:
 
 
 def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
-    values.table(data, "", required=("campaign", "grid"), optional=("design", "fmu", "limits"))
+    values.table(data, "", required=("campaign", "grid"), optional=("design", "fmu", "limits", "search"))
     top = values.table(data["campaign"], "campaign", *SPEC_TABLES["campaign"])
     model_path = _file(top["model"], "campaign.model", base)
     try:
@@ -272,6 +277,10 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     for i, entry in enumerate(entries):
         gusts.append(gust_axes(entry, f"grid.gust[{i}]", airspeeds, t_end))
     stations, loads, load_stations = _stations(model, top.get("stations"))
+    search = None
+    if "search" in data:
+        search = search_spec(values.table(data["search"], "search", *SPEC_TABLES["search"]), gusts, loads,
+                             min(airspeeds), t_end)
 
     design, design_spec = {}, None
     if "design" in data and controller_path is not None:
@@ -314,7 +323,7 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
                         bending_moment=moment, payloads_kg=payloads, airspeeds_m_s=airspeeds, gusts=tuple(gusts),
                         design=design, plant_fmu=plant_fmu, controller_fmu=controller_fmu,
                         design_spec=design_spec, options=options, stations=stations, loads=loads,
-                        load_stations=load_stations)
+                        load_stations=load_stations, search=search)
 
 
 def _stations(model, asked) -> tuple:
