@@ -157,7 +157,8 @@ def test_example_campaign_on_two_workers(models_dir, tmp_path, capsys):
     summary = json.loads(captured.out.strip().splitlines()[-1])
     assert set(summary) == SUMMARY_KEYS
     assert (summary["cases"], summary["completed"], summary["errors"], summary["skipped"]) == (4, 4, 0, 0)
-    assert summary["files"] == ["results.csv", "controller.npz", "loads_envelope.png", "gust_map.png"]
+    assert summary["files"] == ["results.csv", "results.parquet", "controller.npz", "loads_envelope.png",
+                                "gust_map.png"]
     for name in summary["files"]:
         assert (out / name).stat().st_size > 0
     assert "4/4 cases" in captured.err and "ETA" in captured.err

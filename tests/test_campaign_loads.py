@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flexase.analyses.campaign import case_id, load_spec, run_campaign, spec_from_dict
-from flexase.analyses.campaign.engine import campaign_identity
+from flexase.analyses.campaign.engine import campaign_identity, load_columns
 from flexase.cli import main
 from flexase.errors import SpecError
 
@@ -384,6 +384,23 @@ def test_the_search_runs_on_the_engine_and_is_set_beside_the_grid(station_model,
         assert float(r["u_g_m_s"]) == pytest.approx(-2.0 * (float(r["gradient_length_m"]) / 30.0) ** (1 / 6))
     assert again.search == report.search and seen == [True] * 4 and again.skipped == 4
     assert report.to_dict()["search"] == report.search
+    # results.parquet (pyarrow, the test extra): the CSV's rows, typed, rewritten on the rerun
+    from flexase.analyses.campaign.parquet import read_parquet
+    from flexase.analyses.campaign.results import ResultsFile
+
+    assert "results.parquet" in report.files and "results.parquet" in again.files
+    table = read_parquet(tmp_path / "out" / "results.parquet")
+    recorded = ResultsFile(tmp_path / "out" / "results.csv", load_columns(spec))
+    assert [list(r) for r in table] == [recorded.columns] * len(rows) and len(table) == len(recorded.rows)
+    for got in table:
+        want = recorded.rows[got["case_id"]]
+        for column in recorded.columns:
+            if column in recorded.numeric:
+                assert isinstance(got[column], float) and (got[column] == want[column] or
+                                                           (np.isnan(got[column]) and np.isnan(want[column]))), column
+            else:
+                assert got[column] == want[column], column
+    assert {r["role"] for r in table} == {"grid", "search"} and any(np.isnan(r["t_g_s"]) for r in table)
 
 
 @pytest.mark.parametrize("search, gusts, key, reason", [
@@ -401,3 +418,14 @@ def test_a_search_that_cannot_run_is_refused_naming_the_key(models_dir, controll
     with pytest.raises(SpecError) as err:
         spec_from_dict(data, "test")
     assert err.value.where == key and reason in err.value.reason, err.value
+
+
+def test_a_results_parquet_from_elsewhere_is_refused_in_a_fresh_folder(models_dir, controller16, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.parquet").write_bytes(b"someone else's table")
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(_toml(_data(models_dir, controller16, [TUNED])))
+    assert main(["campaign", str(spec_path), "--out", str(out)]) == 2
+    assert "results.parquet: exists in a folder without a campaign" in capsys.readouterr().err
+    assert (out / "results.parquet").read_bytes() == b"someone else's table"
