@@ -109,12 +109,12 @@ def test_the_shapes_are_the_aero_constructors():
 def test_the_shapes_codes_and_kinds_have_one_home():
     """Every module that names the gust shapes, their codes or the kinds takes them from
     flexase.params (the same objects), and no other source file spells them out."""
-    from flexase.analyses.campaign import case_data, spec
+    from flexase.analyses.campaign import case_data, gust_tables
     from flexase.synthesis import spec as design_spec
 
     import flexase.params as params
 
-    assert design_spec.GUST_SHAPES is params.GUST_SHAPES and spec.GUST_SHAPES is params.GUST_SHAPES
+    assert design_gust_tables.GUST_SHAPES is params.GUST_SHAPES and gust_tables.GUST_SHAPES is params.GUST_SHAPES
     assert case_data.GUST_KINDS is params.GUST_KINDS
     spelled = re.compile(r"""[([]\s*["']cosine["']\s*[:,]\s*\d*\s*,?\s*["']one_minus_cos["']|"""
                          r"""["']one_minus_cos["']\s*:\s*\d|\(\s*["']darpa["']\s*,\s*["']one_minus_cosine["']""")

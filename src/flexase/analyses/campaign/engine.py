@@ -45,7 +45,7 @@ from flexase.analyses.campaign.case_data import CaseResult, CaseSettings
 from flexase.analyses.campaign.cluster import connect, wait_any, wait_for_workers
 from flexase.analyses.campaign.folder import FolderLock, owned_file, write_owned
 from flexase.analyses.campaign.preparation import build_fmus, design_controller
-from flexase.analyses.campaign import parquet
+from flexase.analyses.campaign.parquet import PARQUET_NAME, parquet_available, write_parquet
 from flexase.analyses.campaign.results import ResultsFile
 from flexase.analyses.campaign.search import NeedsRun, run_searches, search_case
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
@@ -249,7 +249,7 @@ def check_folder(out: Path, spec: CampaignSpec, plots: bool) -> None:
     ours = [out / "controller.npz", out / "controller.json", out / "fmu" / PLANT_FMU_NAME,
             out / "fmu" / CONTROLLER_FMU_NAME, out / "fmu" / "source.json"]
     if fresh:
-        ours += [out / name for name in (*CAMPAIGN_FILES[1:], parquet.PARQUET_NAME)]
+        ours += [out / name for name in (*CAMPAIGN_FILES[1:], PARQUET_NAME)]
     for path in ours:
         if fresh and path.exists():
             raise InputError(f"{path}: exists in a folder without a campaign (no results.csv); this campaign "
@@ -393,10 +393,9 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         results.close()
     rows = [results.rows[i] for i in ids if i in results.rows]
     files = ["results.csv"]
-    if parquet.available():  # every recorded case (a resumed campaign's too), as in results.csv
-        parquet.write_parquet(out / parquet.PARQUET_NAME, list(results.rows.values()), results.columns,
-                              results.numeric)
-        files.append(parquet.PARQUET_NAME)
+    if parquet_available():  # every recorded case (a resumed campaign's too), as in results.csv
+        write_parquet(out / PARQUET_NAME, list(results.rows.values()), results.columns, results.numeric)
+        files.append(PARQUET_NAME)
     searches = None
     if spec.search is not None:
         family = spec.gusts[spec.search.gust]

@@ -16,12 +16,12 @@ from pathlib import Path
 
 from flexase.errors import InputError
 
-__all__ = ["PARQUET_NAME", "available", "read_parquet", "write_parquet"]
+__all__ = ["PARQUET_NAME", "parquet_available", "read_parquet", "write_parquet"]
 
 PARQUET_NAME = "results.parquet"
 
 
-def available() -> bool:
+def parquet_available() -> bool:
     """Whether pyarrow (the ``parquet`` extra) is installed."""
     try:
         import pyarrow.parquet  # noqa: F401

@@ -46,7 +46,6 @@ from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
 from flexase.model import load_model, values
 from flexase.model.source import read_document
-from flexase.params import GUST_SHAPES
 from flexase.synthesis.spec import default_spec_path, load_design_spec
 
 __all__ = ["CampaignSpec", "GustAxes", "ROUTES", "SPEC_TABLES", "case_id", "load_spec", "spec_from_dict"]
