@@ -114,7 +114,7 @@ def test_the_shapes_codes_and_kinds_have_one_home():
 
     import flexase.params as params
 
-    assert design_gust_tables.GUST_SHAPES is params.GUST_SHAPES and gust_tables.GUST_SHAPES is params.GUST_SHAPES
+    assert design_spec.GUST_SHAPES is params.GUST_SHAPES and gust_tables.GUST_SHAPES is params.GUST_SHAPES
     assert case_data.GUST_KINDS is params.GUST_KINDS
     spelled = re.compile(r"""[([]\s*["']cosine["']\s*[:,]\s*\d*\s*,?\s*["']one_minus_cos["']|"""
                          r"""["']one_minus_cos["']\s*:\s*\d|\(\s*["']darpa["']\s*,\s*["']one_minus_cosine["']""")
