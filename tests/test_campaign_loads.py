@@ -429,3 +429,13 @@ def test_a_results_parquet_from_elsewhere_is_refused_in_a_fresh_folder(models_di
     assert main(["campaign", str(spec_path), "--out", str(out)]) == 2
     assert "results.parquet: exists in a folder without a campaign" in capsys.readouterr().err
     assert (out / "results.parquet").read_bytes() == b"someone else's table"
+
+
+def test_the_shipped_loads_campaign_example_reads():
+    """models/loads_campaign_example.toml: 8 tuned gusts and 4 turbulence seeds at 227 kg on
+    150 modes, closed loop, a 16-run search for the smallest root M2."""
+    spec = load_spec(REPO / "models" / "loads_campaign_example.toml")
+    cases = spec.cases()
+    assert [c.gust_kind for c in cases] == ["tuned_one_minus_cosine"] * 8 + ["von_karman"] * 4
+    assert (spec.n_modes, spec.payloads_kg, spec.controller_path, spec.loads) == (150, (227.0,), None, ("M2_mid",))
+    assert (spec.search.load, spec.search.sense, spec.search.max_evaluations) == ("M2_mid", "min", 16)

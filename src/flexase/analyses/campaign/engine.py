@@ -414,7 +414,7 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         for plot, path, title in ((figures.plot_loads_envelope, out / "loads_envelope.png", "peak loads"),
                                   (figures.plot_gust_map, out / "gust_map.png", "outcome")):
             try:
-                plot(rows, title=f"{name}: {title}", path=path)
+                plot([r for r in rows if r["role"] == "grid"], title=f"{name}: {title}", path=path)
             except OSError as exc:
                 raise InputError(f"{path}: cannot write the plot ({exc.strerror or exc}); every row is in "
                                  f"{out / 'results.csv'}") from None
