@@ -439,3 +439,34 @@ def test_the_shipped_loads_campaign_example_reads():
     assert [c.gust_kind for c in cases] == ["tuned_one_minus_cosine"] * 8 + ["von_karman"] * 4
     assert (spec.n_modes, spec.payloads_kg, spec.controller_path, spec.loads) == (150, (227.0,), None, ("M2_mid",))
     assert (spec.search.load, spec.search.sense, spec.search.max_evaluations) == ("M2_mid", "min", 16)
+
+
+def test_the_campaign_and_flexase_loads_agree_on_the_tuned_family_and_its_search(models_dir, controller16,
+                                                                                 scheduler, tmp_path):
+    """Two implementations of the tuned family and its search -- the campaign engine (cases
+    on the cluster, U(H) from gust_tables, loads through results.csv) and the loads process
+    (analyses/loads: its own family, runner and search loop) -- on the same gusts: the same
+    root bending minimum at each H, the same search evaluations and optimum."""
+    from distributed import Client
+
+    from flexase.analyses.loads import process, spec as loads_spec
+
+    data = _data(models_dir, controller16, [{"kind": "tuned_one_minus_cosine", "U_ref_m_s": 1.0, "H_ref_m": 10.0,
+                                             "gradient_length_m": [5.0, 15.0]}], t_end=6.0)
+    data["search"] = {"load": "M2_mid", "sense": "min", "max_evaluations": 4}
+    with Client(scheduler, timeout="60s") as client:
+        campaign = run_campaign(spec_from_dict(data, tmp_path / "c"), tmp_path / "c", client=client, plots=False)
+    loads = process.run_loads(loads_spec.spec_from_dict(
+        {"loads": {"model": str(models_dir / "flying_wing.toml"), "controller": str(controller16), "n_modes": 16,
+                   "step_s": 0.05, "t_end_s": 6.0, "workers": 1, "stations": ["midspan"]},
+         "tuned": {"U_ref_m_s": 1.0, "H_ref_m": 10.0, "gradient_lengths_m": [5.0, 15.0], "gust_start_s": 0.0},
+         "search": {"load": "M2_mid", "sense": "min", "max_evaluations": 4}}, tmp_path / "loads.toml"))
+    grid = {r["gradient_length_m"]: r["M2_mid_min"] for r in campaign.rows if r["role"] == "grid"}
+    theirs = dict(zip(loads.tuned["gradient_lengths_m"], loads.tuned["loads"]["M2_mid"]["min"]))
+    assert sorted(grid) == sorted(theirs) == [5.0, 15.0]
+    for h in grid:
+        assert grid[h] == pytest.approx(theirs[h], rel=1e-9)
+    (mine,) = campaign.search
+    np.testing.assert_allclose(mine["evaluations"], loads.search["evaluations"], rtol=1e-9)
+    assert mine["found"]["value"] == pytest.approx(loads.search["found"]["value"], rel=1e-9)
+    assert mine["grid_best"]["gradient_length_m"] == loads.search["grid_best"]["gradient_length_m"]
