@@ -2,6 +2,8 @@
 fault-tolerant, with loads envelopes and the paper's Fig. 19 map (``flexase campaign``).
 
 * :mod:`~flexase.analyses.campaign.spec` -- the TOML spec file and its grid;
+* :mod:`~flexase.analyses.campaign.gust_tables` -- its ``[[grid.gust]]`` tables by kind
+  (DARPA, 1-cos, tuned 1-cos, von Karman) and the ``[search]`` table;
 * :mod:`~flexase.analyses.campaign.case_data` -- a case's parameters, settings, result and
   the measures both routes share;
 * :mod:`~flexase.analyses.campaign.worker` -- what a worker process keeps between cases
@@ -11,6 +13,8 @@ fault-tolerant, with loads envelopes and the paper's Fig. 19 map (``flexase camp
 * :mod:`~flexase.analyses.campaign.preparation` -- the controller design and FMU build a
   worker does once per campaign;
 * :mod:`~flexase.analyses.campaign.results` -- ``results.csv`` (damaged lines moved aside);
+* :mod:`~flexase.analyses.campaign.parquet` -- ``results.parquet`` (pyarrow, optional);
+* :mod:`~flexase.analyses.campaign.search` -- the worst-case H search on the engine;
 * :mod:`~flexase.analyses.campaign.folder` -- the folder's lock and the files it owns;
 * :mod:`~flexase.analyses.campaign.cluster` -- bounded connects and waits, cluster faults;
 * :mod:`~flexase.analyses.campaign.engine` -- the Dask run: submission, resume, failures.

@@ -23,7 +23,11 @@ spec reader checks), one campaign holds the folder (:class:`~flexase.analyses.ca
 writable, and a ``controller.npz`` or FMU in the folder that the campaign did not make is
 refused (:mod:`flexase.analyses.campaign.folder`).
 
-Files in ``DIR``: ``results.csv``; ``controller.npz`` and ``controller.json`` (what it was
+A ``[search]`` (:mod:`flexase.analyses.campaign.search`) runs after the grid, its cases on
+the same cluster, recorded with role ``search``.
+
+Files in ``DIR``: ``results.csv``; ``results.parquet`` (with pyarrow,
+:mod:`flexase.analyses.campaign.parquet`); ``controller.npz`` and ``controller.json`` (what it was
 designed from) when designed; ``fmu/`` (the FMUs and ``fmu/source.json``) when built;
 ``loads_envelope.png`` and ``gust_map.png``.
 """
