@@ -163,7 +163,8 @@ def test_example_campaign_on_two_workers(models_dir, tmp_path, capsys):
         assert (out / name).stat().st_size > 0
     assert "4/4 cases" in captured.err and "ETA" in captured.err
     rows = _rows(out / "results.csv")
-    assert list(rows[0]) == COLUMNS and len({r["case_id"] for r in rows}) == 4
+    assert list(rows[0]) == [*COLUMNS, "M2_mid_max", "M2_mid_t_max_s", "M2_mid_min", "M2_mid_t_min_s", "M2_mid_trim"]
+    assert len({r["case_id"] for r in rows}) == 4
     assert {(float(r["u_g_m_s"]), float(r["t_g_s"])) for r in rows} == {(1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (2.0, 2.0)}
     for r in rows:
         assert r["status"] == "completed" and r["outcome"] in ("returned", "undecided") and r["t_end_s"] == "5.0"

@@ -31,6 +31,18 @@ def _data(models_dir, controller, *, u_g=(1.0, 2.0, 3.0), t_end=3.0, **campaign)
             "grid": {"gust": [{"kind": "darpa", "u_g_m_s": list(u_g), "t_g_s": [1.0]}]}}
 
 
+def _results(path) -> ResultsFile:
+    """The results file of a flying-wing campaign: its station columns are those of the
+    model's load measurements (M2_mid)."""
+    from flexase.analyses.loads.monitor import column_names
+    from flexase.analyses.loads.stations import stations_of
+    from flexase.model import load_model
+
+    stations = stations_of(load_model(Path(__file__).resolve().parents[1] / "models" / "flying_wing.toml"))
+    return ResultsFile(path, column_names([n for st in stations for n in st.loads],
+                                          [st.name for st in stations for _ in st.loads]))
+
+
 def _toml(data) -> str:
     """A spec dict as TOML (flat values, one [[grid.gust]])."""
     def value(v):
@@ -49,7 +61,7 @@ def _record(spec, out, controller, ids=None):
     cases = spec.cases()
     all_ids = [case_id(c, identity) for c in cases]
     out.mkdir(parents=True, exist_ok=True)
-    results = ResultsFile(out / "results.csv")
+    results = _results(out / "results.csv")
     for cid, case in zip(all_ids, cases):
         if ids is None or cid in ids:
             results.append(cid, case, CaseResult(status="completed", outcome="returned", message="ok",
@@ -99,10 +111,10 @@ def test_a_non_number_is_moved_aside_with_file_and_line(models_dir, controller16
                                              r"is not a number\) moved to .*results.csv.damaged-1"):
         with pytest.raises(ClusterError, match="cannot connect"):  # the damaged case has to run again
             run_campaign(spec, out, plots=False, scheduler="tcp://127.0.0.1:9")
-    assert len(ResultsFile(out / "results.csv").rows) == 2
+    assert len(_results(out / "results.csv").rows) == 2
     with open(out / "results.csv", "a") as fh:
         fh.write(lines[3][:25])  # a row cut short
-    again = ResultsFile(out / "results.csv")
+    again = _results(out / "results.csv")
     assert len(again.rows) == 2 and "line 4: " in again.warnings[0] and "damaged-2" in again.warnings[0]
     assert (out / "results.csv.damaged-2").read_bytes() == (lines[3][:25] + "\r\n").encode()
 
@@ -123,7 +135,7 @@ def test_a_controller_npz_from_elsewhere_is_refused_not_overwritten(models_dir, 
         out.mkdir()
         (out / "controller.npz").write_bytes(mine)
         if results:
-            ResultsFile(out / "results.csv").start()
+            _results(out / "results.csv").start()
         assert main(["campaign", str(spec), "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert f"{out / 'controller.npz'}: exists" in err and "another --out" in err and err.count("\n") <= 2
@@ -150,7 +162,7 @@ def test_an_fmu_from_elsewhere_is_refused(models_dir, controller16, tmp_path):
         (out / "fmu").mkdir(parents=True)
         (out / "fmu" / "FlexibleAircraft.fmu").write_bytes(b"someone else's FMU")
         if results:
-            ResultsFile(out / "results.csv").start()
+            _results(out / "results.csv").start()
             (out / "fmu" / "source.json").write_text("{}")
         with pytest.raises(InputError, match="FlexibleAircraft.fmu: exists"):  # not a ClusterError: no connect
             run_campaign(spec, out, scheduler="tcp://127.0.0.1:9")
@@ -192,7 +204,7 @@ def test_one_campaign_per_folder_and_a_dead_owner_s_lock_is_taken_over(models_di
         holder.wait(timeout=30)
     assert (out / LOCK_NAME).read_text().strip() == str(holder.pid)  # stale: its owner is dead
     report = run_campaign(spec, out, plots=False)
-    assert report.skipped == 3 and len(ResultsFile(out / "results.csv").rows) == 3
+    assert report.skipped == 3 and len(_results(out / "results.csv").rows) == 3
     with FolderLock(out):  # released at the end of the run
         pass
 
@@ -223,7 +235,7 @@ def test_outputs_are_checked_before_the_first_case(models_dir, controller16, tmp
     with pytest.raises(InputError) as err:
         run_campaign(spec, out)
     assert f"{out / 'loads_envelope.png'}: cannot write the plot (No space left on device)" in str(err.value)
-    assert len(ResultsFile(out / "results.csv").rows) == 3
+    assert len(_results(out / "results.csv").rows) == 3
 
 
 # --------------------------------------------------------------------------------------
@@ -276,7 +288,7 @@ def test_a_port_that_is_not_a_scheduler_fails_in_bounded_time(models_dir, contro
     err = capsys.readouterr().err.splitlines()
     assert err[-1].startswith(f"flexase: error: --scheduler tcp://127.0.0.1:{port}: cannot connect")
     assert not any("Traceback" in line for line in err) and len(err) == 2  # the plan, then the error
-    assert ResultsFile(tmp_path / "out" / "results.csv").rows == {}
+    assert _results(tmp_path / "out" / "results.csv").rows == {}
 
 
 def test_a_scheduler_without_workers_is_reported_not_waited_for(models_dir, controller16, tmp_path, capsys,
