@@ -24,7 +24,7 @@ from flexase.errors import SpecError
 
 REPO = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).parent / "dask"
-SUMMARY_KEYS = {"cases", "completed", "diverged", "errors", "skipped", "files"}
+SUMMARY_KEYS = {"cases", "completed", "diverged", "errors", "skipped", "files", "search"}
 
 
 def _spec(models_dir, controller, *, u_g=(1.0,), t_g=(1.0,), t_end=3.0, **campaign):
@@ -157,12 +157,14 @@ def test_example_campaign_on_two_workers(models_dir, tmp_path, capsys):
     summary = json.loads(captured.out.strip().splitlines()[-1])
     assert set(summary) == SUMMARY_KEYS
     assert (summary["cases"], summary["completed"], summary["errors"], summary["skipped"]) == (4, 4, 0, 0)
-    assert summary["files"] == ["results.csv", "controller.npz", "loads_envelope.png", "gust_map.png"]
+    assert summary["files"] == ["results.csv", "results.parquet", "controller.npz", "loads_envelope.png",
+                                "gust_map.png"]
     for name in summary["files"]:
         assert (out / name).stat().st_size > 0
     assert "4/4 cases" in captured.err and "ETA" in captured.err
     rows = _rows(out / "results.csv")
-    assert list(rows[0]) == COLUMNS and len({r["case_id"] for r in rows}) == 4
+    assert list(rows[0]) == [*COLUMNS, "M2_mid_max", "M2_mid_t_max_s", "M2_mid_min", "M2_mid_t_min_s", "M2_mid_trim"]
+    assert len({r["case_id"] for r in rows}) == 4
     assert {(float(r["u_g_m_s"]), float(r["t_g_s"])) for r in rows} == {(1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (2.0, 2.0)}
     for r in rows:
         assert r["status"] == "completed" and r["outcome"] in ("returned", "undecided") and r["t_end_s"] == "5.0"

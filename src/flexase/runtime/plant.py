@@ -23,7 +23,9 @@ Inputs (absolute values, held constant over a ``do_step``):
   ``darpa(t) = darpa_intensity(t - gust_start_s, t_g_s, u_g_m_s)`` (paper eq. 45;
   ``u_g_m_s > 0`` blows down, see :mod:`flexase.aero.gust`) and ``shape`` one of
   :data:`flexase.params.GUST_SHAPES` centred on the reference node; a positive
-  ``gust_velocity_m_s`` blows up (the shapes are upward per unit intensity).
+  ``gust_velocity_m_s`` blows up (the shapes are upward per unit intensity).  A
+  ``von_karman`` gust replaces ``darpa(t)`` by its turbulence record
+  (:func:`flexase.aero.turbulence.turbulence_of`, a plain function of time).
 
 Outputs (:meth:`AircraftPlant.outputs`): the model's measurements
 (:mod:`flexase.dynamics.measurements`, Psi relative to the initial state), the reference node's
@@ -53,6 +55,7 @@ from os import PathLike
 import numpy as np
 
 from flexase.aero.gust import GustShape, darpa_intensity
+from flexase.aero.turbulence import turbulence_of
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.compiled import fast_step
@@ -210,6 +213,7 @@ class AircraftPlant:
         modes = modal_basis(self.structure, p.n_modes)
         shapes = [] if p.gust is None else [getattr(GustShape, p.gust.shape)()]
         self.system = AeroelasticSystem(self.structure, modes, gust_shapes=shapes)
+        self.turbulence = turbulence_of(p.gust, p.airspeed_m_s, p.max_step_s)  # von Karman record, or None
         self.measurements = MeasurementSet(self.system)
         clash = set(self.measurements.names) & (set(RIGID_BODY_OUTPUTS) | {"diverged"})
         if clash:
@@ -294,11 +298,14 @@ class AircraftPlant:
         return u, float(self._u[-1])
 
     def gust_intensity(self, t: float) -> float:
-        """Total gust intensity [m/s] at time ``t`` [s] (DARPA gust + external input)."""
+        """Total gust intensity [m/s] at time ``t`` [s] (DARPA gust or von Karman turbulence,
+        plus the external input)."""
         g = self.parameters.gust
         darpa = 0.0
         if g is not None and g.u_g_m_s != 0.0:
             darpa = float(darpa_intensity(t - g.gust_start_s, g.t_g_s, g.u_g_m_s))
+        if self.turbulence is not None:
+            darpa += float(self.turbulence.intensity(t))
         return darpa + float(self._u[-1])
 
     # -------------------------------------------------------------- initialisation

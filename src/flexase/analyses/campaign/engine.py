@@ -23,7 +23,11 @@ spec reader checks), one campaign holds the folder (:class:`~flexase.analyses.ca
 writable, and a ``controller.npz`` or FMU in the folder that the campaign did not make is
 refused (:mod:`flexase.analyses.campaign.folder`).
 
-Files in ``DIR``: ``results.csv``; ``controller.npz`` and ``controller.json`` (what it was
+A ``[search]`` (:mod:`flexase.analyses.campaign.search`) runs after the grid, its cases on
+the same cluster, recorded with role ``search``.
+
+Files in ``DIR``: ``results.csv``; ``results.parquet`` (with pyarrow,
+:mod:`flexase.analyses.campaign.parquet`); ``controller.npz`` and ``controller.json`` (what it was
 designed from) when designed; ``fmu/`` (the FMUs and ``fmu/source.json``) when built;
 ``loads_envelope.png`` and ``gust_map.png``.
 """
@@ -45,9 +49,12 @@ from flexase.analyses.campaign.case_data import CaseResult, CaseSettings
 from flexase.analyses.campaign.cluster import connect, wait_any, wait_for_workers
 from flexase.analyses.campaign.folder import FolderLock, owned_file, write_owned
 from flexase.analyses.campaign.preparation import build_fmus, design_controller
+from flexase.analyses.campaign.parquet import PARQUET_NAME, parquet_available, write_parquet
 from flexase.analyses.campaign.results import ResultsFile
+from flexase.analyses.campaign.search import NeedsRun, run_searches, search_case
 from flexase.analyses.campaign.spec import CampaignSpec, case_id
 from flexase.analyses.campaign.worker import FileRef, digest
+from flexase.analyses.loads.monitor import column_names
 from flexase.analyses.report import Report, detail
 from flexase.errors import ClusterError, FlexaseError, InputError
 from flexase.io import plots as figures
@@ -84,8 +91,11 @@ class CampaignReport(Report):
         Cases found recorded at the start, not run again.
     files : list of str
         Written into the campaign folder.
+    search : list of dict or None
+        The ``[search]``'s result per payload and airspeed, its optimum against the grid's
+        best (:func:`flexase.analyses.campaign.search.run_searches`); None without it.
     rows : list of dict
-        One row per recorded case, in grid order (not a JSON key).
+        One row per recorded case, in grid order, then the search's rows (not a JSON key).
     out : Path
     """
 
@@ -95,8 +105,14 @@ class CampaignReport(Report):
     errors: int
     skipped: int
     files: list
+    search: list | None = None
     rows: list = detail()
     out: Path = detail()
+
+
+def load_columns(spec: CampaignSpec) -> list:
+    """The station columns of ``spec``'s results (:func:`flexase.analyses.loads.monitor.column_names`)."""
+    return column_names(spec.loads, spec.load_stations)
 
 
 def campaign_identity(spec: CampaignSpec, model_file: bytes, controller_file: bytes | None) -> dict:
@@ -104,7 +120,7 @@ def campaign_identity(spec: CampaignSpec, model_file: bytes, controller_file: by
     identity = {"model": digest(model_file), "route": spec.route, "n_modes": spec.n_modes, "step_s": spec.step_s,
                 "t_end_s": spec.t_end_s, "attitude_limit_deg": spec.attitude_limit_deg,
                 "settle_fraction": spec.settle_fraction, "bending_moment": spec.bending_moment,
-                "options": spec.options,
+                "options": spec.options, "stations": list(spec.stations),
                 "controller": digest(controller_file) if controller_file is not None else {"design": _design(spec)}}
     if spec.plant_fmu is not None:
         identity["fmus"] = [digest(spec.plant_fmu.read_bytes()), digest(spec.controller_fmu.read_bytes())]
@@ -237,7 +253,7 @@ def check_folder(out: Path, spec: CampaignSpec, plots: bool) -> None:
     ours = [out / "controller.npz", out / "controller.json", out / "fmu" / PLANT_FMU_NAME,
             out / "fmu" / CONTROLLER_FMU_NAME, out / "fmu" / "source.json"]
     if fresh:
-        ours += [out / name for name in CAMPAIGN_FILES[1:]]
+        ours += [out / name for name in (*CAMPAIGN_FILES[1:], PARQUET_NAME)]
     for path in ours:
         if fresh and path.exists():
             raise InputError(f"{path}: exists in a folder without a campaign (no results.csv); this campaign "
@@ -336,7 +352,7 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
     identity = campaign_identity(spec, model_file, controller_file)
     cases = spec.cases()
     ids = [case_id(c, identity) for c in cases]
-    results = ResultsFile(out / "results.csv")
+    results = ResultsFile(out / "results.csv", load_columns(spec))
     for text in results.warnings:
         if on_warning is not None:
             on_warning(text)
@@ -356,15 +372,45 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         for i in ids:
             if i in recorded:
                 on_case(results.rows[i], True)
+    fresh: set = set()  # search cases run now (a retried error is not retried twice)
+
+    def recorded_row(case):
+        cid = case_id(case, identity)
+        row = results.rows.get(cid)
+        if row is None or (retry_errors and row["status"] == "error" and cid not in fresh):
+            raise NeedsRun(cid)
+        return row
+
+    searching = False
+    if spec.search is not None:
+        try:
+            run_searches(spec, recorded_row, {})
+        except NeedsRun:
+            searching = True
     try:
-        if pending:
+        if pending or searching:
             with (contextlib.nullcontext(client) if client is not None
                   else start_client(workers, scheduler)) as active:
-                _run(spec, active, out, pending, results, model_file, controller_file, on_case)
+                _run(spec, active, out, pending, results, model_file, controller_file, on_case,
+                     (identity, recorded_row, fresh) if searching else None)
     finally:
         results.close()
     rows = [results.rows[i] for i in ids if i in results.rows]
     files = ["results.csv"]
+    if parquet_available():  # every recorded case (a resumed campaign's too), as in results.csv
+        write_parquet(out / PARQUET_NAME, list(results.rows.values()), results.columns, results.numeric)
+        files.append(PARQUET_NAME)
+    searches = None
+    if spec.search is not None:
+        family = spec.gusts[spec.search.gust]
+        grid_rows = {(c.payload_kg, c.airspeed_m_s, c.gradient_length_m): results.rows[i] for i, c in zip(ids, cases)
+                     if i in results.rows and c.gust_kind == family.kind and c.gust_shape == family.shape
+                     and c.u_g_m_s == family.tuned_u_g_m_s(c.gradient_length_m)}
+        searches = run_searches(spec, recorded_row, grid_rows)
+        grid_ids = set(ids)
+        evaluated = dict.fromkeys(case_id(search_case(spec, p["payload_kg"], p["airspeed_m_s"], h), identity)
+                                  for p in searches for h, _ in p["evaluations"])
+        rows += [results.rows[i] for i in evaluated if i not in grid_ids]
     if spec.controller_path is None and (out / "controller.npz").is_file():
         files.append("controller.npz")
     if plots and rows:
@@ -372,17 +418,17 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         for plot, path, title in ((figures.plot_loads_envelope, out / "loads_envelope.png", "peak loads"),
                                   (figures.plot_gust_map, out / "gust_map.png", "outcome")):
             try:
-                plot(rows, title=f"{name}: {title}", path=path)
+                plot([r for r in rows if r["role"] == "grid"], title=f"{name}: {title}", path=path)
             except OSError as exc:
                 raise InputError(f"{path}: cannot write the plot ({exc.strerror or exc}); every row is in "
                                  f"{out / 'results.csv'}") from None
         files += ["loads_envelope.png", "gust_map.png"]
-    count = {s: sum(r["status"] == s for r in rows) for s in ("completed", "diverged", "error")}
+    count = {s: sum(r["status"] == s and r["role"] == "grid" for r in rows) for s in ("completed", "diverged", "error")}
     return CampaignReport(cases=len(cases), completed=count["completed"], diverged=count["diverged"],
-                          errors=count["error"], skipped=skipped, files=files, rows=rows, out=out)
+                          errors=count["error"], skipped=skipped, files=files, search=searches, rows=rows, out=out)
 
 
-def _run(spec, client, out, pending, results, model_file, controller_file, on_case) -> None:
+def _run(spec, client, out, pending, results, model_file, controller_file, on_case, search=None) -> None:
     if controller_file is None:
         controller_file = _designed_controller(spec, client, out, model_file)
     run = uuid.uuid4().hex[:8]
@@ -400,7 +446,7 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
                             n_modes=spec.n_modes, step_s=spec.step_s, t_end_s=spec.t_end_s, route=spec.route,
                             attitude_limit_deg=spec.attitude_limit_deg, settle_fraction=spec.settle_fraction,
                             bending_moment=spec.bending_moment, plant_fmu=refs[0], controller_fmu=refs[1],
-                            options=dict(spec.options))
+                            options=dict(spec.options), stations=spec.stations)
     # Each task carries its settings (the model and controller files, ~10 kB; the FMUs go by
     # the plugin).  No more cases are submitted than the cluster has worker threads: each
     # worker holds the one case it runs, so a worker that dies is charged with that case only,
@@ -445,6 +491,42 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
             submit_more()
         if stop():
             raise KeyboardInterrupt
+        if search is not None:
+            _search(client, settings, results, on_case, search, run, stop, futures, spec)
+
+
+def _search(client, settings, results, on_case, search, run, stop, futures, spec) -> None:
+    """Run the ``[search]``: each evaluation not recorded yet is one case on the cluster,
+    recorded with role ``search`` (``futures`` holds it while it runs, for the clean-up)."""
+    identity, recorded_row, fresh = search
+
+    def evaluate(case):
+        try:
+            return recorded_row(case)
+        except NeedsRun:
+            pass
+        cid = case_id(case, identity)
+        future = client.submit(run_case, case, settings, key=f"search-{cid}-{run}", pure=False)
+        futures[future] = (cid, case)
+        while not future.done():
+            if stop():
+                raise KeyboardInterrupt
+            wait_any(client, [future], "the campaign's search", interrupted=stop)
+        futures.pop(future)
+        try:
+            result = future.result()
+        except Exception as exc:  # noqa: BLE001 - the case's failure, or the cluster's
+            if _is_cluster_fault(exc):
+                raise ClusterError(f"the campaign's search: the cluster failed ({_cluster_reason(exc)}); a rerun "
+                                   "into the same folder resumes it") from None
+            result = _failure(exc)
+        fresh.add(cid)
+        row = results.append(cid, case, result, role="search")
+        if on_case is not None:
+            on_case(row, False)
+        return row
+
+    run_searches(spec, evaluate, {})
 
 
 def _release(client, futures: dict, plugin) -> None:
