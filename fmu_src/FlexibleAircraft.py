@@ -32,9 +32,8 @@ Variables (value references in this order)
   angle of attack and the inputs set before initialisation; readable in initialisation
   mode (reading one builds the plant), so that a host can feed the trim to the inputs;
 * inputs (Real, continuous, absolute): ``<control group>_deg``, ``<engine group>_N``,
-  ``gust_velocity_m_s``; their ``start`` is the trim of the default parameters, computed
-  by the build (``resources/input_starts.json``, 0 without it), and is what they hold
-  until a host sets them;
+  ``gust_velocity_m_s``; their ``start`` (what they hold until a host sets them) is the
+  trim of the default parameters, from the build (``resources/input_starts.json``);
 * outputs (Real, continuous, ``initial="calculated"``): the model's measurements (e.g.
   ``v2_mid v3_mid M2_mid Psi1_mid``; Psi from the initial state), then ``x_ref_m``,
   ``y_ref_m``, ``z_ref_m``, ``pitch_deg``, ``roll_deg``, ``yaw_deg``, ``alpha_ref_deg``

@@ -106,6 +106,11 @@ def fmu_src_dir() -> str | None:
     return raw("FLEXASE_FMU_SRC")
 
 
+def child_environment(without: tuple[str, ...] = ()) -> dict[str, str]:
+    """A copy of this process's environment for a child process, less the names ``without``."""
+    return {k: v for k, v in os.environ.items() if k not in without}
+
+
 def table() -> str:
     """The variables as a Markdown table (the README's)."""
     rows = ["| variable | default | what it sets |", "|---|---|---|"]

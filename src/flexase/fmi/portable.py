@@ -7,7 +7,6 @@ and how the FMU loads it.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from os import PathLike
@@ -74,7 +73,7 @@ def compile_portable_kernels(model_path: str | PathLike, dest: str | PathLike) -
 
     if not settings.numba_enabled() or importlib.util.find_spec("numba") is None:
         return 0
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env = settings.child_environment(without=("NUMBA_CACHE_DIR",))
     run = subprocess.run([sys.executable, "-c", _WARM_UP, str(model_path), str(dest)],
                          capture_output=True, text=True, env=env)
     if run.returncode == 2:  # a model the plant refuses: building the slave reports it
