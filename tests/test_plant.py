@@ -300,6 +300,30 @@ def test_plant_steps_continue_one_run(models_dir, u_g):
     assert plant.statistics["rhs_evaluations"] - one.n_rhs_evals >= 3  # the start's rate and 2 iterations
 
 
+def test_a_carried_rate_estimate_survives_input_jumps(models_dir):
+    """The Newton rate estimate carried across do_steps (co-simulation: the inputs jump at
+    every communication point) gives the trajectory of steps that each measure it afresh,
+    within the integrator's tolerance (weighted RMS of the difference, scale atol + rtol |x|,
+    below 1), through 40 steps whose flap input alternates by 4 deg."""
+    def run(carry):
+        plant = AircraftPlant(models_dir / "flying_wing.toml", n_modes=16)
+        plant.initialize(start_at_trim=True)
+        trim = plant.inputs["flap_symmetric_deg"]
+        for k in range(40):
+            plant.set_input("flap_symmetric_deg", trim + (2.0 if k % 2 == 0 else -2.0))
+            if not carry:
+                plant._jacobian_cache.pop("eta", None)
+            assert plant.do_step(k * 0.01, 0.01), plant.message
+        return plant.x, plant.statistics["rhs_evaluations"]
+
+    carried, rhs_carried = run(True)
+    fresh, rhs_fresh = run(False)
+    scale = 1e-8 + 1e-6 * np.abs(fresh)
+    assert np.sqrt(np.mean(((carried - fresh) / scale) ** 2)) < 1.0
+    assert np.max(np.abs(fresh)) > 1.0  # a state that moved
+    assert rhs_carried <= rhs_fresh
+
+
 def test_plant_divergence_flag(models_dir):
     # A strong gust far above the flutter speed with a tight divergence bound.
     plant = AircraftPlant(models_dir / "goland.toml", airspeed_m_s=200.0, modal_bound=200.0,

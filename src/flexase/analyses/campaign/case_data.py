@@ -33,8 +33,8 @@ CAMPAIGN_GUST_KINDS = (*GUST_KINDS, "tuned_one_minus_cosine")
 """The gust kinds of a campaign: the plant's (:data:`flexase.params.GUST_KINDS`) and the
 tuned 1-cos family (a ``one_minus_cosine`` gust of ``U = U_ref (H / H_ref)^(1/6)``)."""
 TURBULENCE_FIELDS = ("sigma_m_s", "scale_length_m", "seed", "fade_in_s")
-"""The :class:`CaseParameters` fields of a ``von_karman`` case only (left out of its id
-when None, so the ids of the other kinds' cases are those of earlier versions)."""
+"""The :class:`CaseParameters` fields of a ``von_karman`` case only (left out of the other
+kinds' case ids, where they are None)."""
 
 
 @dataclass(frozen=True)

@@ -396,6 +396,7 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
     finally:
         results.close()
     rows = [results.rows[i] for i in ids if i in results.rows]
+    on_grid = list(rows)  # the grid's cases, whatever role their row was recorded with
     files = ["results.csv"]
     if parquet_available():  # every recorded case (a resumed campaign's too), as in results.csv
         write_parquet(out / PARQUET_NAME, list(results.rows.values()), results.columns, results.numeric)
@@ -418,12 +419,12 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         for plot, path, title in ((figures.plot_loads_envelope, out / "loads_envelope.png", "peak loads"),
                                   (figures.plot_gust_map, out / "gust_map.png", "outcome")):
             try:
-                plot([r for r in rows if r["role"] == "grid"], title=f"{name}: {title}", path=path)
+                plot(on_grid, title=f"{name}: {title}", path=path)
             except OSError as exc:
                 raise InputError(f"{path}: cannot write the plot ({exc.strerror or exc}); every row is in "
                                  f"{out / 'results.csv'}") from None
         files += ["loads_envelope.png", "gust_map.png"]
-    count = {s: sum(r["status"] == s and r["role"] == "grid" for r in rows) for s in ("completed", "diverged", "error")}
+    count = {s: sum(r["status"] == s for r in on_grid) for s in ("completed", "diverged", "error")}
     return CampaignReport(cases=len(cases), completed=count["completed"], diverged=count["diverged"],
                           errors=count["error"], skipped=skipped, files=files, search=searches, rows=rows, out=out)
 
