@@ -22,7 +22,7 @@ from flexase.analyses.campaign.case_data import CAMPAIGN_GUST_KINDS, SETTLE_WIND
 from flexase.model import values
 from flexase.params import GUST_SHAPES
 
-__all__ = ["GUST_KEYS", "GustAxes", "SearchSpec", "gust_axes", "gust_count", "search_spec"]
+__all__ = ["GUST_KEYS", "GustAxes", "SearchSpec", "gust_axes", "gust_count", "number_list", "search_spec"]
 
 GUST_KEYS = {
     "darpa": (("u_g_m_s", "t_g_s"), ("shape",)),
@@ -97,8 +97,9 @@ def gust_count(entry: dict) -> int:
     return _length(entry.get("u_g_m_s", 0.0)) * _length(entry.get("t_g_s", entry.get("gradient_length_m", 0.0)))
 
 
-def _values(value, where: str, *, minimum=None, exclusive=False) -> tuple:
-    """A number or a non-empty array of numbers, as a tuple of floats."""
+def number_list(value, where: str, *, minimum=None, exclusive=False) -> tuple:
+    """A number or a non-empty array of numbers, as a tuple of floats (``where`` names the key
+    in the error; raises :class:`flexase.model.values.Invalid`)."""
     items = value if isinstance(value, list) else [value]
     if not items:
         raise values.Invalid(where, "must list at least one value")
@@ -148,13 +149,13 @@ def gust_axes(entry: dict, where: str, airspeeds: tuple, t_end: float) -> GustAx
     shape = values.choice(entry.get("shape", DEFAULT_SHAPE[kind]), f"{where}.shape", GUST_SHAPES)
     slowest = min(airspeeds)
     if kind == "darpa":
-        lengths = _values(entry["t_g_s"], f"{where}.t_g_s", minimum=0.0, exclusive=True)
+        lengths = number_list(entry["t_g_s"], f"{where}.t_g_s", minimum=0.0, exclusive=True)
         _fits(max(lengths), f"{where}.t_g_s", t_end, "the longest gust")
-        return GustAxes(kind, shape, u_g_m_s=_values(entry["u_g_m_s"], f"{where}.u_g_m_s"), t_g_s=lengths)
+        return GustAxes(kind, shape, u_g_m_s=number_list(entry["u_g_m_s"], f"{where}.u_g_m_s"), t_g_s=lengths)
     if kind == "one_minus_cosine":
-        lengths = _values(entry["gradient_length_m"], f"{where}.gradient_length_m", minimum=0.0, exclusive=True)
+        lengths = number_list(entry["gradient_length_m"], f"{where}.gradient_length_m", minimum=0.0, exclusive=True)
         _fits(2.0 * max(lengths) / slowest, f"{where}.gradient_length_m", t_end, "the longest gust")
-        return GustAxes(kind, shape, u_g_m_s=_values(entry["u_g_m_s"], f"{where}.u_g_m_s"),
+        return GustAxes(kind, shape, u_g_m_s=number_list(entry["u_g_m_s"], f"{where}.u_g_m_s"),
                         gradient_length_m=lengths)
     if kind == "tuned_one_minus_cosine":
         return _tuned(entry, where, shape, slowest, t_end)
@@ -165,8 +166,8 @@ def gust_axes(entry: dict, where: str, airspeeds: tuple, t_end: float) -> GustAx
         raise values.Invalid(f"{where}.fade_in_s", f"{fade:g} s: longer than the record (duration_s = "
                                                    f"{duration:g})")
     return GustAxes(kind, shape, t_g_s=(duration,),
-                    sigma_m_s=_values(entry["sigma_m_s"], f"{where}.sigma_m_s", minimum=0.0, exclusive=True),
-                    scale_length_m=_values(entry["scale_length_m"], f"{where}.scale_length_m", minimum=0.0,
+                    sigma_m_s=number_list(entry["sigma_m_s"], f"{where}.sigma_m_s", minimum=0.0, exclusive=True),
+                    scale_length_m=number_list(entry["scale_length_m"], f"{where}.scale_length_m", minimum=0.0,
                                            exclusive=True),
                     seeds=_seeds(entry["seeds"], f"{where}.seeds"), fade_in_s=fade)
 
@@ -182,7 +183,7 @@ def _tuned(entry: dict, where: str, shape: str, slowest: float, t_end: float) ->
         if ranged:
             raise values.Invalid(f"{where}.{ranged[0]}", "give gradient_length_m or H_min_m, H_max_m and count, "
                                                         "not both")
-        lengths = _values(entry["gradient_length_m"], f"{where}.gradient_length_m", minimum=0.0, exclusive=True)
+        lengths = number_list(entry["gradient_length_m"], f"{where}.gradient_length_m", minimum=0.0, exclusive=True)
         longest_key = f"{where}.gradient_length_m"
     else:
         missing = [k for k in ("H_min_m", "H_max_m", "count") if k not in entry]

@@ -40,7 +40,8 @@ from pathlib import Path
 
 from flexase import limits as resource
 from flexase.analyses.campaign.case_data import TURBULENCE_FIELDS, CaseParameters, limits_option
-from flexase.analyses.campaign.gust_tables import GUST_KEYS, GustAxes, SearchSpec, gust_axes, gust_count, search_spec
+from flexase.analyses.campaign.gust_tables import (GUST_KEYS, GustAxes, SearchSpec, gust_axes, gust_count,
+                                                   number_list, search_spec)
 from flexase.dynamics.actuators import ActuatorLimits
 from flexase.errors import InputError, ModelError, SpecError
 from flexase.fmi.controller_file import load_controller
@@ -160,15 +161,6 @@ def load_spec(path) -> CampaignSpec:
     return spec_from_dict(read_document(path, SpecError), path)
 
 
-def _values(value, where: str, *, minimum=None, exclusive=False) -> tuple:
-    """A number or a non-empty array of numbers, as a tuple of floats."""
-    items = value if isinstance(value, list) else [value]
-    if not items:
-        raise values.Invalid(where, "must list at least one value")
-    return tuple(values.number(v, f"{where}[{i}]" if isinstance(value, list) else where, minimum=minimum,
-                               exclusive=exclusive) for i, v in enumerate(items))
-
-
 def _file(value, where: str, base: Path) -> Path:
     target = Path(values.name(value, where))
     target = target if target.is_absolute() else base / target
@@ -261,14 +253,14 @@ def _validated(data: dict, path: Path, base: Path) -> CampaignSpec:
     if "payload_kg" in grid:
         if model.payload is None:
             raise values.Invalid("grid.payload_kg", f"{model_path} has no [payload] table")
-        payloads = _values(grid["payload_kg"], "grid.payload_kg", minimum=0.0)
+        payloads = number_list(grid["payload_kg"], "grid.payload_kg", minimum=0.0)
         heavy = [p for p in payloads if p > model.payload.max_mass]
         if heavy:
             raise values.Invalid("grid.payload_kg", f"{heavy[0]:g} kg is above the model's max_mass_kg = "
                                                     f"{model.payload.max_mass:g}")
     else:
         payloads = (float(model.payload.mass) if model.payload is not None else 0.0,)
-    airspeeds = _values(grid.get("airspeed_m_s", model.flight.airspeed), "grid.airspeed_m_s", minimum=0.0,
+    airspeeds = number_list(grid.get("airspeed_m_s", model.flight.airspeed), "grid.airspeed_m_s", minimum=0.0,
                         exclusive=True)
     gusts = []
     entries = values.tables(grid["gust"], "grid.gust", nonempty=True)
