@@ -31,6 +31,48 @@ def default_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def dask_cluster(folder: Path, env: dict):
+    """Start ``dask scheduler`` and ``dask worker`` (2 single-threaded worker processes
+    under their nannies) on 127.0.0.1 with the environment ``env``, logs in ``folder``;
+    a generator for a fixture: yields the scheduler's address, stops both after."""
+    import json
+    import subprocess
+    import sys
+    import time
+
+    dask = Path(sys.executable).parent / "dask"
+    address_file = folder / "scheduler.json"
+    logs = [open(folder / f"{name}.log", "w") for name in ("scheduler", "worker")]
+    started = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                 "--scheduler-file", str(address_file)], env=env, stdout=logs[0],
+                                stderr=subprocess.STDOUT)]
+    try:
+        deadline, address = time.monotonic() + 120, None
+        while address is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+            try:
+                address = json.loads(address_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                continue  # not written yet
+        started.append(subprocess.Popen([str(dask), "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                         "--host", "127.0.0.1", "--no-dashboard"], env=env, stdout=logs[1],
+                                        stderr=subprocess.STDOUT))
+        from distributed import Client
+
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=180)
+        yield address
+    finally:
+        for process in reversed(started):
+            process.terminate()
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        for log in logs:
+            log.close()
+
+
 @pytest.fixture(scope="session")
 def models_dir() -> Path:
     return MODELS

@@ -16,14 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import default_signals
+from conftest import dask_cluster, default_signals
 from flexase.analyses.campaign import load_spec, run_campaign, spec_from_dict
 from flexase.analyses.campaign.results import COLUMNS
 from flexase.cli import main
 from flexase.errors import SpecError
 
 REPO = Path(__file__).resolve().parents[1]
-DASK = Path(sys.executable).parent / "dask"
 SUMMARY_KEYS = {"cases", "completed", "diverged", "errors", "skipped", "files", "search"}
 
 
@@ -186,40 +185,9 @@ def test_example_campaign_on_two_workers(models_dir, tmp_path, capsys):
 def scheduler(tmp_path_factory):
     """``dask scheduler`` and ``dask worker`` (2 single-threaded worker processes under
     their nannies) on 127.0.0.1; a case survives one worker death (allowed-failures 1)."""
-    folder = tmp_path_factory.mktemp("dask")
-    address_file = folder / "scheduler.json"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "1",
            "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}
-    logs = [open(folder / f"{name}.log", "w") for name in ("scheduler", "worker")]
-    started = [subprocess.Popen([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                 "--scheduler-file", str(address_file)], env=env, stdout=logs[0],
-                                stderr=subprocess.STDOUT)]
-    try:
-        deadline = time.monotonic() + 120
-        address = None
-        while address is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-            try:
-                address = json.loads(address_file.read_text())["address"]
-            except (OSError, ValueError, KeyError):
-                continue  # not written yet
-        started.append(subprocess.Popen([str(DASK), "worker", address, "--nworkers", "2", "--nthreads", "1",
-                                         "--host", "127.0.0.1", "--no-dashboard"], env=env, stdout=logs[1],
-                                        stderr=subprocess.STDOUT))
-        from distributed import Client
-
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=180)
-        yield address
-    finally:
-        for process in reversed(started):
-            process.terminate()
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-        for log in logs:
-            log.close()
+    yield from dask_cluster(tmp_path_factory.mktemp("dask"), env)
 
 
 def _cli(*args):

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import dask_cluster
 from flexase.analyses.campaign import case_id, load_spec, run_campaign, spec_from_dict
 from flexase.analyses.campaign.engine import campaign_identity, load_columns
 from flexase.cli import main
@@ -170,45 +171,10 @@ def test_a_case_records_each_station_load_s_extremes_and_correlated_loads(statio
 @pytest.fixture(scope="module")
 def scheduler(tmp_path_factory):
     """``dask scheduler`` and ``dask worker`` (2 single-threaded worker processes) on 127.0.0.1."""
-    import json
     import os
-    import subprocess
-    import sys
-    import time
 
-    folder = tmp_path_factory.mktemp("dask")
-    address_file = folder / "scheduler.json"
-    dask = Path(sys.executable).parent / "dask"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}
-    logs = [open(folder / f"{name}.log", "w") for name in ("scheduler", "worker")]
-    started = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                                 "--scheduler-file", str(address_file)], env=env, stdout=logs[0],
-                                stderr=subprocess.STDOUT)]
-    try:
-        deadline, address = time.monotonic() + 120, None
-        while address is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-            try:
-                address = json.loads(address_file.read_text())["address"]
-            except (OSError, ValueError, KeyError):
-                continue  # not written yet
-        started.append(subprocess.Popen([str(dask), "worker", address, "--nworkers", "2", "--nthreads", "1",
-                                         "--host", "127.0.0.1", "--no-dashboard"], env=env, stdout=logs[1],
-                                        stderr=subprocess.STDOUT))
-        from distributed import Client
-
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=180)
-        yield address
-    finally:
-        for process in reversed(started):
-            process.terminate()
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-        for log in logs:
-            log.close()
+    yield from dask_cluster(tmp_path_factory.mktemp("dask"), env)
 
 
 def _csv_rows(path):
