@@ -259,7 +259,9 @@ def test_named_pairs_are_listed_whatever_their_size(models_dir):
     every = nonlinear_contributions(*args, reading="full")
     top1 = nonlinear_contributions(*args, top=1, reading="full")
     small = max((p for p in every.pairs if p not in top1.pairs), key=lambda p: every.rms[0, every.pairs.index(p)])
-    named = nonlinear_contributions(*args, top=1, reading="full", pairs=[small, "q9_9*q9_9"])
+    named = nonlinear_contributions(*args, top=1, reading="full", pairs=[small])
+    with pytest.raises(InputError, match="'q9_9\\*q9_9' is no pair"):
+        nonlinear_contributions(*args, top=1, reading="full", pairs=[small, "q9_9*q9_9"])
     assert set(named.pairs) == {*top1.pairs, small}
     value = every.rms[0, every.pairs.index(small)]
     np.testing.assert_allclose(named.rms[0, named.pairs.index(small)], value, rtol=1e-12)

@@ -370,6 +370,12 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
     Returns
     -------
     NonlinearContributions
+
+    Raises
+    ------
+    InputError
+        Not a TensorSystem, a bad row, ``top`` or ``reading``, samples of the wrong shape,
+        or a label in ``pairs`` that is no pair of the system.
     """
     if not isinstance(system, TensorSystem):
         raise InputError("nonlinear_contributions needs a TensorSystem (the pair terms come from its tensors)")
@@ -387,6 +393,17 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
         raise InputError("remainder_system has another state layout or gust count than system")
     model = _PairModel(system, system if remainder_system is None else remainder_system,
                        np.asarray(x_trim, float), np.asarray(u_trim, float), q1_rows, q2_rows, reading)
+    na = len(model.a0)
+    q1_labels = [f"q1_{k + 1}" for k in range(lay.n_modes)] + ["q1_freestream"] * (na - lay.n_modes)
+    q2_labels = [f"q2_{e + 1}" for e in elastic]
+    names = {"q1q1": (q1_labels, q1_labels), "q2q2": (q2_labels, q2_labels),
+             "q1qa": (q1_labels, [f"qa_{m + 1}" for m in range(na)]), "q1q2": (q1_labels, q2_labels),
+             "uq1": (list(system.control_names), q1_labels), "gravity": (["gravity"], [""])}
+    for label in pairs or ():
+        left, _, right = str(label).partition("*")
+        if label != "gravity" and not any(left in xs and right in ys for xs, ys in names.values()):
+            raise InputError(f"pairs: {label!r} is no pair of this system (e.g. 'q1_2*q1_3', 'q2_7*q2_7', "
+                             f"'q1_2*qa_1', '<control>*q1_2', 'gravity')")
     weights = _time_weights(t)
 
     def each_sample():
@@ -400,12 +417,6 @@ def nonlinear_contributions(system: TensorSystem, t: np.ndarray, states: np.ndar
         total_sq = total_sq + weight * remainder ** 2
         other_sq = other_sq + weight * (remainder - _all_terms(family, n1)) ** 2
 
-    na = len(model.a0)
-    q1_labels = [f"q1_{k + 1}" for k in range(lay.n_modes)] + ["q1_freestream"] * (na - lay.n_modes)
-    q2_labels = [f"q2_{e + 1}" for e in elastic]
-    names = {"q1q1": (q1_labels, q1_labels), "q2q2": (q2_labels, q2_labels),
-             "q1qa": (q1_labels, [f"qa_{m + 1}" for m in range(na)]), "q1q2": (q1_labels, q2_labels),
-             "uq1": (list(system.control_names), q1_labels), "gravity": (["gravity"], [""])}
     columns = []  # (label, family, k, m, column of rms over all rows)
     for f, sq in squares.items():
         if len(sq) == 0:
