@@ -372,7 +372,7 @@ def _campaign(spec, out, workers, scheduler, client, on_case, retry_errors, plot
         for i in ids:
             if i in recorded:
                 on_case(results.rows[i], True)
-    fresh: set = set()  # search cases run now (a retried error is not retried twice)
+    fresh: set = set()  # cases run now, the grid's and the search's (a retried error is not retried twice)
 
     def recorded_row(case):
         cid = case_id(case, identity)
@@ -484,6 +484,8 @@ def _run(spec, client, out, pending, results, model_file, controller_file, on_ca
                     result = _failure(exc)
                 cid, case = futures.pop(future)
                 row = results.append(cid, case, result)
+                if search is not None:
+                    search[2].add(cid)  # run now: the search does not retry it again
                 if on_case is not None:
                     on_case(row, False)
             if fault is not None:
