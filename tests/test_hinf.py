@@ -294,3 +294,17 @@ def test_flap_correlation_is_the_pearson_coefficient_over_the_window():
     assert flap_correlation(t, a, a + 1.0) == pytest.approx(1.0, abs=1e-12)
     assert -1.0 < flap_correlation(t, a, b) < 0.0
     assert flap_correlation(t, a, np.ones_like(t)) is None
+
+
+def test_an_unstable_pole_the_controller_left_is_the_plant_s():
+    """The message of an unstable full-order closed loop: the controller's failure, unless
+    the worst pole is an unstable open-loop pole left where it was (the 300-mode flying wing:
+    +0.0011 +- 10869i 1/s in the open loop too)."""
+    from flexase.synthesis.hinf import unstable_reason
+
+    open_loop = np.array([0.147 + 0.587j, 0.00108 + 10869.512j, -0.3 + 1.0j])
+    left = unstable_reason(np.array([-0.2 + 0.5j, 0.00108 + 10869.51201j]), open_loop, 300)
+    assert "open loop on 300 modes has an unstable pole the controller cannot move" in left
+    assert "10870 rad/s" in left
+    moved = unstable_reason(np.array([-0.2 + 0.5j, 0.02 + 3.0j]), open_loop, 300)
+    assert moved.startswith("design: the controller does not stabilise the full-order model (pole +0.0200+3.0000i")

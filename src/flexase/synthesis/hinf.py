@@ -39,7 +39,7 @@ from flexase.synthesis.reduction import band_limited, scaled_balanced_reduction,
 from flexase.synthesis.spec import DesignSpec
 
 __all__ = ["DesignModel", "HinfDesign", "closed_loop_matrix", "design", "design_for_structure", "design_model",
-           "generalised_plant", "reduce_model", "signal_to_si", "synthesise", "weighted_norm"]
+           "generalised_plant", "reduce_model", "signal_to_si", "synthesise", "unstable_reason", "weighted_norm"]
 
 
 @dataclass(frozen=True)
@@ -287,10 +287,22 @@ def design(system: AeroelasticSystem, trim_result: TrimResult, spec: DesignSpec)
                         order=ar.shape[0], input_names=model.measurement_names, output_names=model.control_names,
                         full_model=model, reduced_model=reduced, spec=spec)
     if not result.stable:
-        worst = poles_full[np.argmax(poles_full.real)]
-        raise DesignFailed(f"design: the controller does not stabilise the full-order model "
-                           f"(pole {worst.real:+.4f}{worst.imag:+.4f}i)")
+        raise DesignFailed(unstable_reason(poles_full, result.open_loop_poles_full, system.layout.n_modes))
     return result
+
+
+def unstable_reason(closed_loop, open_loop, n_modes: int) -> str:
+    """The message of a design whose full-order closed loop has the unstable poles among
+    ``closed_loop`` [1/s]: the controller's failure, or, when the worst pole is an unstable
+    pole of the open loop ``open_loop`` the controller left in place (within 1e-6 of its
+    modulus), the plant's."""
+    worst = closed_loop[np.argmax(closed_loop.real)]
+    text = f"{worst.real:+.4f}{worst.imag:+.4f}i 1/s"
+    left = open_loop[np.argmin(np.abs(open_loop - worst))] if len(open_loop) else None
+    if left is not None and left.real > 0.0 and abs(left - worst) <= 1e-6 * max(1.0, abs(worst)):
+        return (f"design: the open loop on {n_modes} modes has an unstable pole the controller cannot move "
+                f"({text}, {abs(worst.imag):.0f} rad/s); use fewer modes")
+    return f"design: the controller does not stabilise the full-order model (pole {text})"
 
 
 def design_for_structure(structure, n_modes: int, spec: DesignSpec):
