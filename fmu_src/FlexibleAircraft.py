@@ -594,7 +594,7 @@ def _limit_parameters(model) -> dict:
 
 def _input_description(name: str) -> str:
     if name == "gust_velocity_m_s":
-        return ("gust intensity added to the DARPA gust, times the gust shape (> 0 blows up)")
+        return "gust intensity added to the DARPA gust or the turbulence, times the gust shape (> 0 blows up)"
     if name.endswith("_deg"):
         return f"control group '{name[:-4]}' deflection (absolute, trailing edge down > 0)"
     return f"engine group '{name[:-2]}' thrust per unit gain (absolute)"
