@@ -26,7 +26,8 @@ seconds (plant scenarios) and the FMU's step and its ratio to the in-process one
                                     [--baseline CHECKOUT [--rounds 3]]
 
 JSON: ``{"cases": [{"n_modes", "scenario", "step_ms", "realtime_factor", "rhs_per_step",
-"solves_per_step", "trim_s", "fmu_step_ms", "fmu_ratio"}, ...], "blas_threads",
+"solves_per_step", "trim_s", "fmu_step_ms", "fmu_ratio"} or {"n_modes", "scenario", "skipped"}
+(a closed loop whose controller design fails on that basis), ...], "blas_threads",
 "kernels"}`` (``kernels``: ``"numba"`` or ``"numpy"``, see
 :mod:`flexase.dynamics.kernels`; ``FLEXASE_NUMBA=0`` forces numpy).  ``--markdown FILE``
 also writes the table of those cases as markdown: between the markers of
@@ -190,7 +191,14 @@ def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
         for n in mode_counts:
             for scenario in scenarios:
                 if scenario.startswith("closed_loop"):
-                    step_s, rhs, solves, trim_s, fmu_s = _closed_loop_case(n, scenario, fmu_path, folder)
+                    from flexase.errors import DesignFailed
+
+                    try:
+                        step_s, rhs, solves, trim_s, fmu_s = _closed_loop_case(n, scenario, fmu_path, folder)
+                    except DesignFailed as exc:  # no controller on this basis: the case is recorded as skipped
+                        cases.append({"n_modes": n, "scenario": scenario, "skipped": str(exc)})
+                        print(json.dumps(cases[-1]), file=sys.stderr, flush=True)
+                        continue
                 else:
                     step_s, rhs, solves, trim_s, fmu_s = _plant_case(n, scenario, fmu_path, unzipped)
                 case = {"n_modes": n, "scenario": scenario, "step_ms": 1e3 * step_s,
@@ -213,6 +221,10 @@ def markdown(record) -> str:
              "| FMU / in-process |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for c in record["cases"]:
+        if "skipped" in c:
+            lines.append(f"| {c.get('code', 'this')} | {c['n_modes']} | {c['scenario']} | skipped: {c['skipped']} "
+                         "| | | | | |")
+            continue
         fmu = (f"{c['fmu_step_ms']:.2f} | {c['fmu_ratio']:.2f}" if c["fmu_step_ms"] is not None else "- | -")
         lines.append(f"| {c.get('code', 'this')} | {c['n_modes']} | {c.get('scenario', 'flap')} | {c['step_ms']:.2f} | "
                      f"{c['realtime_factor']:.1f} | {c['rhs_per_step']:.2f} | {c['solves_per_step']:.2f} | {fmu} |")
@@ -314,6 +326,9 @@ def main(argv=None) -> int:
     print(f"{'modes':>6} {'scenario':>17} {'step ms':>8} {'x real time':>11} {'rhs/step':>9} {'solves/step':>12} "
           f"{'trim s':>7} {'FMU step ms':>12} {'FMU/plant':>10}")
     for c in cases:
+        if "skipped" in c:
+            print(f"{c['n_modes']:6d} {c['scenario']:>17} skipped: {c['skipped']}")
+            continue
         fmu = (f"{c['fmu_step_ms']:12.2f} {c['fmu_ratio']:10.2f}" if c["fmu_step_ms"] is not None
                else f"{'-':>12} {'-':>10}")
         trim_s = f"{c['trim_s']:7.2f}" if c["trim_s"] is not None else f"{'-':>7}"
