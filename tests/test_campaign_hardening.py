@@ -94,6 +94,22 @@ def test_a_row_cut_inside_a_quote_hides_no_later_row(models_dir, controller16, t
     assert run_campaign(spec, out, on_warning=notes.append, plots=False).skipped == 3 and len(notes) == 1
 
 
+def test_a_line_that_is_not_utf8_is_moved_aside_byte_for_byte(models_dir, controller16, tmp_path):
+    """A row with a byte that is not UTF-8 (a disk error, another program) is damaged: moved
+    to results.csv.damaged-1 as the very bytes it was (it was copied decoded with
+    replacement characters), the line named; the other rows stay as they were."""
+    spec = spec_from_dict(_data(models_dir, controller16), tmp_path / "spec.toml")
+    out = tmp_path / "out"
+    _record(spec, out, controller16)
+    header, first, second, third = (out / "results.csv").read_bytes().splitlines(keepends=True)
+    bad = second[:20] + b"\xff\xfe" + second[22:]
+    (out / "results.csv").write_bytes(header + first + bad + third)
+    results = _results(out / "results.csv")
+    assert len(results.rows) == 2 and "line 3: not UTF-8 text (byte 21)" in results.warnings[0]
+    assert (out / "results.csv.damaged-1").read_bytes() == bad
+    assert (out / "results.csv").read_bytes() == header + first + third
+
+
 def test_a_non_number_is_moved_aside_with_file_and_line(models_dir, controller16, tmp_path, monkeypatch):
     """Issue 20.13: 'abc' in a numeric field gave ``could not convert string to float``
     naming no file or line, and made a resume impossible.  Two damaged files in turn get

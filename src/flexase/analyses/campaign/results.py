@@ -132,19 +132,26 @@ class ResultsFile:
             raise InputError(f"{self.path}: cannot read it ({exc.strerror or exc})") from None
         if not data:
             return
-        text = data.decode("utf-8", errors="replace")
-        lines = [line + "\n" for line in text.split("\n")]  # only "\n" ends a row, not "\u2028"
+        lines = [piece + b"\n" for piece in data.split(b"\n")]  # only "\n" ends a row, not "\u2028"
         lines[-1] = lines[-1][:-1]
-        header = next(csv.reader([lines[0]]), [])
+        try:
+            header = next(csv.reader([lines[0].decode("utf-8")]), [])
+        except UnicodeDecodeError:
+            header = []
         if header != self.columns:
             raise InputError(f"{self.path}: not a results file of this campaign format (columns "
                              f"{header[:4]}...); use another --out folder")
-        kept, damaged = [lines[0]], []
+        kept, damaged = [lines[0]], []  # the lines as bytes: a damaged one is moved aside verbatim
         for number, line in enumerate(lines[1:], start=2):
             if not line.strip():
                 continue
-            row, reason = _row(line.rstrip("\r\n"), self.columns, self.numeric)
-            if row is None or not line.endswith("\n"):
+            try:
+                text = line.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                damaged.append((number, line, f"not UTF-8 text (byte {exc.start + 1})"))
+                continue
+            row, reason = _row(text.rstrip("\r\n"), self.columns, self.numeric)
+            if row is None or not text.endswith("\n"):
                 damaged.append((number, line, reason or "cut short (no end of line)"))
             else:
                 self.rows[row["case_id"]] = row
@@ -157,9 +164,9 @@ class ResultsFile:
         aside = _free(self.path)
         temporary = self.path.with_name(f".{self.path.name}.rewrite")
         try:
-            with aside.open("x", newline="", encoding="utf-8") as fh:
-                fh.writelines(line if line.endswith("\n") else line + "\r\n" for _, line, _ in damaged)
-            with temporary.open("w", newline="", encoding="utf-8") as fh:
+            with aside.open("xb") as fh:
+                fh.writelines(line if line.endswith(b"\n") else line + b"\r\n" for _, line, _ in damaged)
+            with temporary.open("wb") as fh:
                 fh.writelines(kept)
                 fh.flush()
                 os.fsync(fh.fileno())
