@@ -527,3 +527,26 @@ def test_a_record_without_a_hash_table_is_refused_not_a_crash(tmp_path):
     (tmp_path / "controller.json").write_text(json.dumps({"sha256": "abc"}))
     with pytest.raises(InputError, match="controller.npz: exists and"):
         owned_file(tmp_path / "controller.npz", tmp_path / "controller.json", {"model": "x"})
+
+
+def test_a_client_that_connects_after_the_deadline_is_closed(monkeypatch):
+    """connect() gives up at its deadline while Client() may still be connecting in its
+    thread; a Client made after that is closed, not left open with nobody to close it."""
+    import time
+
+    import distributed
+
+    made, closed = threading.Event(), threading.Event()
+
+    class SlowClient:
+        def __init__(self, address, timeout):
+            time.sleep(2.6)  # beyond connect's deadline (timeout_s + 2 s)
+            made.set()
+
+        def close(self):
+            closed.set()
+
+    monkeypatch.setattr(distributed, "Client", SlowClient)
+    with pytest.raises(ClusterError, match="no Dask scheduler answered within 0.1 s"):
+        cluster.connect("tcp://127.0.0.1:9", timeout_s=0.1)
+    assert made.wait(5.0) and closed.wait(5.0)

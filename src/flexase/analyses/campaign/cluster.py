@@ -67,20 +67,30 @@ def connect(scheduler: str, timeout_s: float | None = None):
     address = check_address(scheduler)
     timeout_s = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
     box: dict = {}
+    lock = threading.Lock()
 
     def attempt():
         try:
-            box["client"] = Client(address, timeout=f"{timeout_s}s")
+            client = Client(address, timeout=f"{timeout_s}s")
         except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
             box["error"] = exc
+            return
+        with lock:
+            late = box.get("abandoned", False)
+            if not late:
+                box["client"] = client
+        if late:  # connected after the caller gave up: nobody would close it
+            client.close()
 
     # Client() itself can wait forever on a listener that never answers the handshake: run
     # it in a daemon thread and stop waiting for it at the deadline.
     thread = threading.Thread(target=attempt, name="flexase-connect", daemon=True)
     thread.start()
     thread.join(timeout_s + 2.0)
-    if "client" in box:
-        return box["client"]
+    with lock:
+        if "client" in box:
+            return box["client"]
+        box["abandoned"] = True
     if "error" in box and isinstance(box["error"], MemoryError):
         reason = "it answered something that is not the Dask protocol"
     elif "error" in box:
