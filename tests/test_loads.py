@@ -48,7 +48,9 @@ def test_bad_extra_stations_are_named(models_dir, entry, key):
 
 
 def test_load_operator_matches_the_measurements(plant):
-    """Two paths: the operator's rows on q2 and MeasurementSet.evaluate of the same model."""
+    """The stations' plumbing (node sets, averaging, order): the operator's rows on q2 and
+    MeasurementSet.evaluate of the same model, both built on nodal_resultant_operator; the
+    independent check is the equilibrium test below."""
     from flexase.dynamics.measurements import MeasurementSet
 
     loop = plant.loop
@@ -58,6 +60,40 @@ def test_load_operator_matches_the_measurements(plant):
     values = MeasurementSet(loop.system).evaluate(x, loop.x_trim)
     mine = plant.operator.history(x[None])[0]
     assert np.allclose(mine, [values[n] for n in plant.operator.names], rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("n_modes, moment_tol, force_tol", [(80, 5e-3, 0.02), (290, 1e-4, 5e-3)])
+def test_station_loads_balance_the_tip_load(models_dir, n_modes, moment_tol, force_tol):
+    """Equilibrium of the part outboard of each station, independent of the modal recovery
+    x2 = Phi2 q2: the elastica (1 m, EI 1e4 N m^2) under a dead tip force P = 1e4 N (-z),
+    nonlinear statics (tip at x = 0.94 m).  M2 at a station is P times the deformed
+    x-distance to the tip, |(f1, f3)| is P.  The recovery converges slowly with modes,
+    as a point load's does (root M2 5% low on 20 modes, 1.6% on 40, 0.08% on 80)."""
+    from flexase.analyses.loads.stations import LoadOperator
+    from flexase.dynamics.system import AeroelasticSystem
+    from flexase.modal.basis import modal_basis
+    from flexase.solvers.statics import model_loads, solve_static
+    from flexase.structure import build_structure
+
+    nodes = (0, 10, 25, 40)
+    model = with_extra_stations(load_model(models_dir / "elastica.toml"),
+                                [{"name": f"s{i}", "beam": "beam", "index": i, "quantities": ["f1", "f3", "M2"]}
+                                 for i in nodes])
+    structure = build_structure(model)
+    modes = modal_basis(structure, n_modes)
+    solution = solve_static(structure, modes, model_loads(structure, 1.0))
+    assert solution.converged
+    system = AeroelasticSystem(structure, modes)
+    operator = LoadOperator(system, stations_of(model))
+    x = np.zeros(system.layout.size)
+    x[system.layout.q2] = solution.q2
+    loads = dict(zip(operator.names, operator.history(x[None])[0]))
+    positions = solution.shape.positions
+    assert positions[-1][0] == pytest.approx(0.94, abs=0.01)
+    for i in nodes:
+        arm = positions[-1][0] - positions[i][0]
+        assert abs(loads[f"s{i}_M2"]) == pytest.approx(1e4 * arm, rel=moment_tol), i
+        assert math.hypot(loads[f"s{i}_f1"], loads[f"s{i}_f3"]) == pytest.approx(1e4, rel=force_tol), i
 
 
 def test_peaks_minima_and_correlated_loads():
