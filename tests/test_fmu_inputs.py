@@ -149,3 +149,25 @@ def test_cosimulation_at_another_payload_starts_trimmed(wing_fmu, controller_fmu
     for name in OUTPUTS:
         rate = abs(res[name][1] - res[name][0]) / 0.01
         assert rate < 1e-6, (name, rate)  # off trim: about 1 (test above)
+
+
+def test_a_trim_that_fails_at_build_is_a_notice_not_silent(models_dir, monkeypatch, tmp_path):
+    """No trim at the default parameters: the inputs start at 0 and the build says why (the
+    note becomes a build notice); a clamped model has no trim to find and says nothing."""
+    from flexase.errors import TrimFailed
+    from flexase.fmi.input_starts import default_trim_inputs
+    from flexase.runtime.plant import AircraftPlant
+
+    assert default_trim_inputs(models_dir / "goland.toml") == ({}, "")
+
+    def fail(self, *args, **kwargs):
+        raise TrimFailed("trim: did not converge (injected)")
+
+    monkeypatch.setattr(AircraftPlant, "initialize", fail)
+    inputs, note = default_trim_inputs(WING)
+    assert inputs == {} and note.startswith("no trim at the default parameters (trim: did not converge (injected))")
+    notices = []
+    fmu = build_plant_fmu(WING, tmp_path, ship_kernels=False, notices=notices)
+    assert notices == [f"plant FMU: {note}"]
+    with zipfile.ZipFile(fmu) as archive:
+        assert json.loads(archive.read(f"resources/{INPUT_STARTS_FILE}"))["inputs"] == {}

@@ -462,7 +462,7 @@ def build_plant_fmu(model_path: str | PathLike, out_dir: str | PathLike, *,
         bundled.write_bytes(model_path.read_bytes())
         package = stage_plant_runtime(stage)
         starts, note = write_input_starts(model_path, Path(stage) / INPUT_STARTS_FILE)
-        if note.startswith("no trim") and notices is not None:  # a clamped model has none to find
+        if note and notices is not None:
             notices.append(f"plant FMU: {note}")
         extra = [starts]
         if ship_kernels:

@@ -33,7 +33,7 @@ def default_trim_inputs(model_path: str | PathLike) -> tuple[dict[str, float], s
         input is 0.  Empty for a clamped model (no trim: the inputs start at 0) and when
         the trim fails (the FMU's initialisation then reports it).
     note : str
-        Why ``inputs`` is empty, else ''.
+        Why the trim failed (the inputs then start at 0), else ''.
     """
     from flexase.model import load_model
     from flexase.modal.basis import default_n_modes
@@ -41,7 +41,7 @@ def default_trim_inputs(model_path: str | PathLike) -> tuple[dict[str, float], s
 
     model = load_model(model_path)
     if model.boundary != "free":
-        return {}, f"{model.name} is clamped: no trim, the inputs start at 0"
+        return {}, ""  # clamped: no trim to find, the inputs start at 0
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - threadpoolctl ships with scipy's stack here
