@@ -181,6 +181,8 @@ def _closed_loop_case(n, scenario, fmus, folder):
 
 
 def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
+    from flexase.errors import DesignFailed
+
     unzipped = None
     if fmu_path is not None:
         from fmpy import extract
@@ -191,8 +193,6 @@ def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
         for n in mode_counts:
             for scenario in scenarios:
                 if scenario.startswith("closed_loop"):
-                    from flexase.errors import DesignFailed
-
                     try:
                         step_s, rhs, solves, trim_s, fmu_s = _closed_loop_case(n, scenario, fmu_path, folder)
                     except DesignFailed as exc:  # no controller on this basis: the case is recorded as skipped
