@@ -201,10 +201,13 @@ def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_
     """``flexase campaign --scheduler``: SIGINT after the first row exits 130 without a
     traceback and keeps the finished rows; a row cut short is ignored; the rerun into the
     same folder runs only the rest and reports them skipped."""
+    # six cases of 4000 steps (1-3 s each) on two workers: the Ctrl-C lands two case lengths
+    # before the last row could be written.  With four cases of 240 steps (0.1 s) all four
+    # rows were sometimes written before the CLI had seen the signal.
     spec = tmp_path / "spec.toml"
     spec.write_text(f"[campaign]\nmodel = '{models_dir / 'flying_wing.toml'}'\ncontroller = '{controller16}'\n"
-                    "n_modes = 16\nstep_s = 0.05\nt_end_s = 12.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
-                    "u_g_m_s = [0.5, 1.0, 1.5, 2.0]\nt_g_s = [1.0]\n")
+                    "n_modes = 16\nstep_s = 0.01\nt_end_s = 40.0\n[grid]\n[[grid.gust]]\nkind = 'darpa'\n"
+                    "u_g_m_s = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]\nt_g_s = [1.0]\n")
     out = tmp_path / "out"
     run = _cli("campaign", str(spec), "--scheduler", scheduler, "--out", str(out), "--json")
     deadline = time.monotonic() + 300
@@ -217,17 +220,17 @@ def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_
     assert run.returncode == 130, stderr[-2000:]
     assert "Traceback" not in stderr
     kept = _rows(out / "results.csv")
-    assert 1 <= len(kept) < 4 and all(r["status"] == "completed" for r in kept)
+    assert 1 <= len(kept) < 6 and all(r["status"] == "completed" for r in kept)
     with open(out / "results.csv", "a") as fh:
         fh.write(kept[0]["case_id"][:8] + ",227.0,12")  # a row cut short by a killed process
     rerun = _cli("campaign", str(spec), "--scheduler", scheduler, "--out", str(out), "--json")
     stdout, stderr = rerun.communicate(timeout=600)
     assert rerun.returncode == 0, stderr[-2000:]
     summary = json.loads(stdout.strip().splitlines()[-1])
-    assert (summary["cases"], summary["skipped"], summary["completed"]) == (4, len(kept), 4)
+    assert (summary["cases"], summary["skipped"], summary["completed"]) == (6, len(kept), 6)
     rows = _rows(out / "results.csv")
-    assert len(rows) == 4 and {r["case_id"] for r in rows} >= {r["case_id"] for r in kept}
-    assert sorted(float(r["u_g_m_s"]) for r in rows) == [0.5, 1.0, 1.5, 2.0]
+    assert len(rows) == 6 and {r["case_id"] for r in rows} >= {r["case_id"] for r in kept}
+    assert sorted(float(r["u_g_m_s"]) for r in rows) == [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
     # small gusts: the root moment is linear in u_g to first order
     peaks = {float(r["u_g_m_s"]): float(r["peak_M2_change_N_m"]) for r in rows}
     assert peaks[1.0] / peaks[0.5] == pytest.approx(2.0, rel=0.02)
