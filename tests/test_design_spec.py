@@ -78,13 +78,58 @@ def test_the_paper_design_file_is_the_papers_problem():
                                                 "thrust_symmetric_N", "thrust_differential_N"]
     assert [d.gust for d in spec.disturbances] == ["one_minus_cos", "uniform"]
     assert spec.order == 20
+    (outboard,) = spec.combinations
+    assert outboard.controls == ("flap_symmetric_deg", "flap_differential_deg") and outboard.coefficients == (1, 1)
 
 
 def test_a_minimal_file_and_its_defaults(tmp_path):
     spec = load_design_spec(write(tmp_path, MINIMAL))
     assert spec.gamma_margin == 0.1 and spec.reduction_scaling == "weights" and math.isinf(spec.band_rad_s)
     assert spec.disturbances[1].control == "flap_symmetric_deg" and spec.disturbances[1].weight.constant
-    assert spec.checks.robustness_payloads_kg == ()
+    assert spec.checks.robustness_payloads_kg == () and spec.combinations == ()
+
+
+COMBINED = MINIMAL + """
+[[control]]
+name = "flap_differential_deg"
+weight = 0.2
+
+[[combination]]
+name = "outboard_flap_deg"
+controls = { flap_symmetric_deg = 1.0, flap_differential_deg = 1.0 }
+weight = { dc_gain = 1.0, hf_gain = 0.01, corner_rad_s = 1.0 }
+"""
+
+
+def test_a_combination_of_controls(tmp_path):
+    (combo,) = load_design_spec(write(tmp_path, COMBINED)).combinations
+    assert combo.name == "outboard_flap_deg" and combo.coefficients == (1.0, 1.0)
+    assert combo.controls == ("flap_symmetric_deg", "flap_differential_deg")
+    assert combo.weight == Weight(1.0, 0.01, 1.0)
+
+
+@pytest.mark.parametrize("old, new, where, reason", [
+    ("flap_differential_deg = 1.0 }", "thrust_symmetric_N = 1.0 }", "combination[0].controls.thrust_symmetric_N",
+     "is not in deg, the unit of 'outboard_flap_deg'"),
+    ("flap_differential_deg = 1.0 }", "flap_outer_deg = 1.0 }", "combination[0].controls.flap_outer_deg",
+     "no control of this file named 'flap_outer_deg'"),
+    ("= 1.0, flap_differential_deg = 1.0 }", "= 0.0, flap_differential_deg = 0 }", "combination[0].controls",
+     "every coefficient is 0"),
+    ("controls = { flap_symmetric_deg = 1.0, flap_differential_deg = 1.0 }", "controls = 'all'",
+     "combination[0].controls", "expected a table"),
+    ('name = "outboard_flap_deg"', 'name = "flap_symmetric_deg"', "combination[0].name", "is a control of this file"),
+    ('name = "outboard_flap_deg"', 'name = "outboard_flap"', "combination[0].name", "must be '<control group>_deg'"),
+    ("weight = { dc_gain = 1.0, hf_gain = 0.01, corner_rad_s = 1.0 }", "", "combination[0].weight",
+     "missing required key 'weight'"),
+    ("flap_differential_deg = 1.0 }", "flap_differential_deg = '1' }",
+     "combination[0].controls.flap_differential_deg", "expected a number"),
+])
+def test_a_bad_combination_is_refused_with_its_key(tmp_path, old, new, where, reason):
+    assert COMBINED.count(old) == 1
+    path = write(tmp_path, COMBINED.replace(old, new))
+    with pytest.raises(DesignSpecError) as info:
+        load_design_spec(path)
+    assert info.value.where.startswith(where) and reason in info.value.reason, str(info.value)
 
 
 @pytest.mark.parametrize("old, new, where, reason", [
@@ -206,7 +251,8 @@ def check_docs_against_the_loader(text: str) -> None:
 
     tables = documented(text)
     kinds = {"design": "design", "checks": "checks", "checks.design_gust": "design_gust",
-             "measurement": "measurement", "control": "control", "disturbance": "disturbance"}
+             "measurement": "measurement", "control": "control", "combination": "combination",
+             "disturbance": "disturbance"}
     assert set(tables) == set(kinds)
     assert {name.split(".")[0] for name in tables} == set(_TABLES[""][1])
     for name, kind in kinds.items():

@@ -65,15 +65,13 @@ def test_the_227_kg_design_holds_at_150_kg(designed, models_dir):
     assert row["stable"] and row["slowest_decay_1_s"] > 0.0
 
 
-def test_the_generalised_plant_is_eq_43_with_the_weights(designed):
+def _check_eq_43(spec, reduced, gust_names):
     """python-control's interconnection against eq. 43 written out at a few frequencies:
-    P = [[W_s G_d W_d, 0, W_s G_u], [0, 0, W_u], [G_d W_d, W_m, G_u]], with the weights
-    of the design file (per deg on the flaps) evaluated by their formula."""
+    P = [[W_s G_d W_d, 0, W_s G_u], [0, 0, W_u], [0, 0, W_c K], [G_d W_d, W_m, G_u]], with
+    the weights of the design file (per deg on the flaps) evaluated by their formula."""
     from flexase.synthesis.hinf import generalised_plant
 
-    result, _ = designed
-    spec, reduced = result.spec, result.reduced_model
-    plant = generalised_plant(reduced, spec, result.full_model.gust_names)
+    plant = generalised_plant(reduced, spec, gust_names)
     controls = [u.name for u in spec.controls]
     ny, nu = len(spec.measurements), len(controls)
 
@@ -84,6 +82,11 @@ def test_the_generalised_plant_is_eq_43_with_the_weights(designed):
         return ((w.hf_gain ** (1 / n) * s / w.corner_rad_s + w.dc_gain ** (1 / n)) / (s / w.corner_rad_s + 1)) ** n
 
     rad_per_deg = np.radians(1.0)
+    per_si = np.array([1.0 / rad_per_deg if u.endswith("_deg") else 1.0 for u in controls])
+    sums = np.zeros((len(spec.combinations), nu))  # K, per rad / N of each control
+    for i, combo in enumerate(spec.combinations):
+        for name, k in zip(combo.controls, combo.coefficients):
+            sums[i, controls.index(name)] = k * per_si[controls.index(name)]
     for omega in (0.05, 0.6, 3.0, 40.0):
         s = 1j * omega
         g = np.asarray(reduced(s))  # (ny, nu + n_gust)
@@ -91,22 +94,36 @@ def test_the_generalised_plant_is_eq_43_with_the_weights(designed):
         columns = []
         for d in spec.disturbances:
             if d.gust is not None:
-                columns.append(g[:, nu + result.full_model.gust_names.index(d.gust)] * weight(d.weight, s))
+                columns.append(g[:, nu + gust_names.index(d.gust)] * weight(d.weight, s))
             else:
                 j = controls.index(d.control)
-                scale = rad_per_deg if d.control.endswith("_deg") else 1.0
-                columns.append(g_u[:, j] * weight(d.weight, s) * scale)
+                columns.append(g_u[:, j] * weight(d.weight, s) / per_si[j])
         g_d = np.column_stack(columns)
         w_s = np.diag([weight(m.performance, s) for m in spec.measurements])
         w_m = np.diag([weight(m.noise, s) for m in spec.measurements])
-        w_u = np.diag([weight(u.weight, s) / (rad_per_deg if u.name.endswith("_deg") else 1.0)
-                       for u in spec.controls])
-        nd = g_d.shape[1]
+        w_u = np.diag([weight(u.weight, s) for u in spec.controls] * per_si)
+        w_c = np.diag([weight(c.weight, s) for c in spec.combinations]).reshape(len(sums), len(sums))
+        nd, nc = g_d.shape[1], len(sums)
         expected = np.block([[w_s @ g_d, np.zeros((ny, ny)), w_s @ g_u],
                              [np.zeros((nu, nd + ny)), w_u],
+                             [np.zeros((nc, nd + ny)), w_c @ sums],
                              [g_d, w_m, g_u]])
         got = np.asarray(plant(s))
+        assert got.shape == expected.shape
         assert np.abs(got - expected).max() <= 1e-9 * np.abs(expected).max()
+
+
+def test_the_generalised_plant_is_eq_43_with_the_weights(designed):
+    result, _ = designed
+    assert not result.spec.combinations
+    _check_eq_43(result.spec, result.reduced_model, result.full_model.gust_names)
+
+
+def test_a_combination_is_a_weighted_output_on_the_sum_of_controls(paper_design):
+    """The paper design file's outboard flap: W_c (u_symmetric + u_differential), per deg."""
+    design = paper_design.design
+    assert [c.name for c in design.spec.combinations] == ["outboard_flap_deg"]
+    _check_eq_43(design.spec, design.reduced_model, design.full_model.gust_names)
 
 
 def test_controller_file_carries_the_operating_point(designed, plant):
@@ -282,6 +299,40 @@ def test_the_paper_design_gust_flaps_opposite_and_no_thrust(paper_design, flying
     assert 5.0 <= peaks["peak_flap_deg"] <= 10.0 and 5.0 <= peaks["peak_differential_flap_deg"] <= 10.0
     assert peaks["flap_correlation_gust"] < -0.9
     assert peaks["peak_thrust_change_N"] < 2.5e-3
+
+
+def _long_gust_flaps(report, structure):
+    """Flap correlation over a 0.2 m/s, t_g = 5 s DARPA gust, and the largest thrust
+    change [N], of the design ``report``'s nonlinear closed loop (10 s, step 0.02 s)."""
+    from flexase.aero.gust import darpa_intensity
+    from flexase.analyses.design import controller_data
+    from flexase.analyses.design_checks import flap_correlation
+    from flexase.synthesis.closed_loop import darpa_closed_loop
+
+    ctrl = controller_data(report.design, report.system, report.trim)
+    sim = darpa_closed_loop(structure, ctrl, N_MODES).simulate(
+        10.0, 0.02, gust=lambda t: [darpa_intensity(t, 5.0, 0.2)])
+    change, names = sim.commands - ctrl.u0, list(sim.command_names)
+    thrust = max(np.abs(change[:, i]).max() for i, n in enumerate(names) if n.endswith("_N"))
+    return flap_correlation(sim.t, change[:, names.index("flap_symmetric_deg")],
+                            change[:, names.index("flap_differential_deg")], 5.0), thrust
+
+
+@pytest.mark.slow
+def test_the_paper_design_flaps_stay_opposite_over_a_long_gust(paper_design, flying_wing, models_dir):
+    """Paper Sec. IV.D at u_g = 0.2 m/s, t_g = 5 s: symmetric and differential flap
+    opposite over the gust (correlation < -0.9), thrust change < 1e-4 N.  The same file
+    without its outboard-flap weight gives flaps of the same sign there (+0.6 on 30 modes):
+    the weight is what keeps them opposite."""
+    import dataclasses
+
+    from flexase.analyses.design import design_hinf
+
+    correlation, thrust = _long_gust_flaps(paper_design, flying_wing)
+    assert correlation < -0.9 and thrust < 1e-4
+    spec = dataclasses.replace(paper_design.design.spec, combinations=())
+    without = design_hinf(models_dir / "flying_wing.toml", spec, n_modes=N_MODES, checks=False)
+    assert _long_gust_flaps(without, flying_wing)[0] > 0.0
 
 
 def test_flap_correlation_is_the_pearson_coefficient_over_the_window():

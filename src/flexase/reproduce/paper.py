@@ -188,9 +188,9 @@ WHY = {
                             "states, the paper 20.",
     "design_gust_peak_flap_deg": _DESIGN,
     "design_gust_peak_differential_flap_deg": _DESIGN,
-    "gusts_flap_correlation": "Opposite while a short gust acts (t_g = 0.5 and 1 s: about -1), less so at 2 s, "
-                              "the same sign at 5 s (the value of each t_g is in the result): the paper says "
-                              "'almost opposite' without saying over what time; for long gusts, reason unknown.",
+    "gusts_flap_correlation": "Opposite over every gust only with an outboard-flap weight ([[combination]] "
+                              "of flying_wing_hinf_paper.toml, not stated in the paper); with diagonal control "
+                              "weights alone the flaps are opposite over gusts of 2 s or less (docs/paper.md).",
     "gusts_peak_thrust_change_N": "Not known for certain: the thrust command follows the design file's "
                                   "weights on the thrust channels, and the paper's are not published in full.",
     "trim_alpha_deg_227kg": "The full-payload trim converges slowly with modes (alpha 4.55 deg at 56 modes, "

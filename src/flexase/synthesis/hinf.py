@@ -5,10 +5,11 @@ controller reads, the controls u it drives, the disturbance channels d, and the 
 each.  The generalised plant of eq. 43 with frequency-dependent weights (eq. 44):
 
     inputs   [w_d (disturbances), w_m (measurement noise), u (controls)]
-    outputs  [W_s y, W_u u, y + W_m w_m],      d = W_d w_d,
+    outputs  [W_s y, W_u u, W_c K u, y + W_m w_m],      d = W_d w_d,
 
 where a gust channel d enters through the gust's input matrix and a control-input channel
-through that control's (an actuator error).  The plant is the symmetric linear model about
+through that control's (an actuator error), and K u are the design file's combinations
+(weighted sums of controls, e.g. the outboard flap; none by default).  The plant is the symmetric linear model about
 the trim, limited to the poles below the design band (:func:`flexase.synthesis.reduction.
 band_limited`) and reduced by balanced truncation with every channel scaled by its weight
 (outputs by the peak of ``W_s``, controls by the allowed excursion ``1 / W_u(0)``, gusts
@@ -183,7 +184,7 @@ def generalised_plant(reduced, spec: DesignSpec, gust_names):
     ``reduced``: the plant (``control.StateSpace``, inputs [u (spec's controls, rad, N),
     gusts (``gust_names``)], outputs the spec's measurements, SI, no feed-through).
     Returns P with inputs [w_d (spec's disturbances), w_m (ny), u (nu)] and outputs
-    [W_s y (ny), W_u u (nu), y + W_m w_m (ny)].
+    [W_s y (ny), W_u u (nu), W_c K u (the spec's combinations), y + W_m w_m (ny)].
     """
     import control
 
@@ -193,17 +194,23 @@ def generalised_plant(reduced, spec: DesignSpec, gust_names):
     controls = [u.name for u in spec.controls]
     b_d = np.column_stack([b[:, nu + list(gust_names).index(d.gust)] if d.gust is not None
                            else b_u[:, controls.index(d.control)] for d in spec.disturbances])
-    nd = b_d.shape[1]
-    d = np.zeros((2 * ny + nu, nd + ny + nu))
+    nd, nc = b_d.shape[1], len(spec.combinations)
+    sums = np.zeros((nc, nu))  # K: per unit of the combination -> per rad or N of each control
+    for i, combo in enumerate(spec.combinations):
+        for name, k in zip(combo.controls, combo.coefficients):
+            sums[i, controls.index(name)] = k / signal_to_si(name)
+    d = np.zeros((2 * ny + nu + nc, nd + ny + nu))
     d[ny:ny + nu, nd + ny:] = np.eye(nu)
-    d[ny + nu:, nd:nd + ny] = np.eye(ny)
-    plant = control.ss(a, np.hstack([b_d, np.zeros((n, ny)), b_u]), np.vstack([c, np.zeros((nu, n)), c]), d)
+    d[ny + nu:ny + nu + nc, nd + ny:] = sums
+    d[ny + nu + nc:, nd:nd + ny] = np.eye(ny)
+    plant = control.ss(a, np.hstack([b_d, np.zeros((n, ny)), b_u]), np.vstack([c, np.zeros((nu + nc, n)), c]), d)
     w_s = [m.performance.statespace() for m in spec.measurements]
     w_u = [u.weight.statespace(1.0 / signal_to_si(u.name)) for u in spec.controls]  # per deg -> per rad
+    w_c = [combo.weight.statespace() for combo in spec.combinations]  # per unit of the sum
     w_d = [dist.weight.statespace(1.0 if dist.gust is not None else signal_to_si(dist.control))
            for dist in spec.disturbances]
     w_m = [m.noise.statespace() for m in spec.measurements]
-    left = control.append(*w_s, *w_u, _identity(ny))
+    left = control.append(*w_s, *w_u, *w_c, _identity(ny))
     right = control.append(*w_d, *w_m, _identity(nu))
     return left * plant * right
 

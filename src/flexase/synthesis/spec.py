@@ -3,7 +3,8 @@
 A design file (TOML, ``models/*_hinf.toml``) names the measurements the controller reads,
 the control inputs it drives and the disturbance channels it is designed against, and gives
 each channel its weight of eq. 43: ``W_s`` (performance) and ``W_m`` (noise) per
-measurement, ``W_u`` per control, ``W_d`` per disturbance.  :func:`load_design_spec` reads
+measurement, ``W_u`` per control, ``W_d`` per disturbance, and optionally ``W_c`` on a
+weighted sum of controls (a combination).  :func:`load_design_spec` reads
 and validates it; every problem raises one :class:`flexase.errors.DesignSpecError` naming
 the file, the key and the reason.  The keys are documented in docs/design-files.md.
 
@@ -31,7 +32,8 @@ from flexase.model.source import read_document
 from flexase.model.values import Invalid
 from flexase.params import GUST_SHAPES  # the gust shapes a disturbance channel can name
 
-__all__ = ["CONTROL_SUFFIXES", "GUST_SHAPES", "REDUCTION_SCALINGS", "Control", "DesignChecks", "DesignGust",
+__all__ = ["CONTROL_SUFFIXES", "GUST_SHAPES", "REDUCTION_SCALINGS", "Combination", "Control", "DesignChecks",
+           "DesignGust",
            "DesignSpec", "Disturbance", "MeasurementWeights", "Weight", "default_spec_path", "load_design_spec"]
 
 REDUCTION_SCALINGS = ("weights", "none")
@@ -41,13 +43,14 @@ CONTROL_SUFFIXES = ("_deg", "_N")
 SPEC_SUFFIX = "_hinf.toml"
 
 _TABLES = {
-    "": ((), ("design", "checks", "measurement", "control", "disturbance")),
+    "": ((), ("design", "checks", "measurement", "control", "combination", "disturbance")),
     "design": (("order",), ("name", "description", "band_rad_s", "reduction_scaling", "gamma_margin",
                             "decay_rate_1_s")),
     "checks": ((), ("design_gust", "robustness_payloads_kg")),
     "design_gust": ((), ("u_g_m_s", "t_g_s", "t_end_s", "step_s")),
     "measurement": (("name", "performance", "noise"), ()),
     "control": (("name", "weight"), ()),
+    "combination": (("name", "controls", "weight"), ()),
     "disturbance": (("weight",), ("gust", "control")),
     "weight": (("dc_gain", "hf_gain", "corner_rad_s"), ("order",)),
 }
@@ -114,6 +117,18 @@ class Control:
 
 
 @dataclass(frozen=True)
+class Combination:
+    """A weighted sum of controls, ``sum(coefficients[i] * controls[i])``, and its weight
+    ``W_c`` [1/deg or 1/N, the unit of the controls and of ``name``]: a performance output
+    on, say, the outboard flap (symmetric + differential) rather than on each flap."""
+
+    name: str
+    controls: tuple
+    coefficients: tuple
+    weight: Weight
+
+
+@dataclass(frozen=True)
 class Disturbance:
     """A disturbance channel and its weight ``W_d``: a gust of spatial shape ``gust``
     [m/s], or a disturbance added to the control input ``control`` [deg or N] (an actuator
@@ -171,6 +186,8 @@ class DesignSpec:
         controller shifted back, so the reduced closed loop decays at least this fast.
     measurements, controls, disturbances : tuple
     checks : DesignChecks
+    combinations : tuple
+        The :class:`Combination` outputs (none by default).
     """
 
     path: str
@@ -185,6 +202,7 @@ class DesignSpec:
     controls: tuple
     disturbances: tuple
     checks: DesignChecks
+    combinations: tuple = ()
 
     @property
     def gusts(self) -> tuple:
@@ -238,13 +256,14 @@ def _read_spec(raw: dict, path: str) -> DesignSpec:
     decay = val.number(head.get("decay_rate_1_s", 0.0), "design.decay_rate_1_s", minimum=0.0)
     measurements = _read_measurements(raw["measurement"], decay)
     controls = _read_controls(raw["control"], decay)
+    combinations = _read_combinations(raw.get("combination", []), decay, [c.name for c in controls])
     disturbances = _read_disturbances(raw["disturbance"], decay, {c.name for c in controls})
     return DesignSpec(path=path, name=val.string(head.get("name", Path(path).stem), "design.name"),
                       description=val.string(head.get("description", ""), "design.description"),
                       order=order, band_rad_s=band, reduction_scaling=scaling, gamma_margin=margin,
                       decay_rate_1_s=decay,
                       measurements=measurements, controls=controls, disturbances=disturbances,
-                      checks=_read_checks(raw.get("checks", {})))
+                      checks=_read_checks(raw.get("checks", {})), combinations=combinations)
 
 
 def _read_weight(value, where: str, decay: float, *, biproper: bool = False) -> Weight:
@@ -313,6 +332,36 @@ def _control_name(value, where: str) -> str:
     if not name.endswith(CONTROL_SUFFIXES) or name in CONTROL_SUFFIXES:
         raise Invalid(where, f"'{name}' must be '<control group>_deg' or '<engine group>_N'")
     return name
+
+
+def _read_combinations(value, decay: float, controls: list) -> tuple:
+    out, seen = [], {}
+    for i, t in enumerate(val.tables(value, "combination")):
+        w = f"combination[{i}]"
+        _checked(t, w, "combination")
+        name = _control_name(t["name"], f"{w}.name")
+        _unique(seen, name, w, "combination")
+        if name in controls:
+            raise Invalid(f"{w}.name", f"'{name}' is a control of this file: a combination needs a name of its own")
+        terms = t["controls"]
+        if not isinstance(terms, dict) or not terms:
+            raise Invalid(f"{w}.controls", f"expected a table {{control = coefficient, ...}}, got {val.kind(terms)}")
+        unit = CONTROL_SUFFIXES[name.endswith("_N")]
+        names, coefficients = [], []
+        for control, k in terms.items():
+            where = val.at(f"{w}.controls", control)
+            val.lookup(control, where, controls, "control of this file")
+            if not control.endswith(unit):
+                raise Invalid(where, f"is not in {unit[1:]}, the unit of '{name}': a sum needs one unit")
+            names.append(control)
+            coefficients.append(val.number(k, where))
+        if not any(coefficients):
+            raise Invalid(f"{w}.controls", "every coefficient is 0: the combination would be no output")
+        weight = _read_weight(t["weight"], f"{w}.weight", decay)
+        if weight.peak == 0.0:
+            raise Invalid(f"{w}.weight", "must not vanish at every frequency")
+        out.append(Combination(name, tuple(names), tuple(coefficients), weight))
+    return tuple(out)
 
 
 def _read_disturbances(value, decay: float, controls: set) -> tuple:
