@@ -107,6 +107,22 @@ def test_forced_input_callable_and_on_step():
     assert res2.t[-1] == pytest.approx(0.5)
 
 
+def test_a_varying_input_enters_the_newton_predictors():
+    """x' = A x + b u(t), u = sin 3t, stiff A: linear, so a predictor that carries the
+    input's change over the stage is the stage's solution and every stage converges at its
+    first iteration (without it, the change of u is left to a second); the result is the
+    exact solution's to the truncation error (2e-5 of the peak here)."""
+    a = np.array([[-1.0, 20.0], [-20.0, -1.0]])
+    b = np.array([0.0, 1.0])
+    res = integrate(lambda t, x, u: a @ x + b * u[0], lambda t, x, u: a, (0.0, 3.0), [0.0, 0.0], 1e-3,
+                    inputs=lambda t: np.array([np.sin(3.0 * t)]), rtol=1e-8, atol=1e-10)
+    assert res.success and res.n_newton_iters == 2 * res.n_steps
+    assert res.n_rhs_evals == res.n_newton_iters + res.n_steps + 1  # each step's first rate, one column of d rhs / d u
+    ref = solve_ivp(lambda t, x: a @ x + b * np.sin(3.0 * t), (0.0, 3.0), [0.0, 0.0], method="Radau",
+                    rtol=1e-11, atol=1e-13, t_eval=res.t)
+    assert np.abs(res.x - ref.y.T).max() < 5e-5 * np.abs(ref.y).max()
+
+
 def robertson(t, y):
     return np.array([-0.04 * y[0] + 1e4 * y[1] * y[2],
                      0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,

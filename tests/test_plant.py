@@ -268,11 +268,10 @@ def test_plant_steps_continue_one_run(models_dir, u_g):
     steps of 0.01 s after a flap step (and through a DARPA gust) equal one integrate() run
     over 0.4 s (the same right-hand side, gust and compiled step) to rounding, with the same
     rhs evaluations and solves.  Before the rate estimate was carried each do_step restarted
-    it: after the flap step, one more Newton iteration in most steps (through this gust the
-    stages take two iterations either way); a step from another time than the plant's
-    restarts it."""
+    it: after the flap step, one more Newton iteration in most steps; a step from another
+    time than the plant's restarts it."""
     from flexase.dynamics.compiled import fast_step
-    from flexase.dynamics.integrate import integrate
+    from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, integrate
 
     plant = AircraftPlant(models_dir / "flying_wing.toml", n_modes=16, gust=Gust(u_g_m_s=u_g, t_g_s=1.0))
     plant.initialize(start_at_trim=True)
@@ -289,7 +288,7 @@ def test_plant_steps_continue_one_run(models_dir, u_g):
     one = integrate(lambda t, x, uw: system.rhs(x, uw[:nu], uw[nu:]),
                     lambda t, x, uw: system.jacobian(x, uw[:nu], uw[nu:])[0], (0.0, n_steps * h), x0, h,
                     inputs=lambda t: np.concatenate([u, gust(t)]), condense=system.layout.qa,
-                    fast_step=fast_step(system, u, gust=gust))
+                    fast_step=fast_step(system, u, gust=gust), rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL)
     assert one.success and one.n_steps == plant.statistics["steps"] == n_steps
     np.testing.assert_allclose(plant.x, one.x[-1], rtol=1e-10, atol=1e-12)
     assert plant.statistics["rhs_evaluations"] == one.n_rhs_evals
@@ -316,9 +315,11 @@ def test_a_carried_rate_estimate_survives_input_jumps(models_dir):
             assert plant.do_step(k * 0.01, 0.01), plant.message
         return plant.x, plant.statistics["rhs_evaluations"]
 
+    from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL
+
     carried, rhs_carried = run(True)
     fresh, rhs_fresh = run(False)
-    scale = 1e-8 + 1e-6 * np.abs(fresh)
+    scale = AEROELASTIC_ATOL + AEROELASTIC_RTOL * np.abs(fresh)
     assert np.sqrt(np.mean(((carried - fresh) / scale) ** 2)) < 1.0
     assert np.max(np.abs(fresh)) > 1.0  # a state that moved
     assert rhs_carried <= rhs_fresh

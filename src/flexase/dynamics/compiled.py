@@ -162,9 +162,11 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     calm = np.zeros(n_gust)
     trbdf2_step, ok = loaded.step.trbdf2_step, loaded.step.OK
 
-    def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol):
+    def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol, p1=None, p2=None):
         if not isinstance(solve, CondensedSolver) or x.shape[0] != size:
             return None
+        p1 = np.zeros(size) if p1 is None else np.ascontiguousarray(p1, dtype=float)
+        p2 = np.zeros(size) if p2 is None else np.ascontiguousarray(p2, dtype=float)
         w_gamma = w_end = calm
         if acts:
             w_gamma = np.ascontiguousarray(gust(t + GAMMA * h), dtype=float).reshape(-1)
@@ -177,7 +179,8 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
                 return None
         status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, fx, float(h), float(eta), float(kappa),
                                                              int(max_iter), float(rtol), float(atol), u, w_gamma,
-                                                             w_end, rhs_args, loop, solve.arrays, rate_at_end)
+                                                             w_end, rhs_args, loop, solve.arrays, rate_at_end,
+                                                             p1, p2)
         if status != ok:
             return None
         return (x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2])),

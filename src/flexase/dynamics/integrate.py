@@ -31,7 +31,12 @@ Simplified (modified) Newton: the LU factorisation of ``I - d h J`` is reused
 across iterations, stages and steps.  The Jacobian is re-evaluated (and the
 matrix refactorised) only when the contraction rate of an accepted step
 exceeds ``theta_refresh`` or when a stage fails to converge; the matrix is
-refactorised without a new Jacobian when the step size changes.  Convergence
+refactorised without a new Jacobian when the step size changes.  The stage
+predictors are linearised Newton steps from the stage's start; when the inputs
+(a gust, say) change over the step, they include the change of the residual
+that the inputs cause, ``d rhs / d inputs`` by forward differences at the first
+such step after each Jacobian (the converged result is unchanged, within the
+Newton tolerance: it saves an iteration per stage through a gust).  Convergence
 is declared when ``eta ||dz|| <= newton_kappa`` in the weighted RMS norm with
 scale ``atol + rtol |x|`` (Hairer & Wanner's criterion, ``eta = theta /
 (1 - theta)``).
@@ -64,7 +69,15 @@ from flexase.dynamics.iteration_matrix import iteration_solver
 from flexase.dynamics.trbdf2 import GAMMA, LTE_CONSTANT, STAGE, W0, W1
 from flexase.errors import InputError
 
-__all__ = ["IntegrationResult", "integrate"]
+__all__ = ["AEROELASTIC_ATOL", "AEROELASTIC_RTOL", "IntegrationResult", "integrate"]
+
+AEROELASTIC_RTOL = 1e-6
+AEROELASTIC_ATOL = 1e-5
+"""Newton tolerances of the aeroelastic runs (the plant's steps, ``simulate``, the closed
+loop): relative to |x|, and absolute in the states' own units (modal amplitudes, lag states,
+quaternion, m).  With ``atol`` 1e-5 instead of :func:`integrate`'s 1e-8 the outputs move by
+at most 1e-5 of their peak, 10-100x below the error of the 0.01 s step itself, and a step
+takes 10-25% fewer iterations (docs/performance.md)."""
 
 _NUMERIC_ERRORS = (ArithmeticError, np.linalg.LinAlgError, RuntimeError)
 
@@ -134,6 +147,8 @@ class _Solver:
         self.lu_dh = None
         self.eta = 1.0
         self.n_f = self.n_J = self.n_lu = self.n_newton = self.n_solve = 0
+        self.Fv = None  # d rhs / d inputs, the columns of the inputs seen varying (predictor only)
+        self.Fv_known = None
 
     # -- evaluations ---------------------------------------------------------
     def _args(self, t, x):
@@ -165,6 +180,37 @@ class _Solver:
             raise _Failure("non-finite Jacobian")
         self.J, self.J_time, self.J_stale = J, t, False
         self.lu_dh = None
+        self.Fv = self.Fv_known = None
+
+    def input_predictors(self, t, x, fx, h):
+        """The change of the stage residuals that the inputs' change over the step causes,
+        to first order: ``dh F_v (v(t + gamma h) - v(t))`` and ``dh F_v (v(t + h) - v(t +
+        gamma h))`` with ``F_v = d rhs / d v`` by forward differences at (t, x) (one column
+        per input seen varying, kept until the next Jacobian), or (None, None) when the
+        inputs are held over the step.  Only the Newton predictors use them."""
+        if self.inputs is None:
+            return None, None
+        v0, vg, v1 = (np.asarray(self.inputs(s), float).ravel() for s in (t, t + GAMMA * h, t + h))
+        d1, d2 = vg - v0, v1 - vg
+        moving = (d1 != 0.0) | (d2 != 0.0)
+        if not moving.any():
+            return None, None
+        if self.Fv is None or self.Fv.shape != (x.size, v0.size):
+            self.Fv, self.Fv_known = np.zeros((x.size, v0.size)), np.zeros(v0.size, bool)
+        for j in np.flatnonzero(moving & ~self.Fv_known):
+            e = math.sqrt(np.finfo(float).eps) * max(1.0, abs(v0[j]))
+            v = v0.copy()
+            v[j] += e
+            self.n_f += 1
+            try:
+                column = (np.asarray(self.rhs(t, x, v), float).reshape(x.shape) - fx) / e
+            except _NUMERIC_ERRORS:
+                return None, None
+            if not np.isfinite(column).all():
+                return None, None
+            self.Fv[:, j], self.Fv_known[j] = column, True
+        dh = STAGE * h
+        return dh * (self.Fv @ d1), dh * (self.Fv @ d2)
 
     def _fd_jacobian(self, t, x):
         f0 = np.asarray(self.rhs(*self._args(t, x)), float)
@@ -238,9 +284,11 @@ class _Solver:
         side at the new state is evaluated when a next step needs it)."""
         if self.J_stale:
             self.refresh_jacobian(t, x)
+        p1, p2 = self.input_predictors(t, x, fx, h) if scheme == "trbdf2" else (None, None)
         if self.fast_step is not None and scheme == "trbdf2" and not want_error:
             self.ensure_lu(STAGE * h)
-            done = self.fast_step(t, x, fx, h, self.lu, self.eta, self.kappa, self.max_iter, self.rtol, self.atol)
+            done = self.fast_step(t, x, fx, h, self.lu, self.eta, self.kappa, self.max_iter, self.rtol, self.atol,
+                                  p1, p2)
             if done is not None:
                 x1, th, self.eta, (n_f, n_newton, n_solve) = done[:4]
                 f1 = done[4] if len(done) > 4 else None
@@ -262,11 +310,11 @@ class _Solver:
             dh = STAGE * h
             self.ensure_lu(dh)
             c1 = x + dh * fx
-            z0 = x + self.solve(GAMMA * h * fx)
+            z0 = x + self.solve(GAMMA * h * fx if p1 is None else GAMMA * h * fx + p1)
             zg, th1 = self.newton(t + GAMMA * h, c1, dh, z0, x)
             fg = (zg - c1) / dh
             c2 = W1 * zg - W0 * x
-            y0 = zg + self.solve(c2 + dh * fg - zg)
+            y0 = zg + self.solve(c2 + dh * fg - zg if p2 is None else c2 + dh * fg - zg + p2)
             x1, th2 = self.newton(t + h, c2, dh, y0, zg)
             th = max(th1, th2)
             f1 = err = None
@@ -411,13 +459,15 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
         S.lu, S.lu_dh = jacobian_cache.get("lu"), jacobian_cache.get("lu_dh")
         S.eta = float(jacobian_cache.get("eta", 1.0))  # the run continues the one that left them
         S.J_stale = bool(jacobian_cache.get("stale", False))
+        S.Fv, S.Fv_known = jacobian_cache.get("Fv"), jacobian_cache.get("Fv_known")
     ts, xs = [t0], [x.copy()]
     n_steps = n_rejected = 0
     status, success = "completed", True
 
     def result():
         if jacobian_cache is not None:
-            jacobian_cache.update(J=S.J, lu=S.lu, lu_dh=S.lu_dh, eta=S.eta, stale=S.J_stale)
+            jacobian_cache.update(J=S.J, lu=S.lu, lu_dh=S.lu_dh, eta=S.eta, stale=S.J_stale, Fv=S.Fv,
+                                  Fv_known=S.Fv_known)
         return IntegrationResult(
             t=np.array(ts), x=np.array(xs).reshape(len(ts), x.size), status=status,
             success=success, n_steps=n_steps, n_jacobian_evals=S.n_J,

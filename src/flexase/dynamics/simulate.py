@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from flexase.dynamics.envelope import Envelope, Watch
-from flexase.dynamics.integrate import IntegrationResult, integrate
+from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, IntegrationResult, integrate
 from flexase.dynamics.system import AeroelasticSystem
 
 
@@ -77,7 +77,8 @@ def simulate(system: AeroelasticSystem, x0: np.ndarray, t_end: float, step: floa
     if envelope is not None or interrupted is not None:
         watch = Watch(system, envelope, gust=gust, interrupted=interrupted, stop=on_step)
     result = integrate(rhs, jac, (0.0, float(t_end)), x0, step, inputs=packed, x_bound=bound,
-                       scheme=scheme, on_step=watch, save_every=save_every)
+                       scheme=scheme, on_step=watch, save_every=save_every, rtol=AEROELASTIC_RTOL,
+                       atol=AEROELASTIC_ATOL)
     return watch.finish(result) if isinstance(watch, Watch) else result
 
 

@@ -246,7 +246,7 @@ def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, w, rhs_a
 
 @jit()
 def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, rhs_args, loop, solver,
-                want_rate=False):
+                want_rate, p1, p2):
     """One TR-BDF2 step of dx/dt = loop_rhs(x, u, w, rhs_args, loop) from (x, fx), with the
     gust intensities ``w_gamma`` (n_gust,) [m/s] at ``t + GAMMA h`` (the trapezoidal stage)
     and ``w_end`` at ``t + h`` (the BDF2 stage).
@@ -272,6 +272,9 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     want_rate : bool
         Also evaluate the rate at the new state (with ``w_end``), which the next step starts
         from (an integration of many steps; one more rhs evaluation counted).
+    p1, p2 : (n,)
+        Added to the predictors of the two stages: the residual change the gust causes
+        over each (``integrate``'s ``input_predictors``; zeros when the inputs are held).
 
     Returns
     -------
@@ -282,13 +285,13 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     counts = np.zeros(3, np.int64)
     dh = STAGE * h
     c1 = x + dh * fx  # trapezoidal stage to t + gamma h
-    status, zg, th1, eta = _stage(GAMMA * h * fx, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, w_gamma,
+    status, zg, th1, eta = _stage(GAMMA * h * fx + p1, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, w_gamma,
                                   rhs_args, loop, solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts, np.zeros(0)
     fg = (zg - c1) / dh
     c2 = W1 * zg - W0 * x  # BDF2 stage to t + h
-    status, x1, th2, eta = _stage(c2 + dh * fg - zg, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, w_end,
+    status, x1, th2, eta = _stage(c2 + dh * fg - zg + p2, zg, c2, dh, eta, kappa, max_iter, rtol, atol, u, w_end,
                                   rhs_args, loop, solver, counts)
     if status != OK:
         return status, x, 0.0, eta, counts, np.zeros(0)

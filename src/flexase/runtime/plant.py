@@ -59,7 +59,7 @@ from flexase.aero.turbulence import turbulence_of
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.compiled import fast_step
-from flexase.dynamics.integrate import integrate
+from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, integrate
 from flexase.dynamics.iteration_matrix import iteration_solver
 from flexase.errors import InputError, PlantError, TrimFailed
 from flexase.params import DEFAULT_MAX_STEP_S, GUST_SHAPES, MODAL_BOUND, Gust, PlantParameters
@@ -121,6 +121,15 @@ class PlantState:
     diverged: bool = False
     message: str = ""
     extra: dict = field(default_factory=dict)
+
+
+def _integrator_state(cache: dict) -> dict:
+    """What of the integrator's ``jacobian_cache`` a saved state carries besides the
+    Jacobian: ``eta``, ``stale`` and the input columns ``Fv``, ``Fv_known`` (as lists)."""
+    out = {k: cache[k] for k in ("eta", "stale") if k in cache}
+    if cache.get("Fv") is not None:
+        out.update(Fv=cache["Fv"].tolist(), Fv_known=cache["Fv_known"].tolist())
+    return out
 
 
 def input_names(model: Model) -> list[str]:
@@ -463,7 +472,7 @@ class AircraftPlant:
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,
                                      jacobian_cache=self._jacobian_cache, condense=lay.qa, on_step=watch,
-                                     fast_step=fast))
+                                     fast_step=fast, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL))
         stats = self.statistics
         for key, value in (("steps", res.n_steps), ("rhs_evaluations", res.n_rhs_evals),
                            ("jacobians", res.n_jacobian_evals), ("factorisations", res.n_factorisations),
@@ -545,8 +554,9 @@ class AircraftPlant:
                                  # and repeats the original bit for bit
                                  "jacobian": cache.get("J"),
                                  "lu_dh": cache.get("lu_dh") if cache.get("lu") is not None else None,
-                                 # its Newton rate estimate and refresh flag (the run continues)
-                                 "integrator": {k: cache[k] for k in ("eta", "stale") if k in cache}})
+                                 # its Newton rate estimate, refresh flag and the input columns
+                                 # of its predictors (the run continues; lists: JSON as it is)
+                                 "integrator": _integrator_state(cache)})
 
     def set_state(self, state: PlantState) -> None:
         """Restore a state from :meth:`get_state` (of a plant with the same parameters).
@@ -569,6 +579,9 @@ class AircraftPlant:
             carried = state.extra.get("integrator") or {}
             self._jacobian_cache.update({k: (float if k == "eta" else bool)(carried[k]) for k in ("eta", "stale")
                                          if k in carried})
+            if carried.get("Fv") is not None:
+                self._jacobian_cache.update(Fv=np.array(carried["Fv"], float),
+                                            Fv_known=np.array(carried["Fv_known"], bool))
         self.x_ref = np.asarray(state.x_ref, float).copy()
         self.time = float(state.time)
         self.set_inputs(state.inputs)

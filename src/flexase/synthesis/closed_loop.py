@@ -25,7 +25,7 @@ import numpy as np
 
 from flexase.dynamics.actuators import Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
-from flexase.dynamics.integrate import IntegrationResult, integrate
+from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, IntegrationResult, integrate
 from flexase.dynamics.measurements import MeasurementSet
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.errors import InputError
@@ -263,7 +263,8 @@ class ClosedLoop:
         watch = Watch(self.system, envelope, gust=inputs, interrupted=interrupted, stop=stop)
         result = watch.finish(integrate(lambda t, s, w: self.rhs(s, w), lambda t, s, w: self.jacobian(s, w),
                                         (0.0, float(t_end)), state0, step, inputs=inputs, x_bound=bound,
-                                        on_step=watch, condense=lay.qa, fast_step=self.fast_step(inputs)))
+                                        on_step=watch, condense=lay.qa, fast_step=self.fast_step(inputs),
+                                        rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL))
         parts = [self._split(s) for s in result.x]
         outputs = np.array([self.measure(x) for x, _, _ in parts])
         k = self.controller  # the commands of the measurements just evaluated (as self.commands)
