@@ -160,13 +160,14 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     acts = gust is not None and data.gust
     n_gust = len(data.gust_code) if data.gust_compiled else 0
     calm = np.zeros(n_gust)
+    held = np.zeros(size)  # the predictors' input terms of a step with the inputs held (read only)
     trbdf2_step, ok = loaded.step.trbdf2_step, loaded.step.OK
 
     def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol, p1=None, p2=None):
         if not isinstance(solve, CondensedSolver) or x.shape[0] != size:
             return None
-        p1 = np.zeros(size) if p1 is None else np.ascontiguousarray(p1, dtype=float)
-        p2 = np.zeros(size) if p2 is None else np.ascontiguousarray(p2, dtype=float)
+        p1 = held if p1 is None else np.ascontiguousarray(p1, dtype=float)
+        p2 = held if p2 is None else np.ascontiguousarray(p2, dtype=float)
         w_gamma = w_end = calm
         if acts:
             w_gamma = np.ascontiguousarray(gust(t + GAMMA * h), dtype=float).reshape(-1)

@@ -346,7 +346,7 @@ def _read_combinations(value, decay: float, controls: list) -> tuple:
         terms = t["controls"]
         if not isinstance(terms, dict) or not terms:
             raise Invalid(f"{w}.controls", f"expected a table {{control = coefficient, ...}}, got {val.kind(terms)}")
-        unit = CONTROL_SUFFIXES[name.endswith("_N")]
+        unit = "_N" if name.endswith("_N") else "_deg"
         names, coefficients = [], []
         for control, k in terms.items():
             where = val.at(f"{w}.controls", control)
