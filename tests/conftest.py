@@ -31,6 +31,42 @@ def default_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def campaign_rows(path: Path) -> list:
+    """The whole rows of a campaign's ``results.csv`` (none if absent; a row cut short by
+    a killed writer has no status and is left out; read only: a campaign may be appending)."""
+    import csv
+
+    if not path.is_file():
+        return []
+    with open(path, newline="") as fh:
+        return [r for r in csv.DictReader(fh) if r.get("status") in ("completed", "diverged", "error")]
+
+
+def wait_for_rows(path: Path, run, n: int, timeout: float = 300.0) -> None:
+    """Wait until ``path`` (a ``results.csv``) holds ``n`` whole rows while the process
+    ``run`` (a ``Popen``) runs; fails with its stderr if it exits first, or after ``timeout`` [s]."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while len(campaign_rows(path)) < n:
+        assert run.poll() is None, run.communicate()[1][-3000:]
+        assert time.monotonic() < deadline, f"fewer than {n} rows in {timeout:g} s"
+        time.sleep(0.1)
+
+
+def trivial_controller(path: Path) -> Path:
+    """A first-order controller file for the flying wing's FMUs that barely acts: reads
+    ``v3_mid`` and ``Psi1_mid``, drives ``flap_symmetric_deg`` and ``thrust_symmetric_N``."""
+    import numpy as np
+
+    from flexase.fmi.controller_file import save_controller
+
+    return save_controller(
+        path, A=-np.eye(1), B=np.ones((1, 2)), C=np.ones((2, 1)) * 1e-3, D=np.zeros((2, 2)), u0=[0.5, 40.0],
+        y0=[-0.9, 0.0], input_names=["v3_mid", "Psi1_mid"], input_units=["m/s", "rad"],
+        output_names=["flap_symmetric_deg", "thrust_symmetric_N"], output_units=["deg", "N"])
+
+
 def dask_cluster(folder: Path, env: dict):
     """Start ``dask scheduler`` and ``dask worker`` (2 single-threaded worker processes
     under their nannies) on 127.0.0.1 with the environment ``env``, logs in ``folder``;

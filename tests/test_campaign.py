@@ -2,7 +2,6 @@
 campaign, SIGINT and resume, killed workers, a run on a scheduler and workers started here
 (127.0.0.1), and the FMU route against the in-process route."""
 
-import csv
 import json
 import os
 import shutil
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import dask_cluster, default_signals
+from conftest import campaign_rows, dask_cluster, default_signals, wait_for_rows
 from flexase.analyses.campaign import load_spec, run_campaign, spec_from_dict
 from flexase.analyses.campaign.results import COLUMNS
 from flexase.cli import main
@@ -35,11 +34,6 @@ def _spec(models_dir, controller, *, u_g=(1.0,), t_g=(1.0,), t_end=3.0, **campai
 def _write(path, text):
     path.write_text(text)
     return path
-
-
-def _rows(path):
-    with open(path, newline="") as fh:
-        return [r for r in csv.DictReader(fh) if r["status"]]
 
 
 # --------------------------------------------------------------------------------------
@@ -161,7 +155,7 @@ def test_example_campaign_on_two_workers(models_dir, tmp_path, capsys):
     for name in summary["files"]:
         assert (out / name).stat().st_size > 0
     assert "4/4 cases" in captured.err and "ETA" in captured.err
-    rows = _rows(out / "results.csv")
+    rows = campaign_rows(out / "results.csv")
     assert list(rows[0]) == [*COLUMNS, "M2_mid_max", "M2_mid_t_max_s", "M2_mid_min", "M2_mid_t_min_s", "M2_mid_trim"]
     assert len({r["case_id"] for r in rows}) == 4
     assert {(float(r["u_g_m_s"]), float(r["t_g_s"])) for r in rows} == {(1.0, 1.0), (2.0, 1.0), (1.0, 2.0), (2.0, 2.0)}
@@ -210,16 +204,12 @@ def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_
                     "u_g_m_s = [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]\nt_g_s = [1.0]\n")
     out = tmp_path / "out"
     run = _cli("campaign", str(spec), "--scheduler", scheduler, "--out", str(out), "--json")
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and run.poll() is None:
-        if (out / "results.csv").is_file() and len(_rows(out / "results.csv")) >= 1:
-            break
-        time.sleep(0.1)
+    wait_for_rows(out / "results.csv", run, 1)
     run.send_signal(signal.SIGINT)
     stdout, stderr = run.communicate(timeout=120)
     assert run.returncode == 130, stderr[-2000:]
     assert "Traceback" not in stderr
-    kept = _rows(out / "results.csv")
+    kept = campaign_rows(out / "results.csv")
     assert 1 <= len(kept) < 6 and all(r["status"] == "completed" for r in kept)
     with open(out / "results.csv", "a") as fh:
         fh.write(kept[0]["case_id"][:8] + ",227.0,12")  # a row cut short by a killed process
@@ -228,7 +218,7 @@ def test_sigint_keeps_finished_rows_and_a_rerun_on_the_scheduler_resumes(models_
     assert rerun.returncode == 0, stderr[-2000:]
     summary = json.loads(stdout.strip().splitlines()[-1])
     assert (summary["cases"], summary["skipped"], summary["completed"]) == (6, len(kept), 6)
-    rows = _rows(out / "results.csv")
+    rows = campaign_rows(out / "results.csv")
     assert len(rows) == 6 and {r["case_id"] for r in rows} >= {r["case_id"] for r in kept}
     assert sorted(float(r["u_g_m_s"]) for r in rows) == [0.5, 0.75, 1.0, 1.25, 1.5, 2.0]
     # small gusts: the root moment is linear in u_g to first order
@@ -285,7 +275,7 @@ def test_a_killed_worker_case_is_retried_then_recorded_as_error(models_dir, cont
     assert not thread.is_alive(), "the campaign hung"
     report = outcome["report"]
     assert (report.cases, report.completed, report.errors) == (3, 2, 1)
-    rows = {r["case_id"]: r for r in _rows(out / "results.csv")}
+    rows = {r["case_id"]: r for r in campaign_rows(out / "results.csv")}
     assert len(rows) == 3
     error = rows[twice.split("-")[1]]
     assert error["status"] == "error" and "died" in error["message"] and error["wall_s"] == ""

@@ -15,7 +15,6 @@ At the end ``results.csv`` has exactly 40 rows, one per case id, each completed.
 ``faults`` (it runs in the normal suite; ``-m "not faults"`` leaves it out).
 """
 
-import csv
 import json
 import os
 import resource
@@ -29,7 +28,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import default_signals
+from conftest import campaign_rows, default_signals, wait_for_rows
 
 REPO = Path(__file__).resolve().parents[1]
 DASK = Path(sys.executable).parent / "dask"
@@ -44,14 +43,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def _rows(path: Path) -> list:
-    """The whole rows of ``results.csv`` (read only: the campaign may be appending)."""
-    if not path.is_file():
-        return []
-    with open(path, newline="") as fh:
-        return [r for r in csv.DictReader(fh) if r.get("status") in ("completed", "diverged", "error")]
 
 
 class Cluster:
@@ -122,14 +113,6 @@ def _campaign(spec: Path, out: Path, address: str):
                             text=True, env=ENV, cwd=REPO, preexec_fn=default_signals)
 
 
-def _wait_rows(out: Path, run, n: int, timeout: float = 300.0) -> None:
-    deadline = time.monotonic() + timeout
-    while len(_rows(out / "results.csv")) < n:
-        assert run.poll() is None, run.communicate()[1][-3000:]
-        assert time.monotonic() < deadline, f"fewer than {n} rows in {timeout:g} s"
-        time.sleep(0.1)
-
-
 def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, controller16, tmp_path):
     spec = tmp_path / "faults.toml"
     u_g = [round(0.1 * (i + 1), 1) for i in range(20)]
@@ -145,7 +128,7 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
 
     def chaos():  # a worker SIGKILLed once the first rows are in, then every 20 s
         while not stop.wait(0.2):
-            if (out / "results.csv").is_file() and len(_rows(out / "results.csv")) >= 2:
+            if (out / "results.csv").is_file() and len(campaign_rows(out / "results.csv")) >= 2:
                 break
         while not stop.is_set():
             pid = cluster.kill_a_worker()
@@ -161,22 +144,22 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
         chaos_thread.start()
 
         first = _campaign(spec, out, cluster.address)  # the parent, SIGKILLed after 8 rows
-        _wait_rows(out, first, 8)
+        wait_for_rows(out / "results.csv", first, 8)
         first.send_signal(signal.SIGKILL)
         first.communicate(timeout=60)
         assert first.returncode == -signal.SIGKILL
         phases = [("parent killed", time.monotonic() - wall)]
 
         second = _campaign(spec, out, cluster.address)  # resumed; its scheduler SIGKILLed after 20 rows
-        _wait_rows(out, second, 20)
+        wait_for_rows(out / "results.csv", second, 20)
         cluster.scheduler.send_signal(signal.SIGKILL)
         cluster.scheduler.wait(timeout=60)
         stdout, stderr = second.communicate(timeout=180)
         assert second.returncode == 75, stderr[-3000:]
         assert "Traceback" not in stderr and stderr.strip().splitlines()[-1].startswith("flexase: error: ")
-        lost = len(_rows(out / "results.csv"))
+        lost = len(campaign_rows(out / "results.csv"))
         phases.append(("scheduler killed", time.monotonic() - wall))
-        assert all(r["status"] == "completed" for r in _rows(out / "results.csv"))  # no fault became a row
+        assert all(r["status"] == "completed" for r in campaign_rows(out / "results.csv"))  # no fault became a row
 
         cluster.start_scheduler()  # the same address
         deadline = time.monotonic() + 60
@@ -195,7 +178,7 @@ def test_forty_cases_survive_worker_parent_and_scheduler_kills(models_dir, contr
     finally:
         stop.set()
         cluster.stop()
-    rows = _rows(out / "results.csv")
+    rows = campaign_rows(out / "results.csv")
     ids = [r["case_id"] for r in rows]
     assert len(rows) == 40 and len(set(ids)) == 40, (len(rows), len(set(ids)))
     assert all(r["status"] == "completed" for r in rows), [r["message"] for r in rows if r["status"] != "completed"]

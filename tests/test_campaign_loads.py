@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import dask_cluster
+from conftest import campaign_rows, dask_cluster, wait_for_rows
 from flexase.analyses.campaign import case_id, load_spec, run_campaign, spec_from_dict
 from flexase.analyses.campaign.engine import campaign_identity, load_columns
 from flexase.cli import main
@@ -177,13 +177,6 @@ def scheduler(tmp_path_factory):
     yield from dask_cluster(tmp_path_factory.mktemp("dask"), env)
 
 
-def _csv_rows(path):
-    import csv
-
-    with open(path, newline="") as fh:
-        return [r for r in csv.DictReader(fh) if r.get("status") in ("completed", "diverged", "error")]
-
-
 def test_a_killed_campaign_of_the_new_kinds_resumes_one_row_per_case(station_model, controller16, scheduler,
                                                                       tmp_path):
     """``flexase campaign --scheduler`` of tuned gusts and turbulence, SIGKILLed after its
@@ -193,7 +186,6 @@ def test_a_killed_campaign_of_the_new_kinds_resumes_one_row_per_case(station_mod
     import signal
     import subprocess
     import sys
-    import time
 
     from conftest import default_signals
     from flexase.analyses.campaign.engine import load_columns
@@ -213,14 +205,10 @@ def test_a_killed_campaign_of_the_new_kinds_resumes_one_row_per_case(station_mod
                                 stderr=subprocess.PIPE, text=True, env=env, cwd=REPO, preexec_fn=default_signals)
 
     first = campaign()
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and first.poll() is None:
-        if (out / "results.csv").is_file() and len(_csv_rows(out / "results.csv")) >= 1:
-            break
-        time.sleep(0.1)
+    wait_for_rows(out / "results.csv", first, 1)
     first.send_signal(signal.SIGKILL)
     first.communicate(timeout=60)
-    kept = _csv_rows(out / "results.csv")
+    kept = campaign_rows(out / "results.csv")
     assert 1 <= len(kept) < 5
     header = (out / "results.csv").read_text().splitlines()[0].split(",")
     assert header == [*COLUMNS, *load_columns(spec)] and "M2_y12_max__M1_y12" in header
@@ -230,7 +218,7 @@ def test_a_killed_campaign_of_the_new_kinds_resumes_one_row_per_case(station_mod
     stdout, stderr = second.communicate(timeout=900)
     assert second.returncode == 0, stderr[-2000:]
     assert "damaged row" in stderr and (out / "results.csv.damaged-1").is_file()
-    rows = _csv_rows(out / "results.csv")
+    rows = campaign_rows(out / "results.csv")
     assert len(rows) == 5 and len({r["case_id"] for r in rows}) == 5
     assert {r["case_id"] for r in rows} >= {r["case_id"] for r in kept}
     assert all(r["status"] == "completed" and float(r["M2_y12_min"]) < float(r["M2_y12_trim"]) for r in rows)

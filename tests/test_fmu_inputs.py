@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
+from conftest import trivial_controller
 from fmi_host import Host
 from flexase.fmi.build import build_controller_fmu, build_plant_fmu
-from flexase.fmi.controller_file import save_controller
 from flexase.fmi.cosim import cosimulate
 from flexase.fmi.input_starts import INPUT_STARTS_FILE
 
@@ -37,11 +37,7 @@ def wing_fmu(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def controller_fmu(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("inputs_ctrl")
-    npz = save_controller(
-        folder / "controller.npz", A=-np.eye(1), B=np.ones((1, 2)), C=np.ones((2, 1)) * 1e-3,
-        D=np.zeros((2, 2)), u0=[0.5, 40.0], y0=[-0.9, 0.0],
-        input_names=["v3_mid", "Psi1_mid"], input_units=["m/s", "rad"],
-        output_names=["flap_symmetric_deg", "thrust_symmetric_N"], output_units=["deg", "N"])
+    npz = trivial_controller(folder / "controller.npz")
     return build_controller_fmu(npz, folder)
 
 

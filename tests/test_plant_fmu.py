@@ -18,6 +18,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2Terminated
 from fmpy.validation import validate_fmu
 
+from conftest import trivial_controller
 from fmi_host import Host, fmi_status
 from flexase.fmi.build import build_plant_fmu
 from flexase.fmi.controller_file import save_controller
@@ -141,11 +142,7 @@ def dist(tmp_path_factory) -> Path:
     finally:
         sys.path.remove(str(REPO))
     folder = tmp_path_factory.mktemp("dist")
-    ctrl = save_controller(
-        folder / "controller.npz", A=-np.eye(1), B=np.ones((1, 2)), C=np.ones((2, 1)) * 1e-3,
-        D=np.zeros((2, 2)), u0=[0.5, 40.0], y0=[-0.9, 0.0],
-        input_names=["v3_mid", "Psi1_mid"], input_units=["m/s", "rad"],
-        output_names=["flap_symmetric_deg", "thrust_symmetric_N"], output_units=["deg", "N"])
+    ctrl = trivial_controller(folder / "controller.npz")
     out = folder / "dist"
     assert build_fmu.main(["--model", str(MODELS / "flying_wing.toml"), "--controller", str(ctrl),
                            "--out", str(out)]) == 0

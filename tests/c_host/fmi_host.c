@@ -303,6 +303,19 @@ static int hostile(Fmu *fmu, const char *when) {
 }
 
 /* ---- inputs after initialisation ----------------------------------------------------------- */
+/* Terminate and free both instances, unload both libraries, free the variable tables. */
+static int close_pair(Fmu *plant, Fmu *ctrl) {
+    CHECK(ctrl, ctrl->api.terminate(ctrl->c));
+    CHECK(plant, plant->api.terminate(plant->c));
+    ctrl->api.freeInstance(ctrl->c);
+    plant->api.freeInstance(plant->c);
+    dlclose(ctrl->lib);
+    dlclose(plant->lib);
+    free(plant->vars);
+    free(ctrl->vars);
+    return 0;
+}
+
 static int print_inputs(Fmu *fmu) {
     for (int i = 0; i < fmu->n_vars; i++) {
         Var *v = &fmu->vars[i];
@@ -417,13 +430,7 @@ int main(int argc, char **argv) {
         CHECK(&ctrl, ctrl.api.enterInitializationMode(ctrl.c));
         CHECK(&ctrl, ctrl.api.exitInitializationMode(ctrl.c));
         if ((rc = print_inputs(&plant)) || (rc = print_inputs(&ctrl))) return rc;
-        CHECK(&ctrl, ctrl.api.terminate(ctrl.c));
-        CHECK(&plant, plant.api.terminate(plant.c));
-        ctrl.api.freeInstance(ctrl.c);
-        plant.api.freeInstance(plant.c);
-        free(plant.vars);
-        free(ctrl.vars);
-        return 0;
+        return close_pair(&plant, &ctrl);
     }
     CHECK(&plant, plant.api.setReal(plant.c, u_start_vr, (size_t)n_out, u_start));
     CHECK(&plant, plant.api.enterInitializationMode(plant.c));
@@ -486,14 +493,7 @@ int main(int argc, char **argv) {
         if (flag) return fail(3, "the plant reports diverged = true at t = %g s", (double)k * h);
     }
     if (out) fclose(out);
-    CHECK(&ctrl, ctrl.api.terminate(ctrl.c));
-    CHECK(&plant, plant.api.terminate(plant.c));
-    ctrl.api.freeInstance(ctrl.c);
-    plant.api.freeInstance(plant.c);
-    dlclose(ctrl.lib);
-    dlclose(plant.lib);
+    if ((rc = close_pair(&plant, &ctrl))) return rc;
     printf("closed loop done: %ld steps of %g s, both instances freed\n", n_steps, h);
-    free(plant.vars);
-    free(ctrl.vars);
     return 0;
 }
