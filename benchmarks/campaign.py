@@ -11,6 +11,8 @@ fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
 * per case, from the rows the workers report: the simulation (``wall_s - setup_s``), the
   plant set-up (build and trim, once per worker), and the rest of the workers' wall time
   (``workers x campaign wall / cases - simulation - set-up``: scheduling, transfers, idle);
+* on the fmu route the FMUs are built once before the runs (time reported apart), as a
+  campaign given ``[fmu]`` files uses them, so the runs time the cases alone;
 * CPU: the workers' CPU seconds per case and the share of their wall time that was CPU
   (below 1 when the machine's other processes take the cores), and this process's CPU
   seconds (it reads the spec and writes rows: it does not build, trim or simulate).
@@ -116,11 +118,20 @@ def main() -> None:
         controller = folder / "controller.npz"
         design_controller_file(REPO / "models" / "flying_wing.toml", controller, n_modes=args.n_modes)
         strengths = [0.5 * (i + 1) for i in range((args.cases + 1) // 2)]
-        spec = spec_from_dict({"campaign": {"model": str(REPO / "models" / "flying_wing.toml"),
-                                            "controller": str(controller), "n_modes": args.n_modes,
-                                            "step_s": args.step, "t_end_s": args.t_end, "route": args.route},
-                               "grid": {"gust": [{"kind": "darpa", "u_g_m_s": strengths, "t_g_s": [1.0, 1.5]}]}},
-                              folder / "bench")
+        table = {"campaign": {"model": str(REPO / "models" / "flying_wing.toml"), "controller": str(controller),
+                              "n_modes": args.n_modes, "step_s": args.step, "t_end_s": args.t_end,
+                              "route": args.route},
+                 "grid": {"gust": [{"kind": "darpa", "u_g_m_s": strengths, "t_g_s": [1.0, 1.5]}]}}
+        build_s = None
+        if args.route == "fmu":  # built once, as the controller is designed once: the runs time the cases
+            from flexase.fmi.build import build_controller_fmu, build_plant_fmu
+
+            start = time.perf_counter()
+            table["fmu"] = {"plant": str(build_plant_fmu(REPO / "models" / "flying_wing.toml", folder / "fmu")),
+                            "controller": str(build_controller_fmu(controller, folder / "fmu"))}
+            build_s = time.perf_counter() - start
+            print(f"FMUs built in {build_s:.1f} s (not in the runs)")
+        spec = spec_from_dict(table, folder / "bench")
         print(f"{len(spec.cases())} cases of {args.t_end:g} s ({args.n_modes} modes, step {args.step:g} s, route "
               f"{args.route}); {os.cpu_count()} cores, "
               f"load average {os.getloadavg()[0]:.1f}")
@@ -152,6 +163,7 @@ def main() -> None:
         if args.json:
             print(json.dumps({"n_modes": args.n_modes, "t_end_s": args.t_end, "step_s": args.step,
                               "route": args.route, "speedup_2_workers": ratio, "cpu_bound_speedup": cpu_bound,
+                              "fmu_build_s": build_s,
                               "best": {str(w): best[w] for w in best}}))
     finally:
         shutil.rmtree(folder, ignore_errors=True)

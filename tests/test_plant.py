@@ -291,7 +291,12 @@ def test_plant_steps_continue_one_run(models_dir, u_g):
                     fast_step=fast_step(system, u, gust=gust), rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL)
     assert one.success and one.n_steps == plant.statistics["steps"] == n_steps
     np.testing.assert_allclose(plant.x, one.x[-1], rtol=1e-10, atol=1e-12)
-    assert plant.statistics["rhs_evaluations"] == one.n_rhs_evals
+    # the plant evaluates the rate at each step's end for the next doStep (held inputs): one
+    # more, unused, at the last step, and one more where this loop's start time k h is not the
+    # last step's end (k - 1) h + h to the bit and the gust there differs (a fresh evaluation)
+    lost = sum(plant.gust_intensity(k * h) != plant.gust_intensity((k - 1) * h + h) for k in range(1, n_steps))
+    assert u_g == 0.0 or lost > 0
+    assert plant.statistics["rhs_evaluations"] == one.n_rhs_evals + 1 + lost
     assert plant.statistics["solves"] == one.n_solves
     assert plant.statistics["jacobians"] == one.n_jacobian_evals
     assert plant._jacobian_cache["eta"] < 1.0  # a rate measured, carried to the next step

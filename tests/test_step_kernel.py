@@ -167,3 +167,58 @@ def test_failing_step_is_declined_and_halved(flying_wing):
     for key in ("n_steps", "n_rhs_evals", "n_newton_iters", "n_solves", "n_jacobian_evals", "n_factorisations",
                 "n_rejected"):
         assert getattr(runs[0], key) == getattr(runs[1], key), key
+
+
+def _held_then_changed(plant, drop_rate):
+    """30 doSteps through a DARPA gust: flap held, then changed at steps 12 and 20 (a lost
+    bet on held inputs each time); ``drop_rate`` forgets the carried rate before each."""
+    flap = plant.inputs["flap_symmetric_deg"]
+    states = []
+    for k in range(30):
+        if k in (12, 20):
+            flap += 0.5
+            plant.set_input("flap_symmetric_deg", flap)
+        if drop_rate:
+            plant._jacobian_cache.pop("rate", None)
+        assert plant.do_step(plant.time, 0.01), plant.message
+        states.append(plant.x.copy())
+    return np.array(states)
+
+
+def test_carried_rate_is_the_evaluated_one(models_dir):
+    """The rate a doStep with held inputs leaves for the next one (the compiled step's
+    rate at its end) against evaluating it afresh at the next doStep: bit-identical
+    states; the lost bets (inputs changed after a held stretch) cost one rhs each."""
+    plants = []
+    for drop in (False, True):
+        plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=16,
+                                           gust=Gust(u_g_m_s=1.0, t_g_s=0.5, gust_start_s=0.05))
+        plant.initialize(start_at_trim=True)
+        plants.append((plant, _held_then_changed(plant, drop)))
+    (carried, x_carried), (fresh, x_fresh) = plants
+    assert np.abs(x_carried - x_carried[0]).max() > 1e-4
+    assert np.array_equal(x_carried, x_fresh)
+    # steps 1-11, 13-19 and 21-29 bet on held inputs (27 rates at their ends); the next
+    # doStep uses the rate of each but those of 11 and 19 (lost bets) and 29 (no next step)
+    used = 11 + 7 + 9 - 3
+    assert carried.statistics["rhs_evaluations"] == fresh.statistics["rhs_evaluations"] - used
+    for key in ("steps", "jacobians", "factorisations", "solves"):
+        assert carried.statistics[key] == fresh.statistics[key], key
+
+
+def test_envelope_takes_the_gust_amplitudes_of_the_rate(models_dir):
+    """With a gust acting, the rate at a step's end leaves q1g w at the new state for the
+    envelope check there: bitwise the deformed-shape kernel's own (state_gust_amplitudes)."""
+    plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=16,
+                                       gust=Gust(u_g_m_s=1.0, t_g_s=0.5))
+    plant.initialize(start_at_trim=True)
+    for _ in range(10):
+        assert plant.do_step(plant.time, 0.01), plant.message
+    system = plant.system
+    w = np.array([plant.gust_intensity(plant.time)])
+    assert w[0] != 0.0
+    left = compiled._LAST_GUST[system]
+    assert np.array_equal(left[0], plant.x) and np.array_equal(left[1], w)
+    compiled._LAST_GUST.pop(system)
+    fresh = compiled.gust_amplitudes(system, plant.x, w)  # now by the shape kernel
+    assert np.abs(fresh).max() > 1e-3 and np.array_equal(fresh, left[2])

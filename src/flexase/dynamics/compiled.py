@@ -24,6 +24,8 @@ __all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments"]
 
 _ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments, loop of a plant alone)
 _GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of state_gust_amplitudes after (x, w)
+_LAST_GUST = weakref.WeakKeyDictionary()  # system -> (x, w, q1g w) of the last step kernel's rate at its end
+_NOT_ASKED = np.empty(0)  # the gust amplitudes a kernel call does not return
 
 
 class CompiledRates:
@@ -63,7 +65,8 @@ class CompiledRates:
         if w is None or not d.gust or not np.asarray(w).any():
             return kernels.rhs_kernel(x, u, *self.rhs_arguments)
         if self.gust_arguments is not None and np.shape(w) == d.gust_code.shape:
-            return kernels.rhs_gust_kernel(x, u, np.ascontiguousarray(w, dtype=float), *self.gust_arguments)
+            return kernels.rhs_gust_kernel(x, u, np.ascontiguousarray(w, dtype=float), _NOT_ASKED,
+                                           *self.gust_arguments)
         q1, q2, qa, quat, pos = system.split(x)
         q1a = np.append(q1, d.airspeed) if d.freestream else q1
         dx = np.empty(d.size)
@@ -85,6 +88,9 @@ def gust_amplitudes(system, x, w):
     d = system.kernel_arrays
     if not d.gust_compiled or np.shape(w) != d.gust_code.shape:
         return None
+    last = _LAST_GUST.get(system)  # a step that ended at x evaluated them with its rate there
+    if last is not None and np.array_equal(last[0], x) and np.array_equal(last[1], w):
+        return last[2].copy()
     arguments = _GUST_ARGUMENTS.get(system)
     if arguments is None:  # built once per system: the envelope asks after every step
         arguments = _GUST_ARGUMENTS[system] = (
@@ -139,8 +145,10 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     loop : tuple, optional
         The controller of a closed loop (:func:`loop_arguments`).
     rate_at_end : bool
-        Also return the rate at the new state (for a run of many steps, where the next
-        step starts from it; a plant stepped one ``do_step`` at a time does not need it).
+        Also return the rate at the new state, where the next step starts (a run of many
+        steps, or a plant whose inputs stay as they are for its next ``do_step``).  With a
+        gust acting there, the rate's gust amplitudes serve :func:`gust_amplitudes` at that
+        state (the envelope's check) without a second evaluation.
 
     Returns
     -------
@@ -160,6 +168,7 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     acts = gust is not None and data.gust
     n_gust = len(data.gust_code) if data.gust_compiled else 0
     calm = np.zeros(n_gust)
+    n_modes = data.n_modes
     held = np.zeros(size)  # the predictors' input terms of a step with the inputs held (read only)
     trbdf2_step, ok = loaded.step.trbdf2_step, loaded.step.OK
 
@@ -178,12 +187,15 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
                 w_gamma = w_end = calm
             elif w_gamma.shape != (n_gust,) or w_end.shape != (n_gust,):
                 return None
+        amplitudes = np.full(n_modes, np.nan) if rate_at_end and n_gust and w_end.any() else _NOT_ASKED
         status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, fx, float(h), float(eta), float(kappa),
                                                              int(max_iter), float(rtol), float(atol), u, w_gamma,
                                                              w_end, rhs_args, loop, solve.arrays, rate_at_end,
-                                                             p1, p2)
+                                                             p1, p2, amplitudes)
         if status != ok:
             return None
+        if amplitudes.size and not np.isnan(amplitudes[0]):  # for the envelope's check at x1 (gust_amplitudes)
+            _LAST_GUST[system] = (x1[:data.size].copy(), w_end.copy(), amplitudes)
         return (x1, float(theta), float(eta_new), (int(counts[0]), int(counts[1]), int(counts[2])),
                 f1 if rate_at_end else None)
 

@@ -366,6 +366,7 @@ def integrate(
     jacobian_cache: dict | None = None,
     condense: slice | None = None,
     fast_step: Callable | None = None,
+    rate_at_end: bool = False,
 ) -> IntegrationResult:
     """Integrate ``dx/dt = f(t, x)`` with TR-BDF2 (or the trapezoidal rule).
 
@@ -411,12 +412,18 @@ def integrate(
         Carries the Jacobian and its factorisation (``J``, ``lu``, ``lu_dh``), the Newton
         rate estimate (``eta``) and whether the Jacobian is due for a refresh (``stale``)
         from one call to the next, for a call that continues the previous one's run (drop
-        ``eta`` and ``stale`` to start afresh).
+        ``eta`` and ``stale`` to start afresh); also the rate at the last state when the
+        last step computed it (``rate``), which a call starting at that state and time (to
+        1e-12 relative) with the same inputs uses instead of evaluating ``rhs`` (so ``rhs``
+        must depend on nothing else).
     condense : slice, optional
         States whose Jacobian block is diagonal (the lag states), eliminated in the solves.
     fast_step : callable, optional
         A compiled fixed TR-BDF2 step of this ``rhs`` (:mod:`flexase.dynamics.step_kernel`),
         or None.  These three are detailed in docs/method.md ("Time integration").
+    rate_at_end : bool
+        Evaluate the rate at the final state if the last step did not (with a
+        ``jacobian_cache``: for a next call that starts there with the same inputs).
 
     Returns
     -------
@@ -446,12 +453,12 @@ def integrate(
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, h_max, max_halvings,
                     max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf,
-                    x, h, span, fast_step)
+                    x, h, span, fast_step, rate_at_end)
 
 
 def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, h_max, max_halvings,
          max_newton_iter, newton_kappa, theta_refresh, save_every, jacobian_cache, condense, t0, tf, x, h, span,
-         fast_step=None):
+         fast_step=None, rate_at_end=False):
     """The stepping loop of :func:`integrate` (its arguments checked)."""
     S = _Solver(rhs, jac, inputs, rtol, atol, newton_kappa, max_newton_iter, theta_refresh, condense, fast_step)
     if jacobian_cache and jacobian_cache.get("J") is not None and jacobian_cache["J"].shape == (x.size, x.size):
@@ -464,10 +471,14 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
     n_steps = n_rejected = 0
     status, success = "completed", True
 
+    fx = None
+
     def result():
         if jacobian_cache is not None:
             jacobian_cache.update(J=S.J, lu=S.lu, lu_dh=S.lu_dh, eta=S.eta, stale=S.J_stale, Fv=S.Fv,
                                   Fv_known=S.Fv_known)
+            # the rate at the last state, if a step computed it: the next call starts from it
+            jacobian_cache["rate"] = None if fx is None or not success else (t, x.copy(), _inputs_at(t), fx)
         return IntegrationResult(
             t=np.array(ts), x=np.array(xs).reshape(len(ts), x.size), status=status,
             success=success, n_steps=n_steps, n_jacobian_evals=S.n_J,
@@ -483,11 +494,21 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
     if on_step is not None and _stop(on_step(t0, x.copy())):
         status = f"stopped by on_step at t = {t0:.6g} s"
         return result()
-    try:
-        fx = S.f(t0, x)
-    except _Failure as exc:
-        status, success = diverged(t0, str(exc)), False
-        return result()
+
+    def _inputs_at(time):
+        return None if inputs is None else np.array(inputs(time), float).ravel()
+
+    carried = jacobian_cache.get("rate") if jacobian_cache else None
+    if (carried is not None and abs(carried[0] - t0) <= 1e-12 * max(1.0, abs(t0)) and np.array_equal(carried[1], x)
+            and (carried[2] is None) == (inputs is None)
+            and (inputs is None or np.array_equal(carried[2], _inputs_at(t0)))):
+        fx = carried[3]  # rhs(x0, inputs(t0)) at t0 (to round-off), by the last step of the call that ended there
+    else:
+        try:
+            fx = S.f(t0, x)
+        except _Failure as exc:
+            status, success = diverged(t0, str(exc)), False
+            return result()
 
     def advance_fixed(t, x, fx, H, depth):
         """Advance by H, halving on failure; returns (x, f or None) at t + H."""
@@ -565,6 +586,11 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
                 ts.append(t)
                 xs.append(x.copy())
             break
+    if rate_at_end and success and fx is None:
+        try:
+            fx = S.f(t, x)
+        except _Failure:  # the next step finds out again
+            fx = None
     if not success and ts[-1] != t and len(ts) > 0:
         # keep the last accepted step even when save_every skipped it
         ts.append(t)

@@ -374,7 +374,7 @@ def gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_co
 
 
 @jit()
-def rhs_gust_kernel(x, u, w, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust,
+def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust,
                     nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn,
                     quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref,
                     compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat,
@@ -382,7 +382,9 @@ def rhs_gust_kernel(x, u, w, n_controls, airspeed, freestream, phi1, phi2, n, om
     """dx/dt of eq. 34 with the gust intensities ``w`` (n_gust,) [m/s] of compiled shapes
     (the arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit``
     (N, 3 S) and the shapes' ``gust_code``, ``gust_y0``, ``gust_length`` (n_gust,)):
-    :func:`rhs_kernel` when every intensity is zero (or there is no gust)."""
+    :func:`rhs_kernel` when every intensity is zero (or there is no gust).  ``amplitudes``
+    (N,) receives the gust's modal velocity q1g w at the deformed shape when the gust acts
+    (the envelope's term, :func:`gust_amplitudes`); a (0,) array asks for nothing."""
     gusting = False
     for g in range(w.shape[0]):
         if w[g] != 0.0:
@@ -412,8 +414,10 @@ def rhs_gust_kernel(x, u, w, n_controls, airspeed, freestream, phi1, phi2, n, om
     _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
                        quat, x[i_quat + 4:i_quat + 7], strain, pos, rot)
     qstar = q1a.copy()
-    qstar[:n] += gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
-                                 gust_length)
+    q1g = gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0, gust_length)
+    qstar[:n] += q1g
+    if amplitudes.shape[0] == n:
+        amplitudes[:] = q1g
     dx = np.empty(x.shape[0])
     rates_kernel(q1a, qstar, q2, qa, quat, u[:n_controls], u[n_controls:], phi1, phi2, n, omega_e, elastic,
                  phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape,

@@ -156,7 +156,7 @@ def state_gust_amplitudes(x, w, phi2, compliance, lengths, nodes, parents, eleme
 
 
 @jit()
-def loop_rhs(s, u, w, rhs_args, loop):
+def loop_rhs(s, u, w, rhs_args, loop, amplitudes):
     """d/dt of the state ``s``: the plant's (:func:`kernels.rhs_gust_kernel` with the inputs
     ``u`` and gust intensities ``w``) when ``loop`` has no controller, else the plant and
     a linear controller closing the loop on the measurements (``ClosedLoop.rhs``):
@@ -166,12 +166,13 @@ def loop_rhs(s, u, w, rhs_args, loop):
 
     ``loop`` = (n_plant, rows_q1, offsets, rows_q2, psi_comp, psi_ref, y0, A, B, C, D, u0,
     held, command_map, lower, upper, i_q2, i_quat): see
-    :func:`flexase.dynamics.compiled.loop_arguments`."""
+    :func:`flexase.dynamics.compiled.loop_arguments`.  ``amplitudes``: as the plant
+    kernel's ((0,): not asked for)."""
     (n_plant, rows_q1, offsets, rows_q2, psi_comp, psi_ref, y0, a, b, c, d, u0, held, command_map, lower, upper,
      i_q2, i_quat) = loop
     nk = a.shape[0]
     if nk == 0 and y0.shape[0] == 0:
-        return kernels.rhs_gust_kernel(s, u, w, *rhs_args)
+        return kernels.rhs_gust_kernel(s, u, w, amplitudes, *rhs_args)
     x = s[:n_plant]
     zc = s[n_plant:]
     y = np.dot(rows_q1, x[:rows_q1.shape[1]]) + offsets
@@ -188,7 +189,7 @@ def loop_rhs(s, u, w, rhs_args, loop):
     command = held + np.dot(command_map, inner)
     applied = np.minimum(np.maximum(command, lower), upper)
     out = np.empty(s.shape[0])
-    out[:n_plant] = kernels.rhs_gust_kernel(x, applied, w, *rhs_args)
+    out[:n_plant] = kernels.rhs_gust_kernel(x, applied, w, amplitudes, *rhs_args)
     if nk:
         out[n_plant:] = np.dot(a, zc) + np.dot(b, dy)
     return out
@@ -205,7 +206,7 @@ def _newton(c, dh, z, ref, eta_in, kappa, max_iter, rtol, atol, u, w, rhs_args, 
     for it in range(1, max_iter + 1):
         counts[1] += 1
         counts[0] += 1
-        f = loop_rhs(z, u, w, rhs_args, loop)
+        f = loop_rhs(z, u, w, rhs_args, loop, np.empty(0))
         if not _all_finite(f):
             return _NON_FINITE, z, theta_max, eta
         g = z - dh * f - c
@@ -246,7 +247,7 @@ def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, w, rhs_a
 
 @jit()
 def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, rhs_args, loop, solver,
-                want_rate, p1, p2):
+                want_rate, p1, p2, amplitudes):
     """One TR-BDF2 step of dx/dt = loop_rhs(x, u, w, rhs_args, loop) from (x, fx), with the
     gust intensities ``w_gamma`` (n_gust,) [m/s] at ``t + GAMMA h`` (the trapezoidal stage)
     and ``w_end`` at ``t + h`` (the BDF2 stage).
@@ -275,6 +276,9 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     p1, p2 : (n,)
         Added to the predictors of the two stages: the residual change the gust causes
         over each (``integrate``'s ``input_predictors``; zeros when the inputs are held).
+    amplitudes : (N,) or (0,)
+        With ``want_rate`` and a gust acting at ``t + h``, receives the gust's modal
+        velocity at the new state (:func:`kernels.rhs_gust_kernel`); (0,): not asked for.
 
     Returns
     -------
@@ -299,7 +303,7 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
         return _NON_FINITE, x, 0.0, eta, counts, np.zeros(0)
     if want_rate:
         counts[0] += 1
-        f1 = loop_rhs(x1, u, w_end, rhs_args, loop)
+        f1 = loop_rhs(x1, u, w_end, rhs_args, loop, amplitudes)
         if not _all_finite(f1):
             return _NON_FINITE, x, 0.0, eta, counts, np.zeros(0)
         return OK, x1, max(th1, th2), eta, counts, f1

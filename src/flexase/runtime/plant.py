@@ -60,13 +60,13 @@ from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
 from flexase.dynamics.compiled import fast_step
 from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, integrate
-from flexase.dynamics.iteration_matrix import iteration_solver
 from flexase.errors import InputError, PlantError, TrimFailed
 from flexase.params import DEFAULT_MAX_STEP_S, GUST_SHAPES, MODAL_BOUND, Gust, PlantParameters
 from flexase.modal.basis import BasisError, choose_n_modes, default_n_modes, modal_basis
 from flexase.dynamics.system import AeroelasticSystem
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg, attitude_deg, reference_position
 from flexase.model import Model, flight_override, load_model, with_payload
+from flexase.runtime.integrator_state import restored_cache, saved_cache
 from flexase.structure import build_structure
 
 try:  # imported eagerly: inside an FMU the bundled package may vanish once the FMU is freed
@@ -121,15 +121,6 @@ class PlantState:
     diverged: bool = False
     message: str = ""
     extra: dict = field(default_factory=dict)
-
-
-def _integrator_state(cache: dict) -> dict:
-    """What of the integrator's ``jacobian_cache`` a saved state carries besides the
-    Jacobian: ``eta``, ``stale`` and the input columns ``Fv``, ``Fv_known`` (as lists)."""
-    out = {k: cache[k] for k in ("eta", "stale") if k in cache}
-    if cache.get("Fv") is not None:
-        out.update(Fv=cache["Fv"].tolist(), Fv_known=cache["Fv_known"].tolist())
-    return out
 
 
 def input_names(model: Model) -> list[str]:
@@ -244,6 +235,7 @@ class AircraftPlant:
         self.trim = None
         self.initialized = False
         self._outputs_cache = None
+        self._last_inputs = None  # the inputs of the last doStep
         self.statistics = dict.fromkeys(("steps", "rhs_evaluations", "jacobians", "factorisations", "solves"), 0)
         """Integrator work since construction: internal steps, right-hand sides,
         Jacobians, LU factorisations and solutions."""
@@ -432,13 +424,17 @@ class AircraftPlant:
         n_gust = len(self.system.gust_shapes)
         system = self.system
 
-        def gust(time):  # intensities (n_gust,) [m/s]
-            return np.array([self.gust_intensity(time)]) if n_gust else np.zeros(0)
+        nu = system.n_inputs
+        memo = {}  # time -> [u, w(time)] (read only): each stage time is asked several times
 
         def packed(time):
-            return np.concatenate([u, gust(time)])
+            if time not in memo:
+                memo[time] = np.concatenate([u, [self.gust_intensity(time)] if n_gust else []])
+            return memo[time]
 
-        nu = system.n_inputs
+        def gust(time):  # intensities (n_gust,) [m/s]
+            return packed(time)[nu:]
+
         lay = system.layout
         n = lay.size
         if act.n_states:  # the servo states of the rate-limited surfaces ride along
@@ -456,8 +452,11 @@ class AircraftPlant:
 
             def jac(time, x, uw):
                 return system.jacobian(x, uw[:nu], uw[nu:])[0]
-        # the compiled TR-BDF2 step (numba) for the steps without servo states and gust
-        fast = None if act.n_states else fast_step(system, u, gust=gust if n_gust else None)
+        # the compiled TR-BDF2 step (numba) for the steps without servo states; inputs held since
+        # the last doStep are bet to stay: then the rate at the end is left for the next doStep
+        held = self._last_inputs is not None and np.array_equal(self._u, self._last_inputs)
+        self._last_inputs = self._u.copy()
+        fast = None if act.n_states else fast_step(system, u, gust=gust if n_gust else None, rate_at_end=held)
 
         if getattr(self, "_bound", None) is None or self._bound.size != n + act.n_states:
             bound = np.full(n + act.n_states, np.inf)
@@ -472,7 +471,8 @@ class AircraftPlant:
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,
                                      jacobian_cache=self._jacobian_cache, condense=lay.qa, on_step=watch,
-                                     fast_step=fast, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL))
+                                     fast_step=fast, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL,
+                                     rate_at_end=held))
         stats = self.statistics
         for key, value in (("steps", res.n_steps), ("rhs_evaluations", res.n_rhs_evals),
                            ("jacobians", res.n_jacobian_evals), ("factorisations", res.n_factorisations),
@@ -543,20 +543,11 @@ class AircraftPlant:
     # ----------------------------------------------------------------------- state
     def get_state(self) -> PlantState:
         """A copy of the plant's state (state vector, time, inputs, flags)."""
-        cache = self._jacobian_cache or {}
         return PlantState(x=self.x.copy(), time=float(self.time), inputs=self.inputs,
                           x_ref=self.x_ref.copy(), diverged=bool(self.diverged),
                           message=self.message,
                           extra={"initialized": self.initialized, "trim": self.trim,
-                                 "servo": self.servo.copy(),
-                                 # the integrator's Jacobian and the step coefficient of its
-                                 # factorisation: a restored run refactorises identically
-                                 # and repeats the original bit for bit
-                                 "jacobian": cache.get("J"),
-                                 "lu_dh": cache.get("lu_dh") if cache.get("lu") is not None else None,
-                                 # its Newton rate estimate, refresh flag and the input columns
-                                 # of its predictors (the run continues; lists: JSON as it is)
-                                 "integrator": _integrator_state(cache)})
+                                 "servo": self.servo.copy(), **saved_cache(self._jacobian_cache)})
 
     def set_state(self, state: PlantState) -> None:
         """Restore a state from :meth:`get_state` (of a plant with the same parameters).
@@ -570,18 +561,7 @@ class AircraftPlant:
         if x.shape != self.x.shape:
             raise PlantError(f"state vector has {x.size} entries, this plant has {self.x.size}")
         self.x = x.copy()
-        jac, lu_dh = state.extra.get("jacobian"), state.extra.get("lu_dh")
-        self._jacobian_cache = {} if jac is None else {"J": np.array(jac, float)}
-        if jac is not None and lu_dh is not None:
-            self._jacobian_cache.update(lu_dh=float(lu_dh), lu=iteration_solver(
-                self._jacobian_cache["J"], float(lu_dh), self.system.layout.qa))
-        if jac is not None:
-            carried = state.extra.get("integrator") or {}
-            self._jacobian_cache.update({k: (float if k == "eta" else bool)(carried[k]) for k in ("eta", "stale")
-                                         if k in carried})
-            if carried.get("Fv") is not None:
-                self._jacobian_cache.update(Fv=np.array(carried["Fv"], float),
-                                            Fv_known=np.array(carried["Fv_known"], bool))
+        self._jacobian_cache = restored_cache(state.extra, self.system.layout.qa)
         self.x_ref = np.asarray(state.x_ref, float).copy()
         self.time = float(state.time)
         self.set_inputs(state.inputs)
