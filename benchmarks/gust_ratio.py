@@ -6,7 +6,9 @@ the scenarios of ``benchmarks/plant_step.py``) and times ``BLOCKS`` alternating 
 ``STEPS_PER_BLOCK`` 0.01 s ``do_step`` + outputs of the two plants (CPU time, the order
 swapped every block), so that a loaded machine slows both alike: the ratio of the two is
 the figure to read.  Per scenario: best and median block [ms per step], right-hand sides
-per step; per basis: ``ratio_best`` and ``ratio_median`` (gust / flap).
+per step; per basis: ``ratio_best`` and ``ratio_median`` (gust / flap) and ``ratio_paired``,
+the median over the block pairs of the gust block over the flap block beside it (the
+figure least moved by a machine whose speed drifts).
 
     python benchmarks/gust_ratio.py [--modes 30 150 300] [--json]
                                     [--tabulate JSON=CODE ... [--markdown FILE]]
@@ -65,6 +67,8 @@ def case(n: int) -> dict:
                      "rhs_per_step": (plant.statistics["rhs_evaluations"] - before[name]["rhs_evaluations"]) / steps}
     out["ratio_best"] = out["gust"]["best_ms"] / out["flap"]["best_ms"]
     out["ratio_median"] = out["gust"]["median_ms"] / out["flap"]["median_ms"]
+    # each gust block against the flap block beside it (the machine's drift cancels)
+    out["ratio_paired"] = statistics.median(g / f for g, f in zip(times["gust"], times["flap"]))
     return out
 
 
@@ -72,13 +76,13 @@ def markdown(records) -> str:
     """``(code, record)`` pairs of ``--json`` outputs as a markdown table."""
     lines = ["CPU ms per 0.01 s step (best / median of 8 alternating blocks of 25 steps), flying wing at trim,",
              "1 deg flap; gust: DARPA 2 m/s, t_g 5 s.", "",
-             "| code | modes | flap ms | gust ms | gust / flap (best) | gust / flap (median) | rhs/step flap | "
-             "rhs/step gust |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| code | modes | flap ms | gust ms | gust / flap (best) | gust / flap (median) | gust / flap (paired) "
+             "| rhs/step flap | rhs/step gust |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for code, record in records:
         for c in record["cases"]:
             lines.append(f"| {code} | {c['n_modes']} | {c['flap']['best_ms']:.3f} / {c['flap']['median_ms']:.3f} | "
                          f"{c['gust']['best_ms']:.3f} / {c['gust']['median_ms']:.3f} | {c['ratio_best']:.2f} | "
-                         f"{c['ratio_median']:.2f} | {c['flap']['rhs_per_step']:.2f} | "
+                         f"{c['ratio_median']:.2f} | {c.get('ratio_paired', float('nan')):.2f} | {c['flap']['rhs_per_step']:.2f} | "
                          f"{c['gust']['rhs_per_step']:.2f} |")
     return "\n".join(lines) + "\n"
 
