@@ -40,7 +40,8 @@ def test_plant_runtime_runs_on_its_own(tmp_path):
     bundled = {p.relative_to(package).parts[0] for p in package.rglob("*.py")}
     assert not bundled & {"cli", "analyses", "synthesis", "io"}
     assert not (package / "fmi").exists()
-    assert sorted(p.name for p in (package / "runtime").glob("*.py")) == ["__init__.py", "integrator_state.py", "plant.py"]
+    runtime = sorted(p.name for p in (package / "runtime").glob("*.py"))
+    assert runtime == ["__init__.py", "integrator_state.py", "plant.py"]
     script = textwrap.dedent("""
         import sys
         from flexase.runtime.plant import AircraftPlant

@@ -374,11 +374,11 @@ def gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_co
 
 
 @jit()
-def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust,
-                    nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn,
-                    quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref,
-                    compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat,
-                    strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
+def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, elastic,
+                    phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape,
+                    s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map,
+                    norm_gain, ref, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
+                    i_q2, i_qa, i_quat, strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
     """dx/dt of eq. 34 with the gust intensities ``w`` (n_gust,) [m/s] of compiled shapes
     (the arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit``
     (N, 3 S) and the shapes' ``gust_code``, ``gust_y0``, ``gust_length`` (n_gust,)):
