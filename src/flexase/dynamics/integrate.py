@@ -473,6 +473,9 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
 
     fx = None
 
+    def _inputs_at(time):
+        return None if inputs is None else np.array(inputs(time), float).ravel()
+
     def result():
         if jacobian_cache is not None:
             jacobian_cache.update(J=S.J, lu=S.lu, lu_dh=S.lu_dh, eta=S.eta, stale=S.J_stale, Fv=S.Fv,
@@ -494,9 +497,6 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
     if on_step is not None and _stop(on_step(t0, x.copy())):
         status = f"stopped by on_step at t = {t0:.6g} s"
         return result()
-
-    def _inputs_at(time):
-        return None if inputs is None else np.array(inputs(time), float).ravel()
 
     carried = jacobian_cache.get("rate") if jacobian_cache else None
     if (carried is not None and abs(carried[0] - t0) <= 1e-12 * max(1.0, abs(t0)) and np.array_equal(carried[1], x)
