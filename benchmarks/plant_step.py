@@ -14,9 +14,9 @@ trims the aircraft and times 0.01 s communication steps (CPU time):
 and, for each, the FMU side (built once into a temporary folder with
 :mod:`flexase.fmi.build`): the plant FMU through fmpy (plant scenarios, in
 alternating blocks with the in-process plant) or the plant and controller FMUs
-through :func:`flexase.fmi.cosim.cosimulate` (closed-loop scenarios, after the
-in-process run).  The step cost is the median over blocks of 40 steps of their
-mean.  Prints per case the CPU ms per step, the real-time factor (0.01 s over the
+through :func:`flexase.fmi.cosim.cosimulate` (closed-loop scenarios: three runs, each after
+an in-process one; the ratio is the median of the three pairs').  The step cost is the
+median over blocks of 40 steps of their mean.  Prints per case the CPU ms per step, the real-time factor (0.01 s over the
 step's CPU time), right-hand sides and linear solves per step, the trim's CPU
 seconds (plant scenarios) and the FMU's step and its ratio to the in-process one.
 
@@ -61,6 +61,8 @@ STEPS_PER_BLOCK = 40
 SCENARIOS = ("flap", "gust", "closed_loop", "closed_loop_gust")
 GUST_U_G_M_S, GUST_T_G_S = 2.0, 5.0
 CLOSED_LOOP_T_S = 0.05 + BLOCKS * STEPS_PER_BLOCK * STEP_S  # a few warm-up steps, then the blocks
+ROUNDS = 3
+"""Alternating runs of the in-process loop and the FMU pair per closed-loop case."""
 
 
 def _cpu_per_step(step, n_steps: int) -> float:
@@ -148,7 +150,9 @@ def _plant_case(n, scenario, fmu_path, unzipped):
 
 
 def _closed_loop_case(n, scenario, fmus, folder):
-    """(step s, rhs and solves per step, None, FMU pair step s or None) of a closed-loop scenario."""
+    """(step s, rhs and solves per step, None, FMU pair step s or None, paired ratio or None)
+    of a closed-loop scenario: ROUNDS alternating runs of the in-process loop and the FMU
+    pair, each figure the median over the rounds; the ratio the median of the rounds'."""
     from flexase.aero.gust import darpa_intensity
     from flexase.analyses.design import darpa_gust_loop
 
@@ -157,11 +161,7 @@ def _closed_loop_case(n, scenario, fmus, folder):
     if not controller.exists():
         (Path(folder) / "controller.npz").rename(controller)
     gust = scenario == "closed_loop_gust"
-    stamps = []
-    sim = loop.simulate(CLOSED_LOOP_T_S, STEP_S, gust=(lambda t: [darpa_intensity(t, GUST_T_G_S, GUST_U_G_M_S)])
-                        if gust else None, stop=lambda t, x: stamps.append(time.process_time()))
-    result = sim.integration
-    fmu_s = None
+    n_steps = int(round(CLOSED_LOOP_T_S / STEP_S))
     if fmus is not None:
         from flexase.fmi.build import build_controller_fmu
         from flexase.fmi.cosim import cosimulate
@@ -172,12 +172,21 @@ def _closed_loop_case(n, scenario, fmus, folder):
             controller_fmu = build_controller_fmu(controller, controller_fmu.parent)
         settings = {**Gust.fmu_parameters_of(Gust(u_g_m_s=GUST_U_G_M_S, t_g_s=GUST_T_G_S) if gust else Gust()),
                     "n_modes": n}
-        fmu_stamps = []
-        n_steps = int(round(CLOSED_LOOP_T_S / STEP_S))
-        cosimulate(fmus, controller_fmu, step=STEP_S, t_end=n_steps * STEP_S, gust=settings,
-                   progress=lambda t, t_end: fmu_stamps.append(time.process_time()))
-        fmu_s = _blocks(fmu_stamps)
-    return (_blocks(stamps), result.n_rhs_evals / result.n_steps, result.n_solves / result.n_steps, None, fmu_s)
+    loop_s, fmu_s = [], []
+    for _ in range(ROUNDS if fmus is not None else 1):
+        stamps = []
+        sim = loop.simulate(CLOSED_LOOP_T_S, STEP_S, gust=(lambda t: [darpa_intensity(t, GUST_T_G_S, GUST_U_G_M_S)])
+                            if gust else None, stop=lambda t, x: stamps.append(time.process_time()))
+        loop_s.append(_blocks(stamps))
+        if fmus is not None:
+            fmu_stamps = []
+            cosimulate(fmus, controller_fmu, step=STEP_S, t_end=n_steps * STEP_S, gust=settings,
+                       progress=lambda t, t_end: fmu_stamps.append(time.process_time()))
+            fmu_s.append(_blocks(fmu_stamps))
+    result = sim.integration
+    paired = statistics.median(f / s for f, s in zip(fmu_s, loop_s)) if fmu_s else None
+    return (statistics.median(loop_s), result.n_rhs_evals / result.n_steps, result.n_solves / result.n_steps, None,
+            statistics.median(fmu_s) if fmu_s else None, paired)
 
 
 def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
@@ -194,19 +203,20 @@ def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
             for scenario in scenarios:
                 if scenario.startswith("closed_loop"):
                     try:
-                        step_s, rhs, solves, trim_s, fmu_s = _closed_loop_case(n, scenario, fmu_path, folder)
+                        step_s, rhs, solves, trim_s, fmu_s, paired = _closed_loop_case(n, scenario, fmu_path, folder)
                     except DesignFailed as exc:  # no controller on this basis: the case is recorded as skipped
                         cases.append({"n_modes": n, "scenario": scenario, "skipped": str(exc)})
                         print(json.dumps(cases[-1]), file=sys.stderr, flush=True)
                         continue
                 else:
                     step_s, rhs, solves, trim_s, fmu_s = _plant_case(n, scenario, fmu_path, unzipped)
+                    paired = None
                 case = {"n_modes": n, "scenario": scenario, "step_ms": 1e3 * step_s,
                         "realtime_factor": STEP_S / step_s, "rhs_per_step": rhs, "solves_per_step": solves,
                         "trim_s": trim_s, "fmu_step_ms": None, "fmu_ratio": None}
                 if fmu_s is not None:
                     case["fmu_step_ms"] = 1e3 * fmu_s
-                    case["fmu_ratio"] = case["fmu_step_ms"] / case["step_ms"]
+                    case["fmu_ratio"] = case["fmu_step_ms"] / case["step_ms"] if paired is None else paired
                 cases.append(case)
                 print(json.dumps(case), file=sys.stderr, flush=True)
     return cases

@@ -98,6 +98,7 @@ from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 from flexase.dynamics.actuators import DEFAULT_BANDWIDTH_RAD_S, ActuatorLimits  # noqa: E402
 from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
 from flexase.errors import FlexaseError  # noqa: E402
+from flexase.fmi.plant_variables import input_description, limit_parameters, output_description  # noqa: E402
 from flexase.model import load_model  # noqa: E402
 from flexase.params import (DEFAULT_MAX_STEP_S, FMU_PARAMETERS, GUST_SHAPE_CODES, NO_GUST_CODE,  # noqa: E402
                             Gust, gust_from_parameters)
@@ -222,7 +223,7 @@ class FlexibleAircraft(CheckedSlave):
         }
         self._params = {f.name: defaults[f.name] for f in FMU_PARAMETERS}  # the table's order
         self._input_names = input_names(model)
-        self._limit_info = _limit_parameters(model)
+        self._limit_info = limit_parameters(model)
         self._params.update({n: (DEFAULT_BANDWIDTH_RAD_S if n == "actuator_bandwidth_rad_s" else 0.0)
                              for n in self._limit_info})
         starts = _input_starts(self.resources)
@@ -262,13 +263,13 @@ class FlexibleAircraft(CheckedSlave):
         for name in self._input_names:
             self.register_variable(Real(
                 name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                description=_input_description(name),
+                description=input_description(name),
                 getter=lambda n=name: me._inputs[n],
                 setter=lambda v, n=name: me._set_input(n, v)))
         for name in self._output_names:
             self.register_variable(Real(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                initial=Fmi2Initial.calculated, description=self._output_description(name),
+                initial=Fmi2Initial.calculated, description=output_description(model, name),
                 getter=lambda n=name: me._output(n)))
         self.register_variable(Boolean(
             "diverged", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
@@ -278,6 +279,7 @@ class FlexibleAircraft(CheckedSlave):
                          "of attack within 15 deg, pitch and roll within 60 deg, rotation-induced "
                          "speed at most the airspeed); every later doStep is then refused"),
             getter=lambda: bool(me._plant is not None and me._plant.diverged)))
+        self._output_vrs = {v.value_reference: v.name for v in self.vars.values() if v.name in self._output_names}
         for name, (_, description) in self._limit_info.items():
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
@@ -295,19 +297,6 @@ class FlexibleAircraft(CheckedSlave):
                 initial=Fmi2Initial.exact, description=f.description,
                 getter=lambda n=f.name: me._params[n],
                 setter=lambda v, n=f.name: me._set_parameter(n, v)))
-
-    def _output_description(self, name: str) -> str:
-        if name in RIGID_BODY_OUTPUTS:
-            return {"x_ref_m": "reference node position x (global, forward)",
-                    "y_ref_m": "reference node position y (global, port)",
-                    "z_ref_m": "reference node position z (global, up)",
-                    "pitch_deg": "reference node pitch from its undeformed frame (nose up > 0)",
-                    "roll_deg": "reference node roll (starboard wing down > 0)",
-                    "yaw_deg": "reference node yaw (nose to starboard > 0)",
-                    "alpha_ref_deg": "local angle of attack at the reference node, atan2(-v3, v2)",
-                    }[name]
-        m = next(m for m in self._model.measurements if m.name == name)
-        return f"measurement: {m.quantity} at node set '{m.node_set}'"
 
     # ---- setters --------------------------------------------------------------------
     def _set_parameter(self, name: str, value) -> None:
@@ -415,6 +404,18 @@ class FlexibleAircraft(CheckedSlave):
             self.log(f"output '{name}' could not be evaluated: {type(exc).__name__}: {exc}",
                      Fmi2Status.error)
             return float("nan")
+
+    def get_real(self, vrs):
+        """fmi2GetReal; a host's read of outputs only (after each doStep) takes them from the
+        plant's outputs at once, any other read is checked one by one (CheckedSlave)."""
+        names = self._output_vrs
+        if self._plant is not None and not self._dirty and names.keys() >= set(vrs):
+            try:
+                values = self._plant.outputs()
+                return [float(values[names[vr]]) for vr in vrs]
+            except Exception:  # noqa: BLE001 - the checked path logs what it cannot read
+                pass
+        return super().get_real(vrs)
 
     # ---- FMI ------------------------------------------------------------------------
     def initialise(self) -> None:
@@ -574,27 +575,3 @@ def _input_starts(resources: str | None) -> dict:
     if path is None or not path.is_file():
         return {}
     return {str(k): float(v) for k, v in json.loads(path.read_text())["inputs"].items()}
-
-
-def _limit_parameters(model) -> dict:
-    """The actuator-limit parameters of ``model``: name -> (unit, description)."""
-    out = {}
-    for g in model.control_groups:
-        out[f"{g.name}_limit_deg"] = ("deg", f"deflection limit of control group '{g.name}': |deflection| <= "
-                                             "limit (absolute); 0 = none")
-        out[f"{g.name}_rate_limit_deg_s"] = ("deg/s", f"rate limit of control group '{g.name}'; 0 = none")
-    for g in model.engine_groups:
-        out[f"{g.name}_min_N"] = ("N", f"thrust range of engine group '{g.name}': lower bound (applied when "
-                                       "max > min)")
-        out[f"{g.name}_max_N"] = ("N", f"thrust range of engine group '{g.name}': upper bound (applied when "
-                                       "max > min)")
-    out["actuator_bandwidth_rad_s"] = ("rad/s", "servo bandwidth of the rate-limited control surfaces, > 0")
-    return out
-
-
-def _input_description(name: str) -> str:
-    if name == "gust_velocity_m_s":
-        return "gust intensity added to the DARPA gust or the turbulence, times the gust shape (> 0 blows up)"
-    if name.endswith("_deg"):
-        return f"control group '{name[:-4]}' deflection (absolute, trailing edge down > 0)"
-    return f"engine group '{name[:-2]}' thrust per unit gain (absolute)"

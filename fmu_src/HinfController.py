@@ -356,6 +356,8 @@ class HinfController(CheckedSlave):
         return self._u_cache
 
     def _non_finite(self) -> list[str]:
+        if np.isfinite(self._y.sum() + self._y0.sum() + self._u0.sum()):  # the check of every step
+            return []
         bad = [f"{n}={float(v)!r}" for n, v in zip(self._input_names, self._y) if not np.isfinite(v)]
         bad += [f"y0.{n}={float(v)!r}" for n, v in zip(self._input_names, self._y0) if not np.isfinite(v)]
         bad += [f"u0.{n}={float(v)!r}" for n, v in zip(self._output_names, self._u0) if not np.isfinite(v)]

@@ -70,6 +70,8 @@ class CheckedSlave(Fmi2Slave):
         self._phase = INSTANTIATED
         self._time = 0.0                 # where the next doStep must start [s]
         self._refusal: str | None = None  # set by an invalid fmi2SetFMUstate
+        # FMI type -> ({vr: variable}, {vr: variable a host may set}), filled by register_variable
+        self._typed = {kind: ({}, {}) for kind in _ACCESS}
 
     def register_variable(self, var, nested: bool = True):
         """pythonfmu's, with the default getter and setter (an attribute of the same name)
@@ -86,6 +88,12 @@ class CheckedSlave(Fmi2Slave):
             if var.setter is None and hasattr(self, var.local_name) and var.variability != Fmi2Variability.constant:
                 var.setter = lambda v: setattr(me, var.local_name, v)
         super().register_variable(var, nested)
+        for kind, (cls, _, _) in _ACCESS.items():
+            if isinstance(var, cls):
+                self._typed[kind][0][var.value_reference] = var
+                causality = var.causality.name if var.causality is not None else "local"
+                if var.setter is not None and causality not in _NOT_SETTABLE:
+                    self._typed[kind][1][var.value_reference] = var
 
     # ---- helpers ----------------------------------------------------------------------
     def error(self, message: str) -> None:
@@ -116,9 +124,11 @@ class CheckedSlave(Fmi2Slave):
 
     def _get(self, kind: str, vrs) -> list:
         call, (_, convert, fallback) = f"fmi2Get{kind}", _ACCESS[kind]
+        readable = self._typed[kind][0]
         values = []
         for vr in vrs:
-            var, value = self._variable(call, kind, vr), fallback
+            var = readable.get(vr) if type(vr) is int else None
+            var, value = self._variable(call, kind, vr) if var is None else var, fallback
             if var is not None:
                 try:
                     value = convert(var.getter())
@@ -128,16 +138,26 @@ class CheckedSlave(Fmi2Slave):
             values.append(value)
         return values
 
+    def _settable(self, call: str, kind: str, vr):
+        """The variable of value reference ``vr`` if a host may set it as a ``kind``, else
+        None (logged)."""
+        var = self._variable(call, kind, vr)
+        if var is None:
+            return None
+        causality = var.causality.name if var.causality is not None else "local"
+        if var.setter is None or causality in _NOT_SETTABLE:
+            self.error(f"{call}: '{var.name}' is {'an' if causality[0] in 'aeiou' else 'a'} "
+                       f"{causality}, which a host cannot set; ignored")
+            return None
+        return var
+
     def _set(self, kind: str, vrs, values) -> None:
         call, convert = f"fmi2Set{kind}", _ACCESS[kind][1]
+        writable = self._typed[kind][1]
         for vr, value in zip(vrs, values):
-            var = self._variable(call, kind, vr)
+            var = writable.get(vr) if type(vr) is int else None
+            var = self._settable(call, kind, vr) if var is None else var
             if var is None:
-                continue
-            causality = var.causality.name if var.causality is not None else "local"
-            if var.setter is None or causality in _NOT_SETTABLE:
-                self.error(f"{call}: '{var.name}' is {'an' if causality[0] in 'aeiou' else 'a'} "
-                           f"{causality}, which a host cannot set; ignored")
                 continue
             try:
                 var.setter(convert(value))

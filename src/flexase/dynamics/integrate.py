@@ -69,7 +69,11 @@ from flexase.dynamics.iteration_matrix import iteration_solver
 from flexase.dynamics.trbdf2 import GAMMA, LTE_CONSTANT, STAGE, W0, W1
 from flexase.errors import InputError
 
-__all__ = ["AEROELASTIC_ATOL", "AEROELASTIC_RTOL", "IntegrationResult", "integrate"]
+__all__ = ["AEROELASTIC_ATOL", "AEROELASTIC_RTOL", "IntegrationResult", "MAX_NEWTON_ITER", "NEWTON_KAPPA",
+           "THETA_REFRESH", "integrate"]
+
+MAX_NEWTON_ITER, NEWTON_KAPPA, THETA_REFRESH = 8, 0.05, 0.3
+"""The default Newton settings of :func:`integrate` (module notes)."""
 
 AEROELASTIC_RTOL = 1e-6
 AEROELASTIC_ATOL = 1e-5
@@ -102,8 +106,7 @@ class IntegrationResult:
     n_jacobian_evals, n_factorisations : int
         Jacobian evaluations and LU factorisations.
     n_rhs_evals, n_newton_iters, n_rejected : int
-        Right-hand-side evaluations, Newton iterations, rejected or failed
-        step attempts.
+        Right-hand sides, Newton iterations, rejected or failed step attempts.
     n_solves : int
         Solutions with the factorised iteration matrix.
     """
@@ -359,9 +362,9 @@ def integrate(
     h_min: float | None = None,
     h_max: float | None = None,
     max_halvings: int = 8,
-    max_newton_iter: int = 8,
-    newton_kappa: float = 0.05,
-    theta_refresh: float = 0.3,
+    max_newton_iter: int = MAX_NEWTON_ITER,
+    newton_kappa: float = NEWTON_KAPPA,
+    theta_refresh: float = THETA_REFRESH,
     save_every: int = 1,
     jacobian_cache: dict | None = None,
     condense: slice | None = None,
@@ -470,7 +473,6 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
     ts, xs = [t0], [x.copy()]
     n_steps = n_rejected = 0
     status, success = "completed", True
-
     fx = None
 
     def _inputs_at(time):

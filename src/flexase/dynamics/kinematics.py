@@ -59,12 +59,18 @@ def matrix_from_quat(p: np.ndarray) -> np.ndarray:
 
 def _matrix_from_one_quat(p0: float, p1: float, p2: float, p3: float) -> np.ndarray:
     """:func:`matrix_from_quat` of one quaternion, in scalar arithmetic."""
+    return np.array(matrix_rows_from_quat(p0, p1, p2, p3))
+
+
+def matrix_rows_from_quat(p0: float, p1: float, p2: float, p3: float) -> tuple:
+    """The rows of :func:`matrix_from_quat` of one quaternion (three 3-tuples of floats),
+    in scalar arithmetic (no arrays: for the checks after every step)."""
     norm = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
     q0, v0, v1, v2 = p0 / norm, p1 / norm, p2 / norm, p3 / norm
     d = q0 * q0 - (v0 * v0 + v1 * v1 + v2 * v2)
-    return np.array([[d + 2.0 * v0 * v0, 2.0 * v0 * v1 - 2.0 * q0 * v2, 2.0 * v0 * v2 + 2.0 * q0 * v1],
-                     [2.0 * v1 * v0 + 2.0 * q0 * v2, d + 2.0 * v1 * v1, 2.0 * v1 * v2 - 2.0 * q0 * v0],
-                     [2.0 * v2 * v0 - 2.0 * q0 * v1, 2.0 * v2 * v1 + 2.0 * q0 * v0, d + 2.0 * v2 * v2]])
+    return ((d + 2.0 * v0 * v0, 2.0 * v0 * v1 - 2.0 * q0 * v2, 2.0 * v0 * v2 + 2.0 * q0 * v1),
+            (2.0 * v1 * v0 + 2.0 * q0 * v2, d + 2.0 * v1 * v1, 2.0 * v1 * v2 - 2.0 * q0 * v0),
+            (2.0 * v2 * v0 - 2.0 * q0 * v1, 2.0 * v2 * v1 + 2.0 * q0 * v0, d + 2.0 * v2 * v2))
 
 
 def matrix_quat_derivative(p: np.ndarray) -> np.ndarray:

@@ -47,6 +47,7 @@ Rigid-body outputs of the system's reference node (``system.reference_node``):
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +80,7 @@ QUANTITY_UNITS = {
 """Unit of every measurable quantity (FMI-style unit strings)."""
 
 _EX = np.array([1.0, 0.0, 0.0])
+_FRAME_ROWS = weakref.WeakKeyDictionary()  # system -> rows of the reference node's undeformed frame
 
 
 class MeasurementError(InputError):
@@ -469,6 +471,14 @@ def reference_position(system: AeroelasticSystem, x: np.ndarray) -> np.ndarray:
     return np.array(x[system.layout.pos], float)
 
 
+def _reference_frame_rows(system) -> list:
+    """The rows of the undeformed frame of the reference node (nested lists), kept per system."""
+    rows = _FRAME_ROWS.get(system)
+    if rows is None:
+        rows = _FRAME_ROWS[system] = system.structure.mesh.node_frames[system.reference_node].tolist()
+    return rows
+
+
 def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float, float]:
     """(pitch, roll, yaw) [deg] of the reference node frame relative to its undeformed frame.
 
@@ -480,8 +490,8 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     """
     # scalar arithmetic on the five entries of R needed; global (x forward, y port, z up) to
     # flight-mechanics axes (x forward, y starboard, z down) is diag(1, -1, -1) on both sides
-    t_0, t_1, t_2 = kin.matrix_from_quat(np.asarray(x[system.layout.quat], float)).tolist()  # rows of T
-    f0, f1, f2 = system.structure.mesh.node_frames[system.reference_node].tolist()  # rows of T0
+    t_0, t_1, t_2 = kin.matrix_rows_from_quat(*np.asarray(x, float)[system.layout.quat].tolist())  # rows of T
+    f0, f1, f2 = _reference_frame_rows(system)  # rows of T0
 
     def entry(row, frame):  # (T T0^T)_ij = T_i . T0_j
         return row[0] * frame[0] + row[1] * frame[1] + row[2] * frame[2]

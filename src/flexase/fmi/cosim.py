@@ -510,22 +510,25 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
 
         # ---- stepping (Gauss-Seidel) -----------------------------------------------
         k = 0
+        exo_port, y_port, u_port = plant.real_port(exo), plant.real_port(plant_out), plant.real_port(ctrl_out)
+        y_ctrl, ctrl_y_port, ctrl_u_port = [plant_out.index(n) for n in ctrl_in], ctrl.real_port(ctrl_in), \
+            ctrl.real_port(ctrl_out)
         while status == "completed" and k < n_steps:
             t0, t1 = k * step, (k + 1) * step
             try:
-                plant.set_real(exo, w(t0))
+                exo_port.set(w(t0))
                 plant.call("fmi2DoStep", plant.fmu.doStep, t0, step)
-                y_all = plant.get_real(plant_out)
+                y_all = y_port.get()
                 flag = plant.get_boolean("diverged") if has_flag else False
             except StepFailed as exc:
                 status = f"diverged at t = {_fmt_t(t0)} s: {exc}"
                 break
             w1 = w(t1)
             try:
-                ctrl.set_real(ctrl_in, y_all[[plant_out.index(n) for n in ctrl_in]])
+                ctrl_y_port.set(y_all[y_ctrl])
                 ctrl.call("fmi2DoStep", ctrl.fmu.doStep, t0, step)
-                u = ctrl.get_real(ctrl_out)
-                plant.set_real(ctrl_out, u)
+                u = ctrl_u_port.get()
+                u_port.set(u)
             except StepFailed as exc:
                 record(t1, y_all, None, w1, flag)
                 status = f"diverged at t = {_fmt_t(t1)} s: {exc}"

@@ -12,7 +12,7 @@ import numpy as np
 
 from flexase.errors import InputError
 
-__all__ = ["Instance", "STATUS_LABELS", "StepFailed"]
+__all__ = ["Instance", "RealPort", "STATUS_LABELS", "StepFailed"]
 
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 """fmi2Status names by value."""
@@ -114,6 +114,10 @@ class Instance:
             return np.zeros(0)
         return np.array(self.call("fmi2GetReal", self.fmu.getReal, self.vrs(names)), dtype=float)
 
+    def real_port(self, names: Sequence[str]) -> "RealPort":
+        """A :class:`RealPort` of the Real variables ``names`` (for a stepping loop)."""
+        return RealPort(self, names)
+
     def set_value(self, name: str, value) -> None:
         v = self.vars[name]
         if v.type == "Real":
@@ -132,3 +136,30 @@ class Instance:
     def names(self, causality: str, vtype: str | None = "Real") -> list[str]:
         return [v.name for v in self.md.modelVariables
                 if v.causality == causality and (vtype is None or v.type == vtype)]
+
+
+class RealPort:
+    """Real variables of an instantiated :class:`Instance` read or written together, their
+    value references and value buffers built once: ``get()`` (n,) array, ``set(values)``
+    (n,); the calls raise :class:`StepFailed` as :meth:`Instance.call` does."""
+
+    def __init__(self, instance: Instance, names: Sequence[str]):
+        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+
+        self.instance = instance
+        self.size = len(names)
+        self._vrs = (fmi2ValueReference * self.size)(*instance.vrs(names))
+        self._values = (fmi2Real * self.size)()
+        self._view = np.ctypeslib.as_array(self._values) if self.size else np.zeros(0)
+
+    def get(self) -> np.ndarray:
+        if self.size:
+            fmu = self.instance.fmu
+            self.instance.call("fmi2GetReal", fmu.fmi2GetReal, fmu.component, self._vrs, self.size, self._values)
+        return self._view.copy()
+
+    def set(self, values) -> None:
+        if self.size:
+            self._view[:] = values
+            fmu = self.instance.fmu
+            self.instance.call("fmi2SetReal", fmu.fmi2SetReal, fmu.component, self._vrs, self.size, self._values)

@@ -57,7 +57,8 @@ import numpy as np
 from flexase.aero.gust import GustShape, darpa_intensity
 from flexase.aero.turbulence import turbulence_of
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
-from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch
+from flexase.dynamics.carried_step import carried_step
+from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch, violation
 from flexase.dynamics.compiled import fast_step
 from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, integrate
 from flexase.errors import InputError, PlantError, TrimFailed
@@ -467,6 +468,17 @@ class AircraftPlant:
         bound = self._bound
         n_sub = max(1, int(math.ceil(h / self.parameters.max_step_s - 1e-9)))
         self._continue_run(t)
+        if fast is not None and n_sub == 1:  # the common doStep: one compiled step continuing the last
+            def outside(time, s):  # Watch's check of the state at the step's end
+                return envelope is not None and violation(system, s, np.asarray(gust(time), float), envelope) is not None
+
+            envelope = self.envelope
+            x1 = carried_step(rhs, t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
+                              self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL)
+            if x1 is not None:
+                self._outputs_cache = None
+                self.x, self.time = x1, t + h
+                return True
         watch = Watch(system, self.envelope, gust=gust, check_start=False)
         res = watch.finish(integrate(rhs, jac, (t, t + h), np.concatenate([self.x, self.servo]), h / n_sub,
                                      inputs=packed, x_bound=bound, save_every=n_sub,

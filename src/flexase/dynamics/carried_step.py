@@ -1,0 +1,109 @@
+"""One fixed TR-BDF2 step on the compiled kernel, continuing the run whose Jacobian,
+factorisation and rates a call of :func:`~flexase.dynamics.integrate.integrate` left in
+its ``jacobian_cache``, without that call's set-up.
+
+A plant's ``doStep`` is most often this one step (``h <= max_step_s``, the Jacobian carried
+from the last ``doStep``).  :func:`carried_step` computes what ``integrate`` would for it,
+bit for bit (the same kernel on the same arguments), and leaves the cache and counters as
+``integrate`` would.  It declines (None) wherever ``integrate`` would do more than that step:
+no Jacobian or a stale one, another step size, a derivative by the inputs not yet known, the
+kernel declining or failing, a state beyond its bound or one that ``stop`` rejects.  The
+caller then calls ``integrate`` for the step, from the start: the cache is as it was, but for
+the start rate this function evaluated, which ``integrate`` then takes from it.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from flexase.dynamics.integrate import MAX_NEWTON_ITER, NEWTON_KAPPA, THETA_REFRESH
+from flexase.dynamics.trbdf2 import GAMMA, STAGE
+
+__all__ = ["carried_step"]
+
+
+def carried_step(rhs: Callable, t0: float, tf: float, x: np.ndarray, inputs: Callable, cache: dict,
+                 fast_step: Callable, bound: np.ndarray, stop: Callable, counts: dict, *, rtol: float,
+                 atol: float) -> np.ndarray | None:
+    """The state at ``tf`` of ``integrate(rhs, ..., (t0, tf), x, tf - t0, inputs=inputs,
+    x_bound=bound, on_step=..., jacobian_cache=cache, fast_step=fast_step, rtol=rtol,
+    atol=atol)``, or None where that call would do more than one compiled step.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, x, v) -> (n,)``, as given to ``integrate``.
+    t0, tf : float
+        The step's start and end [s].
+    x : ndarray (n,)
+        The state at ``t0`` (read only).
+    inputs : callable
+        ``v = inputs(t)`` (n_v,), as given to ``integrate``.
+    cache : dict
+        The ``jacobian_cache`` of the run; updated as ``integrate`` updates it.
+    fast_step : callable
+        The compiled step (:func:`flexase.dynamics.compiled.fast_step`).
+    bound : ndarray (n,)
+        Divergence bounds ``|x_i|`` (the step beyond them is declined).
+    stop : callable
+        ``stop(tf, x1) -> bool``: True declines the step (an envelope check).
+    counts : dict
+        ``rhs_evaluations``, ``steps`` and ``solves``, incremented by what was spent (the
+        start rate also when the step is declined).
+    rtol, atol : float
+        Newton convergence scale.
+
+    Returns
+    -------
+    ndarray (n,) or None
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # as integrate's run
+        return _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol)
+
+
+def _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol):
+    J = cache.get("J")
+    if J is None or J.shape != (x.size, x.size) or cache.get("stale", False):
+        return None
+    H = tf - t0  # integrate's one fixed step
+    dh = STAGE * H
+    lu_dh = cache.get("lu_dh")
+    if lu_dh is None or not abs(dh - lu_dh) <= 1e-12 * abs(dh) or not np.isfinite(x).all():
+        return None
+    v0 = np.asarray(inputs(t0), float).ravel()
+    carried = cache.get("rate")
+    if (carried is not None and abs(carried[0] - t0) <= 1e-12 * max(1.0, abs(t0)) and np.array_equal(carried[1], x)
+            and carried[2] is not None and np.array_equal(carried[2], v0)):
+        fx = carried[3]
+    else:
+        fx = np.asarray(rhs(t0, x, v0), float).reshape(x.shape)
+        if not np.isfinite(fx).all():
+            return None  # integrate evaluates, counts and reports it
+        counts["rhs_evaluations"] += 1
+        cache["rate"] = (t0, x.copy(), v0.copy(), fx)  # for integrate, if the step is declined below
+    vg = np.asarray(inputs(t0 + GAMMA * H), float).ravel()
+    v1 = np.asarray(inputs(t0 + H), float).ravel()
+    d1, d2 = vg - v0, v1 - vg
+    moving = (d1 != 0.0) | (d2 != 0.0)
+    p1 = p2 = None
+    if moving.any():  # integrate's input predictors, from the derivatives it keeps in the cache
+        Fv, known = cache.get("Fv"), cache.get("Fv_known")
+        if Fv is None or Fv.shape != (x.size, v0.size) or not known[moving].all():
+            return None
+        p1, p2 = dh * (Fv @ d1), dh * (Fv @ d2)
+    done = fast_step(t0, x, fx, H, cache["lu"], float(cache.get("eta", 1.0)), NEWTON_KAPPA, MAX_NEWTON_ITER,
+                     rtol, atol, p1, p2)
+    if done is None:
+        return None
+    x1, theta, eta, (n_f, _, n_solve) = done[:4]
+    f1 = done[4] if len(done) > 4 else None
+    if np.any(np.abs(x1) > bound) or stop(tf, x1):
+        return None
+    counts["rhs_evaluations"] += n_f
+    counts["solves"] += n_solve
+    counts["steps"] += 1
+    cache.update(eta=eta, stale=theta > THETA_REFRESH)
+    cache["rate"] = None if f1 is None else (tf, x1.copy(), np.asarray(inputs(tf), float).ravel(), f1)
+    return x1
