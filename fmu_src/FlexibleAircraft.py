@@ -98,7 +98,7 @@ from pythonfmu.variables import Boolean, Integer, Real  # noqa: E402
 from flexase.dynamics.actuators import DEFAULT_BANDWIDTH_RAD_S, ActuatorLimits  # noqa: E402
 from flexase.dynamics.measurements import QUANTITY_UNITS  # noqa: E402
 from flexase.errors import FlexaseError  # noqa: E402
-from flexase.fmi.plant_variables import input_description, limit_parameters, output_description  # noqa: E402
+from flexase.runtime.fmu_variables import input_description, limit_parameters, output_description  # noqa: E402
 from flexase.model import load_model  # noqa: E402
 from flexase.params import (DEFAULT_MAX_STEP_S, FMU_PARAMETERS, GUST_SHAPE_CODES, NO_GUST_CODE,  # noqa: E402
                             Gust, gust_from_parameters)

@@ -217,22 +217,22 @@ class CheckedSlave(Fmi2Slave):
     # ---- stepping ---------------------------------------------------------------------
     def do_step(self, current_time: float, step_size: float) -> bool:
         t, h = float(current_time), float(step_size)
-        where = f"doStep(t = {t!r} s, h = {h!r} s) rejected"
+
+        def rejected(reason: str) -> bool:  # the message is made only for a rejection
+            self.error(f"doStep(t = {t!r} s, h = {h!r} s) rejected: {reason}")
+            return False
+
         if self._phase != STEPPING:
             hint = ("call fmi2EnterInitializationMode and fmi2ExitInitializationMode first"
                     if self._phase != TERMINATED else "the instance is terminated")
-            self.error(f"{where}: the instance is in {self._phase} ({hint})")
-            return False
+            return rejected(f"the instance is in {self._phase} ({hint})")
         if not (math.isfinite(h) and h > 0.0):
-            self.error(f"{where}: the step size must be positive and finite")
-            return False
+            return rejected("the step size must be positive and finite")
         if not (math.isfinite(t) and abs(t - self._time) <= _time_tolerance(self._time)):
-            self.error(f"{where}: the current communication point must be where the previous "
-                       f"step ended, t = {self._time!r} s (only fmi2SetFMUstate may move it)")
-            return False
+            return rejected(f"the current communication point must be where the previous step ended, "
+                            f"t = {self._time!r} s (only fmi2SetFMUstate may move it)")
         if self._refusal is not None:
-            self.error(f"{where}: {self._refusal}; set a valid FMU state or reset the instance")
-            return False
+            return rejected(f"{self._refusal}; set a valid FMU state or reset the instance")
         ok = bool(self.step(t, h))
         if ok:
             self._time = t + h

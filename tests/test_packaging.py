@@ -41,7 +41,7 @@ def test_plant_runtime_runs_on_its_own(tmp_path):
     assert not bundled & {"cli", "analyses", "synthesis", "io"}
     assert not (package / "fmi").exists()
     runtime = sorted(p.name for p in (package / "runtime").glob("*.py"))
-    assert runtime == ["__init__.py", "integrator_state.py", "plant.py"]
+    assert runtime == ["__init__.py", "fmu_variables.py", "integrator_state.py", "plant.py"]
     script = textwrap.dedent("""
         import sys
         from flexase.runtime.plant import AircraftPlant

@@ -132,6 +132,7 @@ class Actuators:
             self.lower[i], self.upper[i] = lo, hi
         self.limits = limits
         self.names = names
+        self._bounded = bool(np.isfinite(self.lower).any() or np.isfinite(self.upper).any())
         self.rated = np.flatnonzero(np.isfinite(rate))
         """Indices of the rate-limited inputs: those with an actuator state."""
         self.rate = rate[self.rated]
@@ -148,7 +149,7 @@ class Actuators:
 
     def clipped(self, command: np.ndarray) -> np.ndarray:
         """``command`` (n_inputs,) [rad, N] within the position limits and thrust ranges."""
-        return np.clip(command, self.lower, self.upper)
+        return np.clip(command, self.lower, self.upper) if self._bounded else np.array(command, float)
 
     def initial_state(self, command: np.ndarray) -> np.ndarray:
         """Actuator states at rest at ``command``: its clipped rate-limited entries."""

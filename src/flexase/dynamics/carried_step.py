@@ -26,7 +26,7 @@ __all__ = ["carried_step"]
 
 def carried_step(rhs: Callable, t0: float, tf: float, x: np.ndarray, inputs: Callable, cache: dict,
                  fast_step: Callable, bound: np.ndarray, stop: Callable, counts: dict, *, rtol: float,
-                 atol: float) -> np.ndarray | None:
+                 atol: float, inputs_held: bool = False) -> np.ndarray | None:
     """The state at ``tf`` of ``integrate(rhs, ..., (t0, tf), x, tf - t0, inputs=inputs,
     x_bound=bound, on_step=..., jacobian_cache=cache, fast_step=fast_step, rtol=rtol,
     atol=atol)``, or None where that call would do more than one compiled step.
@@ -54,16 +54,19 @@ def carried_step(rhs: Callable, t0: float, tf: float, x: np.ndarray, inputs: Cal
         start rate also when the step is declined).
     rtol, atol : float
         Newton convergence scale.
+    inputs_held : bool
+        ``inputs(t)`` is the same at every ``t`` (then the inputs give no predictor terms,
+        as ``integrate`` finds by comparing them at the stage times).
 
     Returns
     -------
     ndarray (n,) or None
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # as integrate's run
-        return _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol)
+        return _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held)
 
 
-def _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol):
+def _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held):
     J = cache.get("J")
     if J is None or J.shape != (x.size, x.size) or cache.get("stale", False):
         return None
@@ -83,16 +86,17 @@ def _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, a
             return None  # integrate evaluates, counts and reports it
         counts["rhs_evaluations"] += 1
         cache["rate"] = (t0, x.copy(), v0.copy(), fx)  # for integrate, if the step is declined below
-    vg = np.asarray(inputs(t0 + GAMMA * H), float).ravel()
-    v1 = np.asarray(inputs(t0 + H), float).ravel()
-    d1, d2 = vg - v0, v1 - vg
-    moving = (d1 != 0.0) | (d2 != 0.0)
     p1 = p2 = None
-    if moving.any():  # integrate's input predictors, from the derivatives it keeps in the cache
-        Fv, known = cache.get("Fv"), cache.get("Fv_known")
-        if Fv is None or Fv.shape != (x.size, v0.size) or not known[moving].all():
-            return None
-        p1, p2 = dh * (Fv @ d1), dh * (Fv @ d2)
+    if not inputs_held:  # integrate's input predictors, from the derivatives it keeps in the cache
+        vg = np.asarray(inputs(t0 + GAMMA * H), float).ravel()
+        v1 = np.asarray(inputs(t0 + H), float).ravel()
+        d1, d2 = vg - v0, v1 - vg
+        moving = (d1 != 0.0) | (d2 != 0.0)
+        if moving.any():
+            Fv, known = cache.get("Fv"), cache.get("Fv_known")
+            if Fv is None or Fv.shape != (x.size, v0.size) or not known[moving].all():
+                return None
+            p1, p2 = dh * (Fv @ d1), dh * (Fv @ d2)
     done = fast_step(t0, x, fx, H, cache["lu"], float(cache.get("eta", 1.0)), NEWTON_KAPPA, MAX_NEWTON_ITER,
                      rtol, atol, p1, p2)
     if done is None:

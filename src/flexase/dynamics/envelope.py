@@ -87,7 +87,7 @@ def _air_amplitudes(system, x, w):
     """Modal velocities relative to the air (Na,) (freestream mode's included)."""
     lay = system.layout
     q = np.array(x[lay.q1], float)
-    if w is not None and len(system.gust_shapes) and np.any(w):
+    if w is not None and len(system.gust_shapes) and np.asarray(w).any():
         w = np.asarray(w, float)
         gust = compiled.gust_amplitudes(system, x, w)
         if gust is None:
@@ -113,18 +113,21 @@ class _Checker:
             self.arms, self.arms2 = arms, np.sum(arms * arms, axis=1)  # strips from the reference node, its frame
             self.max_arm = float(np.sqrt(self.arms2.max())) if len(arms) else 0.0
             self.y = mesh.positions[nodes, 1]
-            # the in-plane velocity components (v2, v3) of every strip per mode (Na, 2 S)
-            self.in_plane = np.ascontiguousarray(system.phi1_aero[:, :, 1:3]).reshape(len(system.phi1_aero), -1)
+            # the in-plane velocity components of every strip per mode (Na, 2 S): all v2, then all v3
+            self.n_strips = system.phi1_aero.shape[1]
+            self.in_plane = np.ascontiguousarray(np.concatenate([system.phi1_aero[:, :, 1], system.phi1_aero[:, :, 2]],
+                                                                axis=1))
 
     def __call__(self, system, x, w, envelope) -> str | None:
         if self.aero:
-            v = (_air_amplitudes(system, x, w) @ self.in_plane).reshape(-1, 2)
+            v = _air_amplitudes(system, x, w) @ self.in_plane
+            v2, v3 = v[:self.n_strips], v[self.n_strips:]
             # |alpha| = |atan2(-v3, v2)| <= max  <=>  |v3| <= tan(max) v2 (max < 90 deg): the
             # angles themselves only for the message
             inside = (envelope.max_alpha_deg < 90.0
-                      and bool(np.all(np.abs(v[:, 1]) <= math.tan(math.radians(envelope.max_alpha_deg)) * v[:, 0])))
+                      and bool((np.abs(v3) <= math.tan(math.radians(envelope.max_alpha_deg)) * v2).all()))
             if not inside:
-                alpha = np.degrees(np.arctan2(-v[:, 1], v[:, 0]))
+                alpha = np.degrees(np.arctan2(-v3, v2))
                 i = int(np.argmax(np.abs(alpha)))
                 if not abs(alpha[i]) <= envelope.max_alpha_deg:
                     return (f"angle of attack {alpha[i]:.1f} deg at the strip at y = {self.y[i]:.2f} m, beyond "

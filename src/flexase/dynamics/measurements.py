@@ -81,6 +81,7 @@ QUANTITY_UNITS = {
 
 _EX = np.array([1.0, 0.0, 0.0])
 _FRAME_ROWS = weakref.WeakKeyDictionary()  # system -> rows of the reference node's undeformed frame
+_LAST_ATTITUDE = weakref.WeakKeyDictionary()  # system -> (quaternion, attitude_deg) of the last call
 
 
 class MeasurementError(InputError):
@@ -244,6 +245,7 @@ class MeasurementSet:
         self._x1_offsets = np.array([outputs[i].offset for i in self._x1])
         self._x2_rows = np.array([outputs[i].row for i in self._x2]).reshape(len(self._x2), modes.n_elastic)
         self._psi_nodes = np.unique(np.concatenate([outputs[i].nodes for i in self._psi] or [np.zeros(0, int)]))
+        self._psi_node_list = [int(n) for n in self._psi_nodes]
         self._psi_average = np.zeros((len(self._psi), 3 * len(self._psi_nodes)))
         # rotations of the reference node only: its frame is the quaternion's, no shape needed
         self._psi_at_root = bool(len(self._psi_nodes)) and bool(np.all(self._psi_nodes == system.reference_node))
@@ -287,11 +289,11 @@ class MeasurementSet:
         if len(self._psi):
             ref = self._reference_quaternions(x_ref)
             if self._psi_at_root:  # the shape's root frame is this same matrix of the quaternion
-                root = kin.matrix_from_quat(x[lay.quat]).tolist()
-                psi = [_node_rotation_vector(ref[n], root) for n in self._psi_nodes]
+                root = kin.matrix_rows_from_quat(*x[lay.quat].tolist())
+                psi = [_node_rotation_vector(ref[n], root) for n in self._psi_node_list]
             else:
                 rot = system.shape(x).rotations
-                psi = [_node_rotation_vector(ref[n], rot[n].tolist()) for n in self._psi_nodes]
+                psi = [_node_rotation_vector(ref[n], rot[n].tolist()) for n in self._psi_node_list]
             values[self._psi] = self._psi_average @ np.ravel(psi)
         return dict(zip(self.names, values.tolist()))
 
@@ -326,7 +328,11 @@ class MeasurementSet:
     def _reference_quaternions(self, x_ref) -> np.ndarray:
         """Unit quaternions (n_nodes lists of 4) of the reference state's node frames, kept for
         the last reference state asked (a plant's outputs refer to one state)."""
-        key = None if x_ref is None else np.asarray(x_ref, float).tobytes()
+        lay = self.system.layout
+        x_ref = None if x_ref is None else np.asarray(x_ref, float)
+        # what the reference shape depends on (q2, quaternion, position): the state's other
+        # entries need not be compared at every evaluation
+        key = None if x_ref is None else (x_ref.shape, x_ref[lay.q2].tobytes() + x_ref[lay.quat.start:].tobytes())
         cached = self._reference
         if cached is None or cached[0] != key:
             cached = (key, [_unit_quaternion(m) for m in _reference_rotations(self.system, x_ref).tolist()])
@@ -490,7 +496,11 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     """
     # scalar arithmetic on the five entries of R needed; global (x forward, y port, z up) to
     # flight-mechanics axes (x forward, y starboard, z down) is diag(1, -1, -1) on both sides
-    t_0, t_1, t_2 = kin.matrix_rows_from_quat(*np.asarray(x, float)[system.layout.quat].tolist())  # rows of T
+    quat = tuple(np.asarray(x, float)[system.layout.quat].tolist())
+    last = _LAST_ATTITUDE.get(system)
+    if last is not None and last[0] == quat:  # the envelope's check and the outputs ask at one state
+        return last[1]
+    t_0, t_1, t_2 = kin.matrix_rows_from_quat(*quat)  # rows of T
     f0, f1, f2 = _reference_frame_rows(system)  # rows of T0
 
     def entry(row, frame):  # (T T0^T)_ij = T_i . T0_j
@@ -499,7 +509,9 @@ def attitude_deg(system: AeroelasticSystem, x: np.ndarray) -> tuple[float, float
     pitch = math.asin(min(1.0, max(-1.0, entry(t_2, f0))))  # -R_20, R_20 = -(T T0^T)_20
     roll = math.atan2(entry(t_2, f1), entry(t_2, f2))
     yaw = math.atan2(-entry(t_1, f0), entry(t_0, f0))
-    return math.degrees(pitch), math.degrees(roll), math.degrees(yaw)
+    angles = math.degrees(pitch), math.degrees(roll), math.degrees(yaw)
+    _LAST_ATTITUDE[system] = (quat, angles)
+    return angles
 
 
 def alpha_deg(system: AeroelasticSystem, x: np.ndarray) -> float:

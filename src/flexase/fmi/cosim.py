@@ -428,15 +428,17 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
         def w(t: float) -> np.ndarray:
             return np.array([signals[n](t) for n in exo], dtype=float)
 
+        ctrl_cols, exo_cols = [col[n] for n in ctrl_out], [col[n] for n in exo]
+
         def record(t: float, y=None, u=None, wt=None, flag=None) -> None:
             row = np.full(len(columns), np.nan)
             row[0] = t
             if y is not None:
                 row[1:1 + len(plant_out)] = y
             if u is not None:
-                row[[col[n] for n in ctrl_out]] = u
+                row[ctrl_cols] = u
             if wt is not None and exo:
-                row[[col[n] for n in exo]] = wt
+                row[exo_cols] = wt
             if flag is not None and has_flag:
                 row[col["diverged"]] = float(flag)
             rows.write(row)

@@ -220,6 +220,7 @@ class AircraftPlant:
         if clash:
             raise PlantError(f"measurement names {sorted(clash)} clash with the plant's own outputs")
         self.input_names = input_names(mod)
+        self._input_index = {n: i for i, n in enumerate(self.input_names)}
         self.output_units = {**self.measurements.units, **RIGID_BODY_OUTPUTS}
         self._nc = len(self.system.control_names)
         self._u = np.zeros(len(self.input_names))  # deg, N, then gust m/s
@@ -282,10 +283,9 @@ class AircraftPlant:
         KeyError
             Unknown name (the message lists the inputs).
         """
-        try:
-            i = self.input_names.index(name)
-        except ValueError:
-            raise KeyError(f"no plant input {name!r}; inputs: {self.input_names}") from None
+        i = self._input_index.get(name)
+        if i is None:
+            raise KeyError(f"no plant input {name!r}; inputs: {self.input_names}")
         self._u[i] = float(value)
 
     def set_inputs(self, values: dict) -> None:
@@ -473,8 +473,10 @@ class AircraftPlant:
                 return envelope is not None and violation(system, s, np.asarray(gust(time), float), envelope) is not None
 
             envelope = self.envelope
+            g = self.parameters.gust
+            calm = not n_gust or ((g is None or g.u_g_m_s == 0.0) and self.turbulence is None)  # w(t) constant
             x1 = carried_step(rhs, t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
-                              self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL)
+                              self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL, inputs_held=calm)
             if x1 is not None:
                 self._outputs_cache = None
                 self.x, self.time = x1, t + h

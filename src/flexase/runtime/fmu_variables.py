@@ -1,5 +1,6 @@
 """Descriptions of the plant FMU's variables (``fmu_src/FlexibleAircraft.py``) that depend on
-the model: its outputs, inputs and actuator-limit parameters (name, unit, description)."""
+the model: its outputs, inputs and actuator-limit parameters (name, unit, description).
+Bundled in the plant FMU with the runtime (:data:`flexase.fmi.build.PLANT_RUNTIME`)."""
 
 from __future__ import annotations
 
