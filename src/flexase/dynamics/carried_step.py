@@ -8,8 +8,9 @@ bit for bit (the same kernel on the same arguments), and leaves the cache and co
 ``integrate`` would.  It declines (None) wherever ``integrate`` would do more than that step:
 no Jacobian or a stale one, another step size, a derivative by the inputs not yet known, the
 kernel declining or failing, a state beyond its bound or one that ``stop`` rejects.  The
-caller then calls ``integrate`` for the step, from the start: the cache is as it was, but for
-the start rate this function evaluated, which ``integrate`` then takes from it.
+caller then calls ``integrate`` for the step, from the start: the cache and the counters
+are as they were.  The rate at the start, when no earlier step left it, is evaluated in
+the compiled step's own call.
 """
 
 from __future__ import annotations
@@ -24,17 +25,15 @@ from flexase.dynamics.trbdf2 import GAMMA, STAGE
 __all__ = ["carried_step"]
 
 
-def carried_step(rhs: Callable, t0: float, tf: float, x: np.ndarray, inputs: Callable, cache: dict,
-                 fast_step: Callable, bound: np.ndarray, stop: Callable, counts: dict, *, rtol: float,
-                 atol: float, inputs_held: bool = False) -> np.ndarray | None:
-    """The state at ``tf`` of ``integrate(rhs, ..., (t0, tf), x, tf - t0, inputs=inputs,
+def carried_step(t0: float, tf: float, x: np.ndarray, inputs: Callable, cache: dict, fast_step: Callable,
+                 bound: np.ndarray, stop: Callable, counts: dict, *, rtol: float, atol: float,
+                 inputs_held: bool = False) -> np.ndarray | None:
+    """The state at ``tf`` of ``integrate(rhs, jac, (t0, tf), x, tf - t0, inputs=inputs,
     x_bound=bound, on_step=..., jacobian_cache=cache, fast_step=fast_step, rtol=rtol,
     atol=atol)``, or None where that call would do more than one compiled step.
 
     Parameters
     ----------
-    rhs : callable
-        ``rhs(t, x, v) -> (n,)``, as given to ``integrate``.
     t0, tf : float
         The step's start and end [s].
     x : ndarray (n,)
@@ -44,14 +43,14 @@ def carried_step(rhs: Callable, t0: float, tf: float, x: np.ndarray, inputs: Cal
     cache : dict
         The ``jacobian_cache`` of the run; updated as ``integrate`` updates it.
     fast_step : callable
-        The compiled step (:func:`flexase.dynamics.compiled.fast_step`).
+        The compiled step of ``integrate``'s ``rhs`` (:func:`flexase.dynamics.compiled.fast_step`).
     bound : ndarray (n,)
         Divergence bounds ``|x_i|`` (the step beyond them is declined).
     stop : callable
         ``stop(tf, x1) -> bool``: True declines the step (an envelope check).
     counts : dict
-        ``rhs_evaluations``, ``steps`` and ``solves``, incremented by what was spent (the
-        start rate also when the step is declined).
+        ``rhs_evaluations``, ``steps`` and ``solves``, incremented by the step taken
+        (unchanged by a declined one: ``integrate`` counts what it does again).
     rtol, atol : float
         Newton convergence scale.
     inputs_held : bool
@@ -63,10 +62,10 @@ def carried_step(rhs: Callable, t0: float, tf: float, x: np.ndarray, inputs: Cal
     ndarray (n,) or None
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # as integrate's run
-        return _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held)
+        return _step(t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held)
 
 
-def _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held):
+def _step(t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held):
     J = cache.get("J")
     if J is None or J.shape != (x.size, x.size) or cache.get("stale", False):
         return None
@@ -77,15 +76,10 @@ def _step(rhs, t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, a
         return None
     v0 = np.asarray(inputs(t0), float).ravel()
     carried = cache.get("rate")
+    fx = None  # the compiled step evaluates it (and a declined step leaves it to integrate)
     if (carried is not None and abs(carried[0] - t0) <= 1e-12 * max(1.0, abs(t0)) and np.array_equal(carried[1], x)
             and carried[2] is not None and np.array_equal(carried[2], v0)):
         fx = carried[3]
-    else:
-        fx = np.asarray(rhs(t0, x, v0), float).reshape(x.shape)
-        if not np.isfinite(fx).all():
-            return None  # integrate evaluates, counts and reports it
-        counts["rhs_evaluations"] += 1
-        cache["rate"] = (t0, x.copy(), v0.copy(), fx)  # for integrate, if the step is declined below
     p1 = p2 = None
     if not inputs_held:  # integrate's input predictors, from the derivatives it keeps in the cache
         vg = np.asarray(inputs(t0 + GAMMA * H), float).ravel()

@@ -20,12 +20,13 @@ from flexase.dynamics.iteration_matrix import CondensedSolver
 from flexase.dynamics.trbdf2 import GAMMA
 from flexase.structure.recovery import DeformedShape
 
-__all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments"]
+__all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments", "measurement_values"]
 
 _ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments, loop of a plant alone)
 _GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of state_gust_amplitudes after (x, w)
 _LAST_GUST = weakref.WeakKeyDictionary()  # system -> (x, w, q1g w) of the last step kernel's rate at its end
 _NOT_ASKED = np.empty(0)  # the gust amplitudes a kernel call does not return
+_OUTPUT_FORMS = weakref.WeakKeyDictionary()  # MeasurementSet -> (key of its reference, measurements_of arguments)
 
 
 class CompiledRates:
@@ -100,6 +101,33 @@ def gust_amplitudes(system, x, w):
                                              np.ascontiguousarray(w, dtype=float), *arguments)
 
 
+def measurement_values(measurements, x, x_ref=None) -> np.ndarray | None:
+    """The values (m,) of ``measurements`` (a :class:`~flexase.dynamics.measurements.MeasurementSet`,
+    in its order and units) at the state ``x`` with Psi from the reference state ``x_ref``
+    (None: the undeformed frames), by the compiled kernel; None without numba, for a system
+    on the numpy path or for measurements that are not of the kernel's linear form (then
+    ``measurements.evaluate`` gives them)."""
+    system = measurements.system
+    loaded = kernel_cache.load()
+    if loaded is None or not system.compiled:
+        return None
+    lay = system.layout
+    # the linear form's Psi is of the reference node, whose frame is its quaternion's: that is
+    # all it takes of the reference state
+    key = None if x_ref is None else np.asarray(x_ref, float)[lay.quat].tobytes()
+    form = _OUTPUT_FORMS.get(measurements)
+    if form is None or form[0] != key:
+        linear = measurements.linear_form(x_ref)
+        arguments = None if linear is None else (
+            *(np.ascontiguousarray(a, dtype=float) for a in (linear[0], linear[1], linear[2])),
+            np.ascontiguousarray(linear[3], dtype=np.int64), np.ascontiguousarray(linear[4], dtype=float),
+            int(lay.q2.start), int(lay.quat.start))
+        form = _OUTPUT_FORMS[measurements] = (key, arguments)
+    if form[1] is None:
+        return None
+    return loaded.step.measurements_of(np.ascontiguousarray(x, dtype=float), *form[1])
+
+
 def loop_arguments(data, rows_q1=None, offsets=None, rows_q2=None, psi_comp=None, psi_ref=None, y0=None, a=None,
                    b=None, c=None, d=None, u0=None, held=None, command_map=None, lower=None,
                    upper=None) -> tuple:
@@ -146,7 +174,8 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
         The controller of a closed loop (:func:`loop_arguments`).
     rate_at_end : bool
         Also return the rate at the new state, where the next step starts (a run of many
-        steps, or a plant whose inputs stay as they are for its next ``do_step``).  With a
+        steps, or a plant whose inputs stay as they are for its next ``do_step``).  A step
+        called with ``fx`` None evaluates the rate at its start itself (counted).  With a
         gust acting there, the rate's gust amplitudes serve :func:`gust_amplitudes` at that
         state (the envelope's check) without a second evaluation.
 
@@ -177,21 +206,23 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
             return None
         p1 = held if p1 is None else np.ascontiguousarray(p1, dtype=float)
         p2 = held if p2 is None else np.ascontiguousarray(p2, dtype=float)
-        w_gamma = w_end = calm
+        w_start = w_gamma = w_end = calm
         if acts:
+            if fx is None:
+                w_start = np.ascontiguousarray(gust(t), dtype=float).reshape(-1)
             w_gamma = np.ascontiguousarray(gust(t + GAMMA * h), dtype=float).reshape(-1)
             w_end = np.ascontiguousarray(gust(t + h), dtype=float).reshape(-1)
             if not data.gust_compiled:
-                if w_gamma.any() or w_end.any():
+                if w_start.any() or w_gamma.any() or w_end.any():
                     return None
-                w_gamma = w_end = calm
-            elif w_gamma.shape != (n_gust,) or w_end.shape != (n_gust,):
+                w_start = w_gamma = w_end = calm
+            elif w_start.shape != (n_gust,) or w_gamma.shape != (n_gust,) or w_end.shape != (n_gust,):
                 return None
         amplitudes = np.full(n_modes, np.nan) if rate_at_end and n_gust and w_end.any() else _NOT_ASKED
-        status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, fx, float(h), float(eta), float(kappa),
-                                                             int(max_iter), float(rtol), float(atol), u, w_gamma,
-                                                             w_end, rhs_args, loop, solve.arrays, rate_at_end,
-                                                             p1, p2, amplitudes)
+        status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, _NOT_ASKED if fx is None else fx, float(h), float(eta),
+                                                             float(kappa), int(max_iter), float(rtol), float(atol), u,
+                                                             w_start, w_gamma, w_end, rhs_args, loop, solve.arrays,
+                                                             rate_at_end, p1, p2, amplitudes)
         if status != ok:
             return None
         if amplitudes.size and not np.isnan(amplitudes[0]):  # for the envelope's check at x1 (gust_amplitudes)

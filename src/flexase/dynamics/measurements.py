@@ -82,6 +82,7 @@ QUANTITY_UNITS = {
 _EX = np.array([1.0, 0.0, 0.0])
 _FRAME_ROWS = weakref.WeakKeyDictionary()  # system -> rows of the reference node's undeformed frame
 _LAST_ATTITUDE = weakref.WeakKeyDictionary()  # system -> (quaternion, attitude_deg) of the last call
+_ALPHA_ROWS = weakref.WeakKeyDictionary()  # system -> what alpha_deg needs of it
 
 
 class MeasurementError(InputError):
@@ -521,9 +522,12 @@ def alpha_deg(system: AeroelasticSystem, x: np.ndarray) -> float:
     including the freestream of a clamped wing, excluding the gust); b2 points forward
     and b3 up, so a section sinking relative to its forward motion has alpha > 0.
     """
-    lay = system.layout
-    node = system.reference_node
-    v = system.modes.phi1[:, node, 1:3].T @ x[lay.q1]
-    if system.freestream:
-        v = v + _freestream_nodal(system)[node, 1:3]
+    rows = _ALPHA_ROWS.get(system)
+    if rows is None:  # (v2, v3) of the reference node per q1, and the freestream's: kept per system
+        node = system.reference_node
+        rows = _ALPHA_ROWS[system] = (np.ascontiguousarray(system.modes.phi1[:, node, 1:3].T),
+                                      _freestream_nodal(system)[node, 1:3].copy() if system.freestream else None)
+    v = rows[0] @ np.asarray(x, float)[system.layout.q1]
+    if rows[1] is not None:
+        v = v + rows[1]
     return math.degrees(math.atan2(-float(v[1]), float(v[0])))

@@ -156,6 +156,22 @@ def state_gust_amplitudes(x, w, phi2, compliance, lengths, nodes, parents, eleme
 
 
 @jit()
+def measurements_of(x, rows_q1, offsets, rows_q2, psi_comp, psi_ref, i_q2, i_quat):
+    """The measurements (m,) at the plant state ``x`` in the linear form of
+    :meth:`flexase.dynamics.measurements.MeasurementSet.linear_form`:
+    ``rows_q1 q1 + offsets + rows_q2 q2 + Psi_root[psi_comp]``."""
+    y = np.dot(rows_q1, x[:rows_q1.shape[1]]) + offsets
+    ne = rows_q2.shape[1]
+    if ne:
+        y += np.dot(rows_q2, x[i_q2:i_q2 + ne])
+    psi = root_rotation_vector(x[i_quat:i_quat + 4], psi_ref)
+    for j in range(y.shape[0]):
+        if psi_comp[j] >= 0:
+            y[j] += psi[psi_comp[j]]
+    return y
+
+
+@jit()
 def loop_rhs(s, u, w, rhs_args, loop, amplitudes):
     """d/dt of the state ``s``: the plant's (:func:`kernels.rhs_gust_kernel` with the inputs
     ``u`` and gust intensities ``w``) when ``loop`` has no controller, else the plant and
@@ -175,15 +191,7 @@ def loop_rhs(s, u, w, rhs_args, loop, amplitudes):
         return kernels.rhs_gust_kernel(s, u, w, amplitudes, *rhs_args)
     x = s[:n_plant]
     zc = s[n_plant:]
-    y = np.dot(rows_q1, x[:rows_q1.shape[1]]) + offsets
-    ne = rows_q2.shape[1]
-    if ne:
-        y += np.dot(rows_q2, x[i_q2:i_q2 + ne])
-    psi = root_rotation_vector(x[i_quat:i_quat + 4], psi_ref)
-    for j in range(y.shape[0]):
-        if psi_comp[j] >= 0:
-            y[j] += psi[psi_comp[j]]
-    dy = y - y0
+    dy = measurements_of(x, rows_q1, offsets, rows_q2, psi_comp, psi_ref, i_q2, i_quat) - y0
     inner = u0 + np.dot(c, zc) if nk else u0.copy()
     inner = inner + np.dot(d, dy)
     command = held + np.dot(command_map, inner)
@@ -246,7 +254,7 @@ def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, w, rhs_a
 
 
 @jit()
-def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, rhs_args, loop, solver,
+def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma, w_end, rhs_args, loop, solver,
                 want_rate, p1, p2, amplitudes):
     """One TR-BDF2 step of dx/dt = loop_rhs(x, u, w, rhs_args, loop) from (x, fx), with the
     gust intensities ``w_gamma`` (n_gust,) [m/s] at ``t + GAMMA h`` (the trapezoidal stage)
@@ -255,7 +263,8 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     Parameters
     ----------
     x, fx : (n,)
-        State and its rate at the start of the step.
+        State and its rate at the start of the step; ``fx`` (0,): evaluated here, with the
+        gust intensities ``w_start`` at ``t`` (one more rhs evaluation counted).
     h : float [s]
     eta : float
         Newton rate estimate carried from step to step.
@@ -287,6 +296,11 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_gamma, w_end, r
     :data:`OK` or the reason it declined.
     """
     counts = np.zeros(3, np.int64)
+    if fx.shape[0] == 0:
+        counts[0] += 1
+        fx = loop_rhs(x, u, w_start, rhs_args, loop, amplitudes[:0])
+        if not _all_finite(fx):
+            return _NON_FINITE, x, 0.0, eta, counts, np.zeros(0)
     dh = STAGE * h
     c1 = x + dh * fx  # trapezoidal stage to t + gamma h
     status, zg, th1, eta = _stage(GAMMA * h * fx + p1, x, c1, dh, eta, kappa, max_iter, rtol, atol, u, w_gamma,

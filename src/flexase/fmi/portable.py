@@ -42,6 +42,7 @@ except FlexaseError:  # no trim at the default parameters: the kernels compile a
     plant.initialize(False)
 for k in range(2):
     plant.do_step(0.01 * k, 0.01)
+    plant.outputs()
 if kernel_cache.load() is None:
     sys.exit("numba is not available: no compiled kernels")
 print(kernel_cache.export_cache(sys.argv[2]))

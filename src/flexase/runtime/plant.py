@@ -59,7 +59,7 @@ from flexase.aero.turbulence import turbulence_of
 from flexase.dynamics.actuators import ActuatorLimits, Actuators
 from flexase.dynamics.carried_step import carried_step
 from flexase.dynamics.envelope import DEFAULT_ENVELOPE, Envelope, Watch, violation
-from flexase.dynamics.compiled import fast_step
+from flexase.dynamics.compiled import fast_step, measurement_values
 from flexase.dynamics.integrate import AEROELASTIC_ATOL, AEROELASTIC_RTOL, integrate
 from flexase.errors import InputError, PlantError, TrimFailed
 from flexase.params import DEFAULT_MAX_STEP_S, GUST_SHAPES, MODAL_BOUND, Gust, PlantParameters
@@ -475,7 +475,7 @@ class AircraftPlant:
             envelope = self.envelope
             g = self.parameters.gust
             calm = not n_gust or ((g is None or g.u_g_m_s == 0.0) and self.turbulence is None)  # w(t) constant
-            x1 = carried_step(rhs, t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
+            x1 = carried_step(t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
                               self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL, inputs_held=calm)
             if x1 is not None:
                 self._outputs_cache = None
@@ -536,7 +536,9 @@ class AircraftPlant:
     def outputs(self) -> dict:
         """Outputs of the current state (see the module docstring), plus ``diverged``."""
         if self._outputs_cache is None:
-            out = self.measurements.evaluate(self.x, self.x_ref)
+            values = measurement_values(self.measurements, self.x, self.x_ref)  # compiled, or None
+            out = (self.measurements.evaluate(self.x, self.x_ref) if values is None
+                   else dict(zip(self.measurements.names, values.tolist())))
             pos = reference_position(self.system, self.x)
             pitch, roll, yaw = attitude_deg(self.system, self.x)
             out.update(x_ref_m=float(pos[0]), y_ref_m=float(pos[1]), z_ref_m=float(pos[2]),
