@@ -64,6 +64,7 @@ except ModuleNotFoundError:  # imported from its file, not from an FMU: the help
     sys.path.append(os.path.dirname(os.path.abspath(__file__)))
     import pyfmu_host
 
+import math  # noqa: E402
 import os  # noqa: E402
 import weakref  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -332,7 +333,7 @@ class HinfController(CheckedSlave):
         value = float(value)
         vector[i] = value
         self._u_cache = None
-        if not np.isfinite(value):
+        if not math.isfinite(value):
             self.log(f"variable '{name}' was set to {value!r}: non-finite values are rejected; "
                      f"the next doStep fails", Fmi2Status.error)
 

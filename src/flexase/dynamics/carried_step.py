@@ -97,7 +97,7 @@ def _step(t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, 
         return None
     x1, theta, eta, (n_f, _, n_solve) = done[:4]
     f1 = done[4] if len(done) > 4 else None
-    if np.any(np.abs(x1) > bound) or stop(tf, x1):
+    if (np.abs(x1) > bound).any() or stop(tf, x1):
         return None
     counts["rhs_evaluations"] += n_f
     counts["solves"] += n_solve

@@ -512,16 +512,16 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
 
         # ---- stepping (Gauss-Seidel) -----------------------------------------------
         k = 0
-        exo_port, y_port, u_port = plant.real_port(exo), plant.real_port(plant_out), plant.real_port(ctrl_out)
-        y_ctrl, ctrl_y_port, ctrl_u_port = [plant_out.index(n) for n in ctrl_in], ctrl.real_port(ctrl_in), \
-            ctrl.real_port(ctrl_out)
+        exo_port, y_port, u_port = plant.port(exo), plant.port(plant_out), plant.port(ctrl_out)
+        flag_port = plant.port(["diverged"] if has_flag else [], "Boolean")
+        y_ctrl, ctrl_y_port, ctrl_u_port = [plant_out.index(n) for n in ctrl_in], ctrl.port(ctrl_in), ctrl.port(ctrl_out)
         while status == "completed" and k < n_steps:
             t0, t1 = k * step, (k + 1) * step
             try:
                 exo_port.set(w(t0))
                 plant.call("fmi2DoStep", plant.fmu.doStep, t0, step)
                 y_all = y_port.get()
-                flag = plant.get_boolean("diverged") if has_flag else False
+                flag = bool(flag_port.get()[0]) if has_flag else False
             except StepFailed as exc:
                 status = f"diverged at t = {_fmt_t(t0)} s: {exc}"
                 break

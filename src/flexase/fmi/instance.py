@@ -12,7 +12,7 @@ import numpy as np
 
 from flexase.errors import InputError
 
-__all__ = ["Instance", "RealPort", "STATUS_LABELS", "StepFailed"]
+__all__ = ["Instance", "Port", "STATUS_LABELS", "StepFailed"]
 
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 """fmi2Status names by value."""
@@ -114,9 +114,9 @@ class Instance:
             return np.zeros(0)
         return np.array(self.call("fmi2GetReal", self.fmu.getReal, self.vrs(names)), dtype=float)
 
-    def real_port(self, names: Sequence[str]) -> "RealPort":
-        """A :class:`RealPort` of the Real variables ``names`` (for a stepping loop)."""
-        return RealPort(self, names)
+    def port(self, names: Sequence[str], kind: str = "Real") -> "Port":
+        """A :class:`Port` of the variables ``names`` of FMI type ``kind`` (for a stepping loop)."""
+        return Port(self, names, kind)
 
     def set_value(self, name: str, value) -> None:
         v = self.vars[name]
@@ -138,28 +138,34 @@ class Instance:
                 if v.causality == causality and (vtype is None or v.type == vtype)]
 
 
-class RealPort:
-    """Real variables of an instantiated :class:`Instance` read or written together, their
-    value references and value buffers built once: ``get()`` (n,) array, ``set(values)``
-    (n,); the calls raise :class:`StepFailed` as :meth:`Instance.call` does."""
 
-    def __init__(self, instance: Instance, names: Sequence[str]):
-        from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+class Port:
+    """Variables of one FMI type (``"Real"`` or ``"Boolean"``) of an instantiated
+    :class:`Instance` read or written together, their value references and value buffer
+    built once: ``get()`` (n,) array (float, or bool), ``set(values)`` (n,); the calls raise
+    :class:`StepFailed` as :meth:`Instance.call` does."""
 
+    def __init__(self, instance: Instance, names: Sequence[str], kind: str = "Real"):
+        from fmpy.fmi2 import fmi2Boolean, fmi2Real, fmi2ValueReference
+
+        if kind not in ("Real", "Boolean"):
+            raise InputError(f"port of {kind!r} variables: expected 'Real' or 'Boolean'")
         self.instance = instance
         self.size = len(names)
+        self._get, self._set = f"fmi2Get{kind}", f"fmi2Set{kind}"
         self._vrs = (fmi2ValueReference * self.size)(*instance.vrs(names))
-        self._values = (fmi2Real * self.size)()
+        self._values = ((fmi2Real if kind == "Real" else fmi2Boolean) * self.size)()
         self._view = np.ctypeslib.as_array(self._values) if self.size else np.zeros(0)
+        self._dtype = float if kind == "Real" else bool
 
     def get(self) -> np.ndarray:
         if self.size:
             fmu = self.instance.fmu
-            self.instance.call("fmi2GetReal", fmu.fmi2GetReal, fmu.component, self._vrs, self.size, self._values)
-        return self._view.copy()
+            self.instance.call(self._get, getattr(fmu, self._get), fmu.component, self._vrs, self.size, self._values)
+        return self._view.astype(self._dtype)
 
     def set(self, values) -> None:
         if self.size:
             self._view[:] = values
             fmu = self.instance.fmu
-            self.instance.call("fmi2SetReal", fmu.fmi2SetReal, fmu.component, self._vrs, self.size, self._values)
+            self.instance.call(self._set, getattr(fmu, self._set), fmu.component, self._vrs, self.size, self._values)

@@ -411,8 +411,9 @@ class AircraftPlant:
             self.initialize(False)
         if self.diverged:
             return False  # the reason of the divergence stays in self.message
-        bad = [f"{n} = {v!r}" for n, v in self.inputs.items() if not math.isfinite(v)]
-        if bad:
+        values = self._u.tolist()
+        if not all(map(math.isfinite, values)):
+            bad = [f"{n} = {v!r}" for n, v in zip(self.input_names, values) if not math.isfinite(v)]
             return self._fail(f"doStep at t = {t:g} s: non-finite input(s) {', '.join(bad)}")
         if not (math.isfinite(h) and h > 0.0 and math.isfinite(t)):
             return self._fail(f"doStep at t = {t!r} s: step size {h!r} must be positive and finite")
@@ -455,9 +456,12 @@ class AircraftPlant:
                 return system.jacobian(x, uw[:nu], uw[nu:])[0]
         # the compiled TR-BDF2 step (numba) for the steps without servo states; inputs held since
         # the last doStep are bet to stay: then the rate at the end is left for the next doStep
-        held = self._last_inputs is not None and np.array_equal(self._u, self._last_inputs)
-        self._last_inputs = self._u.copy()
-        fast = None if act.n_states else fast_step(system, u, gust=gust if n_gust else None, rate_at_end=held)
+        held = values == self._last_inputs  # lists of floats: equal values (NaN is not: refused above)
+        self._last_inputs = values
+        g = self.parameters.gust
+        steady = not n_gust or ((g is None or g.u_g_m_s == 0.0) and self.turbulence is None)  # w(t) constant
+        calm = steady and (not n_gust or self._u[-1] == 0.0)  # and zero: the compiled step needs no w(t)
+        fast = None if act.n_states else fast_step(system, u, gust=None if calm else gust, rate_at_end=held)
 
         if getattr(self, "_bound", None) is None or self._bound.size != n + act.n_states:
             bound = np.full(n + act.n_states, np.inf)
@@ -473,10 +477,8 @@ class AircraftPlant:
                 return envelope is not None and violation(system, s, np.asarray(gust(time), float), envelope) is not None
 
             envelope = self.envelope
-            g = self.parameters.gust
-            calm = not n_gust or ((g is None or g.u_g_m_s == 0.0) and self.turbulence is None)  # w(t) constant
             x1 = carried_step(t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
-                              self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL, inputs_held=calm)
+                              self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL, inputs_held=steady)
             if x1 is not None:
                 self._outputs_cache = None
                 self.x, self.time = x1, t + h
