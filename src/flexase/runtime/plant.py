@@ -473,10 +473,11 @@ class AircraftPlant:
         n_sub = max(1, int(math.ceil(h / self.parameters.max_step_s - 1e-9)))
         self._continue_run(t)
         if fast is not None and n_sub == 1:  # the common doStep: one compiled step continuing the last
+            envelope = self.envelope
+
             def outside(time, s):  # Watch's check of the state at the step's end
                 return envelope is not None and violation(system, s, np.asarray(gust(time), float), envelope) is not None
 
-            envelope = self.envelope
             x1 = carried_step(t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
                               self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL, inputs_held=steady)
             if x1 is not None:
