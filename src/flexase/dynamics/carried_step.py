@@ -4,7 +4,7 @@ its ``jacobian_cache``, without that call's set-up.
 
 A plant's ``doStep`` is most often this one step (``h <= max_step_s``, the Jacobian carried
 from the last ``doStep``).  :func:`carried_step` computes what ``integrate`` would for it,
-bit for bit (the same kernel on the same arguments), and leaves the cache and counters as
+bit for bit (the same compiled computations), and leaves the cache and counters as
 ``integrate`` would.  It declines (None) wherever ``integrate`` would do more than that step:
 no Jacobian or a stale one, another step size, a derivative by the inputs not yet known, the
 kernel declining or failing, a state beyond its bound or one that ``stop`` rejects.  The
@@ -60,6 +60,8 @@ def carried_step(t0: float, tf: float, x: np.ndarray, inputs: Callable, cache: d
     Returns
     -------
     ndarray (n,) or None
+        Numerical trouble never raises here: the step is declined, and ``integrate``
+        reports it.
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # as integrate's run
         return _step(t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, inputs_held)
