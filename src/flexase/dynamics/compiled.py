@@ -26,6 +26,8 @@ _ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments
 _GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of state_gust_amplitudes after (x, w)
 _LAST_GUST = weakref.WeakKeyDictionary()  # system -> (x, w, q1g w) of the last step kernel's rate at its end
 _NOT_ASKED = np.empty(0)  # the gust amplitudes a kernel call does not return
+_LAST_SHAPE = weakref.WeakKeyDictionary()  # system -> (x, deformed shape at x) of the envelope's last gust term
+_NO_SHAPE = (np.empty((0, 2, 6)), np.empty((0, 2, 6)), np.empty((0, 3)), np.empty((0, 3, 3)))  # computed, not given
 _OUTPUT_FORMS = weakref.WeakKeyDictionary()  # MeasurementSet -> (key of its reference, measurements_of arguments)
 
 
@@ -97,8 +99,10 @@ def gust_amplitudes(system, x, w):
         arguments = _GUST_ARGUMENTS[system] = (
             d.phi2, d.compliance, d.lengths, *d.path(), int(d.reference_node), int(d.n_nodes), int(d.i_q2),
             int(d.i_quat), d.strip_nodes, d.strip_rotation, d.gust_fit, d.gust_code, d.gust_y0, d.gust_length)
-    return loaded.step.state_gust_amplitudes(np.ascontiguousarray(x, dtype=float),
-                                             np.ascontiguousarray(w, dtype=float), *arguments)
+    x = np.array(x, dtype=float)
+    q1g, shape = loaded.step.state_gust_amplitudes(x, np.ascontiguousarray(w, dtype=float), *arguments)
+    _LAST_SHAPE[system] = (x, shape)  # the deformed shape at x, for a step that starts there (fast_step)
+    return q1g
 
 
 def measurement_values(measurements, x, x_ref=None) -> np.ndarray | None:
@@ -175,7 +179,8 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     rate_at_end : bool
         Also return the rate at the new state, where the next step starts (a run of many
         steps, or a plant whose inputs stay as they are for its next ``do_step``).  A step
-        called with ``fx`` None evaluates the rate at its start itself (counted).  With a
+        called with ``fx`` None evaluates the rate at its start itself (counted), on the deformed
+    shape the envelope's gust term left for that state (:func:`gust_amplitudes`) if any.  With a
         gust acting there, the rate's gust amplitudes serve :func:`gust_amplitudes` at that
         state (the envelope's check) without a second evaluation.
 
@@ -219,10 +224,15 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
             elif w_start.shape != (n_gust,) or w_gamma.shape != (n_gust,) or w_end.shape != (n_gust,):
                 return None
         amplitudes = np.full(n_modes, np.nan) if rate_at_end and n_gust and w_end.any() else _NOT_ASKED
+        shape = _NO_SHAPE
+        if fx is None and acts and w_start.any():  # the envelope's gust term at x left its deformed shape
+            last = _LAST_SHAPE.get(system)
+            if last is not None and np.array_equal(last[0], x[:data.size]):
+                shape = last[1]
         status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, _NOT_ASKED if fx is None else fx, float(h), float(eta),
                                                              float(kappa), int(max_iter), float(rtol), float(atol), u,
                                                              w_start, w_gamma, w_end, rhs_args, loop, solve.arrays,
-                                                             rate_at_end, p1, p2, amplitudes)
+                                                             rate_at_end, p1, p2, amplitudes, shape)
         if status != ok:
             return None
         if amplitudes.size and not np.isnan(amplitudes[0]):  # for the envelope's check at x1 (gust_amplitudes)

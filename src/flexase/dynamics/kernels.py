@@ -379,12 +379,10 @@ def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1,
                     s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map,
                     norm_gain, ref, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
                     i_q2, i_qa, i_quat, strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
-    """dx/dt of eq. 34 with the gust intensities ``w`` (n_gust,) [m/s] of compiled shapes
-    (the arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit``
-    (N, 3 S) and the shapes' ``gust_code``, ``gust_y0``, ``gust_length`` (n_gust,)):
-    :func:`rhs_kernel` when every intensity is zero (or there is no gust).  ``amplitudes``
-    (N,) receives the gust's modal velocity q1g w at the deformed shape when the gust acts
-    (the envelope's term, :func:`gust_amplitudes`); a (0,) array asks for nothing."""
+    """dx/dt of eq. 34 with the gust intensities ``w`` (n_gust,) [m/s] of compiled shapes (the
+    arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit`` (N, 3 S), the
+    shapes' ``gust_code``, ``gust_y0``, ``gust_length`` (n_gust,)): :func:`rhs_kernel` without a
+    gust.  ``amplitudes`` (N,) receives q1g w at the deformed shape ((0,): not asked for)."""
     gusting = False
     for g in range(w.shape[0]):
         if w[g] != 0.0:
@@ -395,6 +393,28 @@ def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1,
                           s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi, control_map,
                           norm_gain, ref, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b,
                           offset, i_q2, i_qa, i_quat)
+    x2g, strain = np.empty((ends.shape[0], 2, 6)), np.empty((ends.shape[0], 2, 6))
+    pos, rot = np.empty((nodal_mass.shape[0], 3)), np.empty((nodal_mass.shape[0], 3, 3))
+    _gauss_forces(x[i_q2:i_q2 + omega_e.shape[0]], phi2, x2g)
+    _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
+                       x[i_quat:i_quat + 4], x[i_quat + 4:i_quat + 7], strain, pos, rot)
+    return rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, n_controls, airspeed, freestream, phi1,
+                             phi2, n, omega_e, elastic, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights,
+                             ends, element_turn, gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights,
+                             lag_rates, kappa_phi, control_map, norm_gain, ref, compliance, lengths, nodes, parents,
+                             element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat, strip_rotation, gust_fit,
+                             gust_code, gust_y0, gust_length)
+
+
+@jit()
+def rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, n_controls, airspeed, freestream, phi1, phi2, n,
+                      omega_e, elastic, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends,
+                      element_turn, gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates,
+                      kappa_phi, control_map, norm_gain, ref, compliance, lengths, nodes, parents, element, reverse,
+                      rel_a, rel_b, offset, i_q2, i_qa, i_quat, strip_rotation, gust_fit, gust_code, gust_y0,
+                      gust_length):
+    """:func:`rhs_gust_kernel` with a gust acting, given the deformed shape of ``x`` (``x2g``,
+    ``strain``, ``pos``, ``rot``, as :func:`shape_kernel` gives them)."""
     ne = omega_e.shape[0]
     na = phi1.shape[0]
     q1a = np.empty(na)
@@ -405,14 +425,6 @@ def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1,
     n_lag = lag_rates.shape[0]
     qa = x[i_qa:i_qa + n_lag * na].reshape((n_lag, na))
     quat = x[i_quat:i_quat + 4]
-    n_el = ends.shape[0]
-    x2g = np.empty((n_el, 2, 6))
-    strain = np.empty((n_el, 2, 6))
-    pos = np.empty((nodal_mass.shape[0], 3))
-    rot = np.empty((nodal_mass.shape[0], 3, 3))
-    _gauss_forces(q2, phi2, x2g)
-    _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
-                       quat, x[i_quat + 4:i_quat + 7], strain, pos, rot)
     qstar = q1a.copy()
     q1g = gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0, gust_length)
     qstar[:n] += q1g

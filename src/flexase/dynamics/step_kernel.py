@@ -140,9 +140,10 @@ def root_rotation_vector(quat, a):
 def state_gust_amplitudes(x, w, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
                           ref, n_nodes, i_q2, i_quat, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
                           gust_length):
-    """q1g w (N,) at the deformed shape of the state ``x``: :func:`kernels.shape_kernel`
+    """(q1g w (N,), shape) at the deformed shape of the state ``x``: :func:`kernels.shape_kernel`
     then :func:`kernels.gust_amplitudes` in one call (the envelope's gust term; the
-    arguments those of the two kernels, ``n_nodes`` the number of nodes)."""
+    arguments those of the two kernels, ``n_nodes`` the number of nodes); ``shape`` is
+    (x2g, strain, pos, rot) of :func:`kernels.shape_kernel`, for a rate at ``x`` to reuse."""
     n_el = compliance.shape[0]
     x2g = np.empty((n_el, 2, 6))
     strain = np.empty((n_el, 2, 6))
@@ -151,8 +152,8 @@ def state_gust_amplitudes(x, w, phi2, compliance, lengths, nodes, parents, eleme
     kernels.shape_kernel(x[i_q2:i_q2 + phi2.shape[0]], phi2, compliance, lengths, nodes, parents, element,
                          reverse, rel_a, rel_b, offset, ref, x[i_quat:i_quat + 4], x[i_quat + 4:i_quat + 7], x2g,
                          strain, pos, rot)
-    return kernels.gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
-                                   gust_length)
+    return (kernels.gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0,
+                                    gust_length), (x2g, strain, pos, rot))
 
 
 @jit()
@@ -255,7 +256,7 @@ def _stage(predictor, base, c, dh, eta, kappa, max_iter, rtol, atol, u, w, rhs_a
 
 @jit()
 def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma, w_end, rhs_args, loop, solver,
-                want_rate, p1, p2, amplitudes):
+                want_rate, p1, p2, amplitudes, shape):
     """One TR-BDF2 step of dx/dt = loop_rhs(x, u, w, rhs_args, loop) from (x, fx), with the
     gust intensities ``w_gamma`` (n_gust,) [m/s] at ``t + GAMMA h`` (the trapezoidal stage)
     and ``w_end`` at ``t + h`` (the BDF2 stage).
@@ -264,7 +265,9 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma,
     ----------
     x, fx : (n,)
         State and its rate at the start of the step; ``fx`` (0,): evaluated here, with the
-        gust intensities ``w_start`` at ``t`` (one more rhs evaluation counted).
+        gust intensities ``w_start`` at ``t`` (one more rhs evaluation counted), on the
+        deformed shape ``shape`` of ``x`` when it is given (:func:`state_gust_amplitudes`'s;
+        arrays of size 0: computed) and a gust acts on the plant alone.
     h : float [s]
     eta : float
         Newton rate estimate carried from step to step.
@@ -298,7 +301,14 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma,
     counts = np.zeros(3, np.int64)
     if fx.shape[0] == 0:
         counts[0] += 1
-        fx = loop_rhs(x, u, w_start, rhs_args, loop, amplitudes[:0])
+        gusting = False
+        for g in range(w_start.shape[0]):
+            gusting = gusting or w_start[g] != 0.0
+        if shape[0].shape[0] and gusting and loop[7].shape[0] == 0 and loop[6].shape[0] == 0:
+            fx = kernels.rhs_gust_of_shape(x, u, w_start, amplitudes[:0], shape[0], shape[1], shape[2], shape[3],
+                                           *rhs_args)
+        else:
+            fx = loop_rhs(x, u, w_start, rhs_args, loop, amplitudes[:0])
         if not _all_finite(fx):
             return _NON_FINITE, x, 0.0, eta, counts, np.zeros(0)
     dh = STAGE * h
