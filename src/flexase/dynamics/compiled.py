@@ -27,7 +27,7 @@ _GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of stat
 _LAST_GUST = weakref.WeakKeyDictionary()  # system -> (x, w, q1g w) of the last step kernel's rate at its end
 _NOT_ASKED = np.empty(0)  # the gust amplitudes a kernel call does not return
 _LAST_SHAPE = weakref.WeakKeyDictionary()  # system -> (x, deformed shape at x) of the envelope's last gust term
-_NO_SHAPE = (np.empty((0, 2, 6)), np.empty((0, 2, 6)), np.empty((0, 3)), np.empty((0, 3, 3)))  # computed, not given
+_NO_SHAPE = (np.empty((0, 2, 6)), np.empty((0, 2, 6)), np.empty((0, 3)), np.empty((0, 3, 3)), _NOT_ASKED)  # computed
 _OUTPUT_FORMS = weakref.WeakKeyDictionary()  # MeasurementSet -> (key of its reference, measurements_of arguments)
 
 
@@ -99,9 +99,9 @@ def gust_amplitudes(system, x, w):
         arguments = _GUST_ARGUMENTS[system] = (
             d.phi2, d.compliance, d.lengths, *d.path(), int(d.reference_node), int(d.n_nodes), int(d.i_q2),
             int(d.i_quat), d.strip_nodes, d.strip_rotation, d.gust_fit, d.gust_code, d.gust_y0, d.gust_length)
-    x = np.array(x, dtype=float)
-    q1g, shape = loaded.step.state_gust_amplitudes(x, np.ascontiguousarray(w, dtype=float), *arguments)
-    _LAST_SHAPE[system] = (x, shape)  # the deformed shape at x, for a step that starts there (fast_step)
+    x, w = np.array(x, dtype=float), np.array(w, dtype=float)
+    q1g, shape = loaded.step.state_gust_amplitudes(x, w, *arguments)
+    _LAST_SHAPE[system] = (x, w, shape, q1g.copy())  # the shape and gust term at x, for a step starting there
     return q1g
 
 
@@ -180,7 +180,8 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
         Also return the rate at the new state, where the next step starts (a run of many
         steps, or a plant whose inputs stay as they are for its next ``do_step``).  A step
         called with ``fx`` None evaluates the rate at its start itself (counted), on the deformed
-    shape the envelope's gust term left for that state (:func:`gust_amplitudes`) if any.  With a
+    shape and gust term that the envelope's gust term left for that state
+    (:func:`gust_amplitudes`) if any.  With a
         gust acting there, the rate's gust amplitudes serve :func:`gust_amplitudes` at that
         state (the envelope's check) without a second evaluation.
 
@@ -228,7 +229,7 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
         if fx is None and acts and w_start.any():  # the envelope's gust term at x left its deformed shape
             last = _LAST_SHAPE.get(system)
             if last is not None and np.array_equal(last[0], x[:data.size]):
-                shape = last[1]
+                shape = (*last[2], last[3] if np.array_equal(last[1], w_start) else _NOT_ASKED)
         status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, _NOT_ASKED if fx is None else fx, float(h), float(eta),
                                                              float(kappa), int(max_iter), float(rtol), float(atol), u,
                                                              w_start, w_gamma, w_end, rhs_args, loop, solve.arrays,

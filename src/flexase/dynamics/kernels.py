@@ -398,23 +398,24 @@ def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1,
     _gauss_forces(x[i_q2:i_q2 + omega_e.shape[0]], phi2, x2g)
     _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, ref,
                        x[i_quat:i_quat + 4], x[i_quat + 4:i_quat + 7], strain, pos, rot)
-    return rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, n_controls, airspeed, freestream, phi1,
-                             phi2, n, omega_e, elastic, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights,
-                             ends, element_turn, gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights,
-                             lag_rates, kappa_phi, control_map, norm_gain, ref, compliance, lengths, nodes, parents,
-                             element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat, strip_rotation, gust_fit,
-                             gust_code, gust_y0, gust_length)
+    return rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, np.empty(0), n_controls, airspeed,
+                             freestream, phi1, phi2, n, omega_e, elastic, phi1_ref, thrust, nodal_mass,
+                             mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn, quadratic,
+                             control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, compliance,
+                             lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat,
+                             strip_rotation, gust_fit, gust_code, gust_y0, gust_length)
 
 
 @jit()
-def rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, n_controls, airspeed, freestream, phi1, phi2, n,
-                      omega_e, elastic, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends,
+def rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, q1g_w, n_controls, airspeed, freestream, phi1,
+                      phi2, n, omega_e, elastic, phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends,
                       element_turn, gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates,
                       kappa_phi, control_map, norm_gain, ref, compliance, lengths, nodes, parents, element, reverse,
                       rel_a, rel_b, offset, i_q2, i_qa, i_quat, strip_rotation, gust_fit, gust_code, gust_y0,
                       gust_length):
     """:func:`rhs_gust_kernel` with a gust acting, given the deformed shape of ``x`` (``x2g``,
-    ``strain``, ``pos``, ``rot``, as :func:`shape_kernel` gives them)."""
+    ``strain``, ``pos``, ``rot``, as :func:`shape_kernel` gives them) and q1g w there
+    (``q1g_w`` (N,) of :func:`gust_amplitudes`; (0,): computed)."""
     ne = omega_e.shape[0]
     na = phi1.shape[0]
     q1a = np.empty(na)
@@ -426,7 +427,8 @@ def rhs_gust_of_shape(x, u, w, amplitudes, x2g, strain, pos, rot, n_controls, ai
     qa = x[i_qa:i_qa + n_lag * na].reshape((n_lag, na))
     quat = x[i_quat:i_quat + 4]
     qstar = q1a.copy()
-    q1g = gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0, gust_length)
+    q1g = q1g_w if q1g_w.shape[0] == n else gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit,
+                                                             gust_code, gust_y0, gust_length)
     qstar[:n] += q1g
     if amplitudes.shape[0] == n:
         amplitudes[:] = q1g

@@ -143,7 +143,8 @@ def state_gust_amplitudes(x, w, phi2, compliance, lengths, nodes, parents, eleme
     """(q1g w (N,), shape) at the deformed shape of the state ``x``: :func:`kernels.shape_kernel`
     then :func:`kernels.gust_amplitudes` in one call (the envelope's gust term; the
     arguments those of the two kernels, ``n_nodes`` the number of nodes); ``shape`` is
-    (x2g, strain, pos, rot) of :func:`kernels.shape_kernel`, for a rate at ``x`` to reuse."""
+    (x2g, strain, pos, rot) of :func:`kernels.shape_kernel`, for a rate at ``x`` to reuse
+    (:func:`trbdf2_step`'s ``shape``, with q1g w)."""
     n_el = compliance.shape[0]
     x2g = np.empty((n_el, 2, 6))
     strain = np.empty((n_el, 2, 6))
@@ -266,8 +267,10 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma,
     x, fx : (n,)
         State and its rate at the start of the step; ``fx`` (0,): evaluated here, with the
         gust intensities ``w_start`` at ``t`` (one more rhs evaluation counted), on the
-        deformed shape ``shape`` of ``x`` when it is given (:func:`state_gust_amplitudes`'s;
-        arrays of size 0: computed) and a gust acts on the plant alone.
+        deformed shape of ``x`` and the gust's q1g w there when ``shape`` (x2g, strain, pos,
+        rot, q1g_w) gives them (:func:`state_gust_amplitudes`'s; arrays of size 0: computed;
+        ``q1g_w`` only when ``w_start`` is the intensity it was evaluated with) and a gust
+        acts on the plant alone.
     h : float [s]
     eta : float
         Newton rate estimate carried from step to step.
@@ -306,7 +309,7 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma,
             gusting = gusting or w_start[g] != 0.0
         if shape[0].shape[0] and gusting and loop[7].shape[0] == 0 and loop[6].shape[0] == 0:
             fx = kernels.rhs_gust_of_shape(x, u, w_start, amplitudes[:0], shape[0], shape[1], shape[2], shape[3],
-                                           *rhs_args)
+                                           shape[4], *rhs_args)
         else:
             fx = loop_rhs(x, u, w_start, rhs_args, loop, amplitudes[:0])
         if not _all_finite(fx):
