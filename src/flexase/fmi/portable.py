@@ -43,6 +43,15 @@ except FlexaseError:  # no trim at the default parameters: the kernels compile a
 for k in range(2):
     plant.do_step(0.01 * k, 0.01)
     plant.outputs()
+if model.boundary == "free" and plant.trim is not None:  # the gust's kernels too (a first gust step compiled them)
+    from flexase.params import Gust
+    gusty = AircraftPlant(model, n_modes=default_n_modes(model, "plant"), gust=Gust(u_g_m_s=1.0, t_g_s=1.0))
+    gusty.initialize(True)
+    flap = gusty.input_names[0]
+    for k in range(4):  # held, then moving inputs: the carried rate, then the start rate on the envelope's shape
+        gusty.set_input(flap, gusty.inputs[flap] + (0.1 if k >= 2 else 0.0))
+        gusty.do_step(0.01 * k, 0.01)
+        gusty.outputs()
 if kernel_cache.load() is None:
     sys.exit("numba is not available: no compiled kernels")
 print(kernel_cache.export_cache(sys.argv[2]))
@@ -53,7 +62,8 @@ def compile_portable_kernels(model_path: str | PathLike, dest: str | PathLike) -
     """Compile the plant's numba kernels for the generic x86-64 CPU and copy numba's
     cache files to ``dest`` (see :mod:`flexase.dynamics.kernel_cache`).
 
-    Runs a short plant of the model (trim, two steps) in a child process whose numba
+    Runs a short plant of the model (trim, two steps, and for a trimmed free-flying model four
+    steps through a gust, the inputs held then moving) in a child process whose numba
     targets the generic CPU (:func:`flexase.dynamics.kernel_cache.portable_code`); its
     cache is the user's (``<digest>_generic``), so a second build with the same kernels
     loads instead of compiling.  The child runs without ``NUMBA_CACHE_DIR``: numba would
