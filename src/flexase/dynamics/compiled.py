@@ -26,7 +26,7 @@ _ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments
 _GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of state_gust_amplitudes after (x, w)
 _LAST_GUST = weakref.WeakKeyDictionary()  # system -> (x, w, q1g w) of the last step kernel's rate at its end
 _NOT_ASKED = np.empty(0)  # the gust amplitudes a kernel call does not return
-_LAST_SHAPE = weakref.WeakKeyDictionary()  # system -> (x, deformed shape at x) of the envelope's last gust term
+_LAST_SHAPE = weakref.WeakKeyDictionary()  # system -> (x, w, shape at x, q1g w) of the last gust_amplitudes
 _NO_SHAPE = (np.empty((0, 2, 6)), np.empty((0, 2, 6)), np.empty((0, 3)), np.empty((0, 3, 3)), _NOT_ASKED)  # computed
 _OUTPUT_FORMS = weakref.WeakKeyDictionary()  # MeasurementSet -> (key of its reference, measurements_of arguments)
 
@@ -178,12 +178,11 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
         The controller of a closed loop (:func:`loop_arguments`).
     rate_at_end : bool
         Also return the rate at the new state, where the next step starts (a run of many
-        steps, or a plant whose inputs stay as they are for its next ``do_step``).  A step
-        called with ``fx`` None evaluates the rate at its start itself (counted), on the deformed
-    shape and gust term that the envelope's gust term left for that state
-    (:func:`gust_amplitudes`) if any.  With a
+        steps, or a plant whose inputs stay as they are for its next ``do_step``).  With a
         gust acting there, the rate's gust amplitudes serve :func:`gust_amplitudes` at that
-        state (the envelope's check) without a second evaluation.
+        state (the envelope's check) without a second evaluation.  A step called with ``fx``
+        None evaluates the rate at its start itself (counted), on the deformed shape and the
+        gust term that :func:`gust_amplitudes` left for that state, if it did.
 
     Returns
     -------

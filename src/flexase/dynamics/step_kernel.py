@@ -307,6 +307,7 @@ def trbdf2_step(x, fx, h, eta, kappa, max_iter, rtol, atol, u, w_start, w_gamma,
         gusting = False
         for g in range(w_start.shape[0]):
             gusting = gusting or w_start[g] != 0.0
+        # a shape is given only for a system with strips and compiled gust shapes (gust_amplitudes)
         if shape[0].shape[0] and gusting and loop[7].shape[0] == 0 and loop[6].shape[0] == 0:
             fx = kernels.rhs_gust_of_shape(x, u, w_start, amplitudes[:0], shape[0], shape[1], shape[2], shape[3],
                                            shape[4], *rhs_args)
