@@ -10,6 +10,7 @@ import pytest
 
 import flexase.runtime.plant as plant_module
 from flexase.dynamics import carried_step as carried_module
+from flexase.dynamics.kernel_cache import load
 from flexase.params import Gust
 
 pytestmark = pytest.mark.skipif(plant_module.fast_step is None, reason="never: the kernels ship with flexase")
@@ -18,7 +19,7 @@ pytestmark = pytest.mark.skipif(plant_module.fast_step is None, reason="never: t
 def _run(models_dir, n_modes, use_carried, monkeypatch, gust, steps):
     """``steps`` doSteps from the trim: the flap moved before most (a closed loop's
     commands), held for some (the bets of a held input), one half-size step at k = 15."""
-    taken = {"taken": 0, "declined": 0}
+    taken = {"taken": 0, "declined": 0, "own rate": 0, "given shape": 0}
     real = carried_module.carried_step
 
     def counting(*args, **kwargs):
@@ -38,6 +39,15 @@ def _run(models_dir, n_modes, use_carried, monkeypatch, gust, steps):
             return out if out is None or not slow else (out[0], 0.5, *out[2:])
         return reported
 
+    kernels = load().step
+    real_kernel = kernels.trbdf2_step
+
+    def kernel(*args):  # which start rates the compiled step evaluated itself, and on a given shape
+        taken["own rate"] += args[1].shape[0] == 0
+        taken["given shape"] += args[-1][0].shape[0] > 0
+        return real_kernel(*args)
+
+    monkeypatch.setattr(kernels, "trbdf2_step", kernel)
     monkeypatch.setattr(plant_module, "carried_step", counting)
     monkeypatch.setattr(plant_module, "fast_step", fast_step)
     plant = plant_module.AircraftPlant(models_dir / "flying_wing.toml", n_modes=n_modes, gust=gust)
@@ -73,6 +83,9 @@ def test_carried_steps_are_the_integrators_own(models_dir, n_modes, monkeypatch)
     # declined: the first step (no Jacobian yet), the half step and the one after it (another
     # factorisation each), the first with the gust moving (its input derivative is not known)
     assert slow[3]["taken"] == 0 and fast[3]["taken"] >= 40 - 6, fast[3]
+    # the flap moves at 30 of the 40 steps: those start without a carried rate; through the
+    # gust (0.05-0.25 s) they take the deformed shape of the envelope's gust term at their start
+    assert fast[3]["own rate"] >= 20 and fast[3]["given shape"] >= 10, fast[3]
 
 
 def test_a_step_leaving_the_envelope_is_left_to_the_integrator(models_dir, monkeypatch):

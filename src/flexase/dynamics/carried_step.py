@@ -19,7 +19,7 @@ from typing import Callable
 
 import numpy as np
 
-from flexase.dynamics.integrate import MAX_NEWTON_ITER, NEWTON_KAPPA, THETA_REFRESH
+from flexase.dynamics.integrate import MAX_NEWTON_ITER, NEWTON_KAPPA, THETA_REFRESH, carried_rate
 from flexase.dynamics.trbdf2 import GAMMA, STAGE
 
 __all__ = ["carried_step"]
@@ -77,11 +77,7 @@ def _step(t0, tf, x, inputs, cache, fast_step, bound, stop, counts, rtol, atol, 
     if lu_dh is None or not abs(dh - lu_dh) <= 1e-12 * abs(dh) or not np.isfinite(x).all():
         return None
     v0 = np.asarray(inputs(t0), float).ravel()
-    carried = cache.get("rate")
-    fx = None  # the compiled step evaluates it (and a declined step leaves it to integrate)
-    if (carried is not None and abs(carried[0] - t0) <= 1e-12 * max(1.0, abs(t0)) and np.array_equal(carried[1], x)
-            and carried[2] is not None and np.array_equal(carried[2], v0)):
-        fx = carried[3]
+    fx = carried_rate(cache, t0, x, lambda: v0)  # None: the compiled step evaluates it
     p1 = p2 = None
     if not inputs_held:  # integrate's input predictors, from the derivatives it keeps in the cache
         vg = np.asarray(inputs(t0 + GAMMA * H), float).ravel()

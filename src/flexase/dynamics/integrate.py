@@ -70,18 +70,15 @@ from flexase.dynamics.trbdf2 import GAMMA, LTE_CONSTANT, STAGE, W0, W1
 from flexase.errors import InputError
 
 __all__ = ["AEROELASTIC_ATOL", "AEROELASTIC_RTOL", "IntegrationResult", "MAX_NEWTON_ITER", "NEWTON_KAPPA",
-           "THETA_REFRESH", "integrate"]
+           "THETA_REFRESH", "carried_rate", "integrate"]
 
 MAX_NEWTON_ITER, NEWTON_KAPPA, THETA_REFRESH = 8, 0.05, 0.3
 """The default Newton settings of :func:`integrate` (module notes)."""
 
 AEROELASTIC_RTOL = 1e-6
 AEROELASTIC_ATOL = 1e-5
-"""Newton tolerances of the aeroelastic runs (the plant's steps, ``simulate``, the closed
-loop): relative to |x|, and absolute in the states' own units (modal amplitudes, lag states,
-quaternion, m).  With ``atol`` 1e-5 instead of :func:`integrate`'s 1e-8 the outputs move by
-at most 1e-5 of their peak, 10-100x below the error of the 0.01 s step itself, and a step
-takes 10-25% fewer iterations (docs/performance.md)."""
+"""Newton tolerances of the aeroelastic runs (the plant, ``simulate``, the closed loop):
+relative to |x|, absolute in the states' own units; why these, in docs/method.md."""
 
 _NUMERIC_ERRORS = (ArithmeticError, np.linalg.LinAlgError, RuntimeError)
 
@@ -97,16 +94,13 @@ class IntegrationResult:
     x : ndarray (m, n)
         States at ``t``.
     status : str
-        ``"completed"``, ``"stopped by on_step at t = ... s"`` or
-        ``"diverged at t = ... s: <reason>"``.
+        ``"completed"``, ``"stopped by on_step at t = ... s"`` or ``"diverged at t = ... s: <reason>"``.
     success : bool
         False only for a diverged run.
     n_steps : int
         Accepted steps.
-    n_jacobian_evals, n_factorisations : int
-        Jacobian evaluations and LU factorisations.
-    n_rhs_evals, n_newton_iters, n_rejected : int
-        Right-hand sides, Newton iterations, rejected or failed step attempts.
+    n_jacobian_evals, n_factorisations, n_rhs_evals, n_newton_iters, n_rejected : int
+        Jacobians, LU factorisations, right-hand sides, Newton iterations, rejected or failed steps.
     n_solves : int
         Solutions with the factorised iteration matrix.
     """
@@ -345,6 +339,18 @@ class _Solver:
             return self.step(scheme, t, x, fx, h, want_error)
 
 
+def carried_rate(cache: dict | None, t: float, x: np.ndarray, inputs_at: Callable) -> np.ndarray | None:
+    """The rate (n,) a call of :func:`integrate` left in ``cache`` (``rate``) if it ended at the
+    state ``x`` (bitwise) at the time ``t`` (to 1e-12 relative) with the inputs ``inputs_at()``
+    (bitwise; None without inputs; asked only when the state matches), else None."""
+    carried = cache.get("rate") if cache else None
+    if carried is None or not abs(carried[0] - t) <= 1e-12 * max(1.0, abs(t)) or not np.array_equal(carried[1], x):
+        return None
+    v, w = inputs_at(), carried[2]
+    same = (v is None and w is None) or (v is not None and w is not None and np.array_equal(w, v))
+    return carried[3] if same else None
+
+
 def integrate(
     rhs: Callable,
     jac: Callable | None,
@@ -392,9 +398,8 @@ def integrate(
         ``u = inputs(t)``, evaluated at every stage time and passed to ``rhs``
         and ``jac``.
     on_step : callable, optional
-        ``on_step(t, x)`` called at ``t0`` and after every accepted step;
-        returning ``True`` stops the run (status ``"stopped by on_step ..."``,
-        ``success=True``).
+        ``on_step(t, x)`` called at ``t0`` and after every accepted step; returning ``True``
+        stops the run (status ``"stopped by on_step ..."``, ``success=True``).
     x_bound : float or array_like (n,), optional
         Divergence bound: ``|x_i| > x_bound_i`` ends the run.
     scheme : {"trbdf2", "trapezoidal"}
@@ -409,15 +414,13 @@ def integrate(
         Fixed mode: halvings of a failing step before the run is declared diverged.
     max_newton_iter, newton_kappa, theta_refresh : see module notes.
     save_every : int
-        Store every ``save_every``-th accepted step (the last one is always
-        stored).
+        Store every ``save_every``-th accepted step (the last one is always stored).
     jacobian_cache : dict, optional
         Carries the Jacobian and its factorisation (``J``, ``lu``, ``lu_dh``), the Newton
         rate estimate (``eta``) and whether the Jacobian is due for a refresh (``stale``)
         from one call to the next, for a call that continues the previous one's run (drop
         ``eta`` and ``stale`` to start afresh); also the rate at the last state when the
-        last step computed it (``rate``), which a call starting at that state and time (to
-        1e-12 relative) with the same inputs uses instead of evaluating ``rhs`` (so ``rhs``
+        last step computed it (``rate``), used as :func:`carried_rate` says (so ``rhs``
         must depend on nothing else).
     condense : slice, optional
         States whose Jacobian block is diagonal (the lag states), eliminated in the solves.
@@ -500,12 +503,8 @@ def _run(rhs, jac, inputs, on_step, bound, scheme, adaptive, rtol, atol, h_min, 
         status = f"stopped by on_step at t = {t0:.6g} s"
         return result()
 
-    carried = jacobian_cache.get("rate") if jacobian_cache else None
-    if (carried is not None and abs(carried[0] - t0) <= 1e-12 * max(1.0, abs(t0)) and np.array_equal(carried[1], x)
-            and (carried[2] is None) == (inputs is None)
-            and (inputs is None or np.array_equal(carried[2], _inputs_at(t0)))):
-        fx = carried[3]  # rhs(x0, inputs(t0)) at t0 (to round-off), by the last step of the call that ended there
-    else:
+    fx = carried_rate(jacobian_cache, t0, x, lambda: _inputs_at(t0))  # of the call that ended here, or None
+    if fx is None:
         try:
             fx = S.f(t0, x)
         except _Failure as exc:
