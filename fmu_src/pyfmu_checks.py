@@ -56,6 +56,11 @@ _ACCESS = {"Real": (Real, float, float("nan")), "Integer": (Integer, int, 0),
 _NOT_SETTABLE = ("output", "calculatedParameter", "independent", "local")
 
 
+def _causality(var) -> str:
+    """The FMI causality of a pythonfmu variable, by name ("local" without one)."""
+    return var.causality.name if var.causality is not None else "local"
+
+
 def _time_tolerance(t: float) -> float:
     """How far a communication point may be from the expected one [s] (round-off of a
     host that sums its steps, or multiplies them)."""
@@ -91,8 +96,7 @@ class CheckedSlave(Fmi2Slave):
         for kind, (cls, _, _) in _ACCESS.items():
             if isinstance(var, cls):
                 self._typed[kind][0][var.value_reference] = var
-                causality = var.causality.name if var.causality is not None else "local"
-                if var.setter is not None and causality not in _NOT_SETTABLE:
+                if var.setter is not None and _causality(var) not in _NOT_SETTABLE:
                     self._typed[kind][1][var.value_reference] = var
 
     # ---- helpers ----------------------------------------------------------------------
@@ -144,7 +148,7 @@ class CheckedSlave(Fmi2Slave):
         var = self._variable(call, kind, vr)
         if var is None:
             return None
-        causality = var.causality.name if var.causality is not None else "local"
+        causality = _causality(var)
         if var.setter is None or causality in _NOT_SETTABLE:
             self.error(f"{call}: '{var.name}' is {'an' if causality[0] in 'aeiou' else 'a'} "
                        f"{causality}, which a host cannot set; ignored")
