@@ -89,7 +89,7 @@ pyfmu_host.require(Path(__file__).resolve().parent, ("numpy", "scipy"), "Flexibl
 import math  # noqa: E402
 import weakref  # noqa: E402
 
-from pyfmu_checks import CheckedSlave, unit_definitions  # noqa: E402
+from pyfmu_checks import CheckedSlave, all_finite, unit_definitions  # noqa: E402
 from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
 from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
@@ -279,7 +279,12 @@ class FlexibleAircraft(CheckedSlave):
                          "of attack within 15 deg, pitch and roll within 60 deg, rotation-induced "
                          "speed at most the airspeed); every later doStep is then refused"),
             getter=lambda: bool(me._plant is not None and me._plant.diverged)))
-        self._output_vrs = {v.value_reference: v.name for v in self.vars.values() if v.name in self._output_names}
+        # value reference -> position in the plant's output values, or input name; and the
+        # value references a host reads or writes together -> those (CheckedSlave.planned)
+        self._output_vrs = {v.value_reference: self._output_names.index(v.name) for v in self.vars.values()
+                            if v.name in self._output_names}
+        self._input_vrs = {v.value_reference: v.name for v in self.vars.values() if v.name in self._inputs}
+        self._read_plans, self._write_plans = {}, {}
         for name, (_, description) in self._limit_info.items():
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
@@ -328,6 +333,15 @@ class FlexibleAircraft(CheckedSlave):
             self.log(f"input '{name}' was set to {value!r}: non-finite values are rejected; "
                      "the next doStep fails", Fmi2Status.error)
 
+    def set_real(self, vrs, values):
+        """fmi2SetReal; a host's write of finite inputs only (before each doStep) goes at
+        once, any other write is checked one by one (CheckedSlave, which logs it)."""
+        names = self.planned(self._write_plans, vrs, self._input_vrs)
+        if names is not None and len(values) == len(names) and all_finite(values):
+            self._inputs.update(zip(names, map(float, values)))
+            return
+        super().set_real(vrs, values)
+
     # ---- the plant ------------------------------------------------------------------
     def _ensure_plant(self) -> bool:
         """Build and initialise the plant if the parameters changed; False on failure."""
@@ -346,6 +360,8 @@ class FlexibleAircraft(CheckedSlave):
                 self._model, airspeed_m_s=p["airspeed_m_s"], air_density_kg_m3=p["air_density_kg_m3"],
                 payload_kg=p["payload_kg"] if self._model.payload is not None else None,
                 n_modes=p["n_modes"], gust=gust, max_step_s=p["max_step_s"], limits=self._limits())
+            if plant.output_names != self._output_names:  # the positions in get_real's plans
+                raise RuntimeError(f"the plant's outputs {plant.output_names} are not the FMU's")
             plant.set_inputs({n: v for n, v in self._inputs.items() if math.isfinite(v)})
             plant.initialize(bool(p["start_at_trim"]), inputs_at_trim=False)  # the host's inputs stay
         except FlexaseError as exc:  # bad parameters, a model that fails, a trim that fails
@@ -407,12 +423,12 @@ class FlexibleAircraft(CheckedSlave):
 
     def get_real(self, vrs):
         """fmi2GetReal; a host's read of outputs only (after each doStep) takes them from the
-        plant's outputs at once, any other read is checked one by one (CheckedSlave)."""
-        names = self._output_vrs
-        if self._plant is not None and not self._dirty and names.keys() >= set(vrs):
+        plant's output values at once, any other read is checked one by one (CheckedSlave)."""
+        plan = None if self._plant is None or self._dirty else self.planned(self._read_plans, vrs, self._output_vrs)
+        if plan is not None:
             try:
-                values = self._plant.outputs()
-                return [float(values[names[vr]]) for vr in vrs]
+                values = self._plant.output_values()
+                return [values[i] for i in plan]
             except Exception:  # noqa: BLE001 - the checked path logs what it cannot read
                 pass
         return super().get_real(vrs)

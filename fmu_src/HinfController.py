@@ -72,7 +72,7 @@ from pathlib import Path  # noqa: E402
 pyfmu_host.require(Path(__file__).resolve().parent, ("numpy",), "HinfController FMU")
 
 import numpy as np  # noqa: E402
-from pyfmu_checks import CheckedSlave, unit_definitions  # noqa: E402
+from pyfmu_checks import CheckedSlave, all_finite, unit_definitions  # noqa: E402
 from pythonfmu import Fmi2Causality, Fmi2Variability  # noqa: E402
 from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 from pythonfmu.enums import Fmi2Initial, Fmi2Status  # noqa: E402
@@ -286,6 +286,8 @@ class HinfController(CheckedSlave):
         self._u_cache: np.ndarray | None = None
         self._zoh_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._feedthrough = [bool(np.any(self._D[i] != 0.0)) for i in range(nu)]
+        self._direct = any(self._feedthrough)  # u depends on y at once (D != 0)
+        self._fixed_finite: bool | None = None  # y0 and u0 all finite (None: not known since set)
 
         for i, name in enumerate(self._input_names):
             self.register_variable(Real(
@@ -327,6 +329,12 @@ class HinfController(CheckedSlave):
             "nz", causality=Fmi2Causality.calculatedParameter, variability=Fmi2Variability.fixed,
             initial=Fmi2Initial.calculated, description="number of controller states",
         ))
+        # value reference -> index of a measurement or a command; the value references a host
+        # reads or writes together -> those (CheckedSlave.planned)
+        vr = {v.name: v.value_reference for v in self.vars.values()}
+        self._input_index = {vr[n]: i for i, n in enumerate(self._input_names)}
+        self._output_index = {vr[n]: i for i, n in enumerate(self._output_names)}
+        self._read_plans, self._write_plans = {}, {}
 
     # ---- signal handling ------------------------------------------------------------
     def _set_vector(self, vector: np.ndarray, i: int, value, name: str) -> None:
@@ -342,7 +350,26 @@ class HinfController(CheckedSlave):
             self.error(f"parameter '{name}' is fixed: the value {value!r} set after initialisation "
                        f"is ignored (it stays {float(vector[i])!r})")
             return
+        self._fixed_finite = None
         self._set_vector(vector, i, value, name)
+
+    def set_real(self, vrs, values):
+        """fmi2SetReal; finite measurements at once (before each doStep), any other write
+        checked one by one (CheckedSlave, which logs what it rejects)."""
+        plan = self.planned(self._write_plans, vrs, self._input_index)
+        if plan is not None and len(values) == len(plan) and all_finite(values):
+            self._y[plan] = values
+            self._u_cache = None
+            return
+        super().set_real(vrs, values)
+
+    def get_real(self, vrs):
+        """fmi2GetReal; commands at once (after each doStep), any other read checked."""
+        plan = self.planned(self._read_plans, vrs, self._output_index)
+        if plan is None:
+            return super().get_real(vrs)
+        u = self._outputs().tolist()
+        return [u[i] for i in plan]
 
     def _set_enabled(self, value) -> None:
         self.enabled = bool(value)
@@ -351,13 +378,17 @@ class HinfController(CheckedSlave):
     def _outputs(self) -> np.ndarray:
         if self._u_cache is None:
             if self.enabled:
-                self._u_cache = self._u0 + self._C @ self._z + self._D @ (self._y - self._y0)
+                self._u_cache = self._u0 + self._C @ self._z
+                if self._direct:
+                    self._u_cache += self._D @ (self._y - self._y0)
             else:
                 self._u_cache = self._u0.copy()
         return self._u_cache
 
     def _non_finite(self) -> list[str]:
-        if np.isfinite(self._y.sum() + self._y0.sum() + self._u0.sum()):  # the check of every step
+        if self._fixed_finite is None:
+            self._fixed_finite = bool(np.isfinite(self._y0.sum() + self._u0.sum()))
+        if self._fixed_finite and math.isfinite(self._y.sum()):  # the check of every step
             return []
         bad = [f"{n}={float(v)!r}" for n, v in zip(self._input_names, self._y) if not np.isfinite(v)]
         bad += [f"y0.{n}={float(v)!r}" for n, v in zip(self._input_names, self._y0) if not np.isfinite(v)]
@@ -388,7 +419,7 @@ class HinfController(CheckedSlave):
             self.error(f"doStep at t = {current_time:g} s, h = {step_size:g} s rejected: no "
                        f"zero-order-hold discretisation for this step ({exc}); state kept")
             return False
-        if not np.all(np.isfinite(z_new)):
+        if not np.isfinite(z_new).all():
             self.error(f"doStep at t = {current_time:g} s: controller state became non-finite; "
                        "state kept")
             return False
@@ -426,6 +457,7 @@ class HinfController(CheckedSlave):
         self._u0 = np.array(state["u0"], dtype=float)
         self.enabled = state["enabled"]
         self._u_cache = None
+        self._fixed_finite = None
         self.restore_sequence_state(state["sequence"])
 
     # ---- modelDescription.xml -------------------------------------------------------

@@ -61,6 +61,15 @@ def _causality(var) -> str:
     return var.causality.name if var.causality is not None else "local"
 
 
+def all_finite(values) -> bool:
+    """Every one of ``values`` (numbers) is finite; False also for a sum beyond 1e308 or a
+    value that is not a number (the checked path then takes them one by one)."""
+    try:
+        return math.isfinite(sum(values))
+    except TypeError:
+        return False
+
+
 def _time_tolerance(t: float) -> float:
     """How far a communication point may be from the expected one [s] (round-off of a
     host that sums its steps, or multiplies them)."""
@@ -113,6 +122,17 @@ class CheckedSlave(Fmi2Slave):
         self.error(f"{call} ignored: not allowed in {self._phase} (only {allowed})")
 
     # ---- fmi2Get* / fmi2Set* (pythonfmu 0.7 makes any exception here fmi2Fatal) ----------
+    @staticmethod
+    def planned(plans: dict, vrs, table: dict) -> list | None:
+        """``[table[vr] for vr in vrs]``, kept in ``plans`` per tuple of ``vrs`` (at most 64:
+        the variables a host reads or writes together every step), or None if a value
+        reference is not in ``table`` (then the checked path takes the call)."""
+        key = tuple(vrs)
+        plan = plans.get(key)
+        if plan is None and len(plans) < 64 and table.keys() >= set(key):
+            plan = plans[key] = [table[vr] for vr in key]
+        return plan
+
     def _variable(self, call: str, kind: str, vr):
         """The variable of value reference ``vr`` if it has FMI type ``kind``, else None
         (logged)."""

@@ -242,6 +242,34 @@ def test_nan_input_is_rejected_and_host_survives(controller_fmu):
     fmu.freeInstance()
 
 
+def test_planned_reads_and_writes_equal_the_checked_ones(controller_fmu):
+    """Calls on the measurements only or the commands only take the slave's planned path; a
+    call that also names a parameter (y0.M2_root) the checked one, variable by variable:
+    the same bits in any order; a non-finite value in a planned write is still logged by
+    name and refused."""
+    host = Host(controller_fmu)
+    planned, checked = host.new("planned"), host.new("checked")
+    extra = host.ref("y0.M2_root")
+    rng = np.random.default_rng(3)
+    for k in range(8):
+        y = Y0 + rng.standard_normal(2)
+        planned.setReal(host.vr(IN), list(y))
+        checked.setReal(host.vr(IN[::-1]) + [extra], list(y[::-1]) + [Y0[1]])
+        assert planned.getReal(host.vr(OUT)) == checked.getReal(host.vr(OUT) + [extra])[:-1]
+        assert planned.getReal(host.vr(OUT[::-1])) == planned.getReal(host.vr(OUT))[::-1]
+        planned.doStep(k * 0.01, 0.01)
+        checked.doStep(k * 0.01, 0.01)
+    assert planned.getReal(host.vr(OUT)) == checked.getReal(host.vr(OUT) + [extra])[:-1]
+    assert not host.errors("planned")
+    assert host.errors("checked") and all("y0.M2_root" in m for m in host.errors("checked"))
+    planned.setReal(host.vr(IN), [math.nan, Y0[1]])
+    assert any("v3_mid" in m for m in host.errors("planned"))
+    assert fmi_status(planned.doStep, 0.08, 0.01) == 2  # fmi2Discard
+    for fmu in (planned, checked):
+        fmu.terminate()
+        fmu.freeInstance()
+
+
 def test_fmu_state_get_set_and_serialize(controller_fmu):
     host = Host(controller_fmu)
     fmu = host.new("state")

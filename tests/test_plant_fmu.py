@@ -343,6 +343,39 @@ def test_two_plant_fmus_in_one_process_do_not_interfere(wing_fmu, goland_fmu):
     np.testing.assert_array_equal(np.array(both_g), alone_g)
 
 
+def test_planned_reads_and_writes_equal_the_checked_ones(wing_fmu):
+    """A host's calls on inputs only or outputs only take the slave's planned path; a call
+    that also names another variable (here the fixed parameter max_step_s) takes the
+    checked one, variable by variable.  Both give the same bits, in any order of the
+    value references; a non-finite value in a planned write is still logged by name and
+    refused at doStep."""
+    host = Host(wing_fmu)
+    rng = np.random.default_rng(7)
+    commands = 0.5 * rng.standard_normal((6, 3))
+    names = ["flap_symmetric_deg", "flap_differential_deg", "gust_velocity_m_s"]
+    extra = host.ref("max_step_s")
+    planned, checked = host.new("planned", FAST), host.new("checked", FAST)
+    step = planned.getReal([extra])[0]
+    rows_p, rows_c = [], []
+    for k, values in enumerate(commands):
+        planned.setReal(host.vr(names), list(values))
+        checked.setReal(host.vr(names[::-1]) + [extra], list(values[::-1]) + [step])
+        planned.doStep(k * 0.01, 0.01)
+        checked.doStep(k * 0.01, 0.01)
+        rows_p.append(planned.getReal(host.vr(WING_OUTPUTS)))
+        rows_c.append(checked.getReal(host.vr(WING_OUTPUTS[::-1]) + [extra])[:-1][::-1])
+        assert planned.getReal(host.vr(WING_OUTPUTS[::-1])) == rows_p[-1][::-1]
+    np.testing.assert_array_equal(rows_p, rows_c)
+    assert np.ptp(np.array(rows_p)[:, 0]) > 0.0  # the inputs moved the outputs
+    assert host.errors("checked") and all("max_step_s" in m for m in host.errors("checked"))  # fixed parameter
+    assert not host.errors("planned")
+    planned.setReal(host.vr(names), [0.0, math.inf, 0.0])
+    assert any("flap_differential_deg" in m for m in host.errors("planned"))
+    assert fmi_status(planned.doStep, 6 * 0.01, 0.01) == 2  # fmi2Discard
+    _close(planned)
+    _close(checked)
+
+
 def test_fresh_process_uses_the_bundled_package(goland_fmu, tmp_path):
     """Without flexase on the path the FMU imports its bundled copy, and a second FMU
     still runs after the first one (and its unpacked folder) is gone."""

@@ -519,7 +519,7 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
             t0, t1 = k * step, (k + 1) * step
             try:
                 exo_port.set(w(t0))
-                plant.call("fmi2DoStep", plant.fmu.doStep, t0, step)
+                plant.do_step(t0, step)
                 y_all = y_port.get()
                 flag = bool(flag_port.get()[0]) if has_flag else False
             except StepFailed as exc:
@@ -528,7 +528,7 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
             w1 = w(t1)
             try:
                 ctrl_y_port.set(y_all[y_ctrl])
-                ctrl.call("fmi2DoStep", ctrl.fmu.doStep, t0, step)
+                ctrl.do_step(t0, step)
                 u = ctrl_u_port.get()
                 u_port.set(u)
             except StepFailed as exc:

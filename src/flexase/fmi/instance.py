@@ -97,10 +97,28 @@ class Instance:
         try:
             return func(*args)
         except FMICallException as exc:
-            self.worst_status = max(self.worst_status, exc.status)
-            label = STATUS_LABELS[exc.status] if 0 <= exc.status < 6 else str(exc.status)
-            detail = f" ({self.last_message})" if self.last_message else ""
-            raise StepFailed(f"{self.role} {what} returned {label}{detail}") from None
+            self.failed(what, exc.status)
+
+    def failed(self, what: str, status: int):
+        """Raise :class:`StepFailed` for the call ``what`` that returned ``status`` (above
+        fmi2Warning), with the FMU's last logged message."""
+        self.worst_status = max(self.worst_status, status)
+        label = STATUS_LABELS[status] if 0 <= status < 6 else str(status)
+        detail = f" ({self.last_message})" if self.last_message else ""
+        raise StepFailed(f"{self.role} {what} returned {label}{detail}") from None
+
+    def c_function(self, name: str):
+        """The instantiated FMU's C function ``name`` as fmpy declares it (ctypes), for a
+        stepping loop: it returns the fmi2Status, which the caller checks (> 1:
+        :meth:`failed`)."""
+        return getattr(self.fmu.dll, name)
+
+    def do_step(self, t: float, h: float) -> None:
+        """``fmi2DoStep(t, h)`` (no FMU state set before ``t``); raises :class:`StepFailed`
+        as :meth:`call` does."""
+        status = self.c_function("fmi2DoStep")(self.fmu.component, t, h, 1)
+        if status > 1:
+            self.failed("fmi2DoStep", status)
 
     def vrs(self, names: Sequence[str]) -> list[int]:
         return [self.vars[n].valueReference for n in names]
@@ -157,15 +175,19 @@ class Port:
         self._values = ((fmi2Real if kind == "Real" else fmi2Boolean) * self.size)()
         self._view = np.ctypeslib.as_array(self._values) if self.size else np.zeros(0)
         self._dtype = float if kind == "Real" else bool
+        self._component = instance.fmu.component
+        self._c_get, self._c_set = instance.c_function(self._get), instance.c_function(self._set)
 
     def get(self) -> np.ndarray:
         if self.size:
-            fmu = self.instance.fmu
-            self.instance.call(self._get, getattr(fmu, self._get), fmu.component, self._vrs, self.size, self._values)
+            status = self._c_get(self._component, self._vrs, self.size, self._values)
+            if status > 1:
+                self.instance.failed(self._get, status)
         return self._view.astype(self._dtype)
 
     def set(self, values) -> None:
         if self.size:
             self._view[:] = values
-            fmu = self.instance.fmu
-            self.instance.call(self._set, getattr(fmu, self._set), fmu.component, self._vrs, self.size, self._values)
+            status = self._c_set(self._component, self._vrs, self.size, self._values)
+            if status > 1:
+                self.instance.failed(self._set, status)

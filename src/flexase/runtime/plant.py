@@ -216,6 +216,7 @@ class AircraftPlant:
         self.system = AeroelasticSystem(self.structure, modes, gust_shapes=shapes)
         self.turbulence = turbulence_of(p.gust, p.airspeed_m_s, p.max_step_s)  # von Karman record, or None
         self.measurements = MeasurementSet(self.system)
+        self._output_index = {n: i for i, n in enumerate([*self.measurements.names, *RIGID_BODY_OUTPUTS])}
         clash = set(self.measurements.names) & (set(RIGID_BODY_OUTPUTS) | {"diverged"})
         if clash:
             raise PlantError(f"measurement names {sorted(clash)} clash with the plant's own outputs")
@@ -534,30 +535,31 @@ class AircraftPlant:
     @property
     def output_names(self) -> list[str]:
         """Real output names: measurements, then :data:`RIGID_BODY_OUTPUTS`."""
-        return list(self.measurements.names) + list(RIGID_BODY_OUTPUTS)
+        return list(self._output_index)
 
     def outputs(self) -> dict:
         """Outputs of the current state (see the module docstring), plus ``diverged``."""
+        return {**dict(zip(self.output_names, self.output_values())), "diverged": bool(self.diverged)}
+
+    def output_values(self) -> list[float]:
+        """The values of :attr:`output_names` at the current state, in that order (kept
+        until the state changes: read only)."""
         if self._outputs_cache is None:
             values = measurement_values(self.measurements, self.x, self.x_ref)  # compiled, or None
-            out = (self.measurements.evaluate(self.x, self.x_ref) if values is None
-                   else dict(zip(self.measurements.names, values.tolist())))
-            pos = reference_position(self.system, self.x)
-            pitch, roll, yaw = attitude_deg(self.system, self.x)
-            out.update(x_ref_m=float(pos[0]), y_ref_m=float(pos[1]), z_ref_m=float(pos[2]),
-                       pitch_deg=pitch, roll_deg=roll, yaw_deg=yaw,
-                       alpha_ref_deg=alpha_deg(self.system, self.x))
+            out = (list(self.measurements.evaluate(self.x, self.x_ref).values()) if values is None
+                   else values.tolist())
+            out += reference_position(self.system, self.x).tolist()
+            out += attitude_deg(self.system, self.x)
+            out.append(alpha_deg(self.system, self.x))
             self._outputs_cache = out
-        return {**self._outputs_cache, "diverged": bool(self.diverged)}
+        return self._outputs_cache
 
     def output(self, name: str) -> float:
         """One value of :meth:`outputs` (``diverged`` a bool), without building the dict
         (an FMU host reads the outputs one by one)."""
         if name == "diverged":
             return bool(self.diverged)
-        if self._outputs_cache is None:
-            self.outputs()
-        return self._outputs_cache[name]
+        return self.output_values()[self._output_index[name]]
 
     # ----------------------------------------------------------------------- state
     def get_state(self) -> PlantState:
