@@ -547,6 +547,33 @@ def test_a_client_that_connects_after_the_deadline_is_closed(monkeypatch):
             closed.set()
 
     monkeypatch.setattr(distributed, "Client", SlowClient)
-    with pytest.raises(ClusterError, match="no Dask scheduler answered within 0.1 s"):
-        cluster.connect("tcp://127.0.0.1:9", timeout_s=0.1)
+    with socket.socket() as listener:  # accepts connections and never answers
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(4)
+        with pytest.raises(ClusterError, match="no Dask scheduler answered within 0.1 s"):
+            cluster.connect(f"tcp://127.0.0.1:{listener.getsockname()[1]}", timeout_s=0.1)
     assert made.wait(5.0) and closed.wait(5.0)
+
+
+def test_a_refused_connection_is_reported_at_once(monkeypatch):
+    """Nothing listening at the address: connect() says so without waiting for the Client,
+    which retries a refused address until its timeout (here one that waits until
+    released)."""
+    import distributed
+
+    release = threading.Event()
+
+    class RetryingClient:
+        def __init__(self, address, timeout):
+            release.wait(30.0)
+            raise OSError("timed out")
+
+    monkeypatch.setattr(distributed, "Client", RetryingClient)
+    with socket.socket() as probe:  # a port that was free a moment ago
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    try:
+        with pytest.raises(ClusterError, match=f"connection refused: nothing listens on 127.0.0.1:{port}"):
+            cluster.connect(f"tcp://127.0.0.1:{port}", timeout_s=5.0)
+    finally:
+        release.set()

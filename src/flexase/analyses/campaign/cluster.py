@@ -11,6 +11,7 @@ a case's result: the cases it interrupted stay unrecorded and a rerun runs them.
 from __future__ import annotations
 
 import logging
+import socket
 import threading
 import time
 from urllib.parse import urlsplit
@@ -86,18 +87,36 @@ def connect(scheduler: str, timeout_s: float | None = None):
     # it in a daemon thread and stop waiting for it at the deadline.
     thread = threading.Thread(target=attempt, name="flexase-connect", daemon=True)
     thread.start()
-    thread.join(timeout_s + 2.0)
+    thread.join(min(1.0, timeout_s + 2.0))
+    parts = urlsplit(address)  # not connected within a second: Client() retries a refused
+    refused = thread.is_alive() and _refused(parts.hostname, parts.port)  # address until the timeout
+    if not refused:
+        thread.join(max(0.0, timeout_s + 1.0))
     with lock:
         if "client" in box:
             return box["client"]
         box["abandoned"] = True
-    if "error" in box and isinstance(box["error"], MemoryError):
+    if refused:
+        reason = f"connection refused: nothing listens on {parts.hostname}:{parts.port}"
+    elif "error" in box and isinstance(box["error"], MemoryError):
         reason = "it answered something that is not the Dask protocol"
     elif "error" in box:
         reason = f"{type(box['error']).__name__}: {' '.join(str(box['error']).split())[:200]}"
     else:
         reason = f"no Dask scheduler answered within {timeout_s:g} s"
     raise ClusterError(f"--scheduler {scheduler}: cannot connect ({reason})")
+
+
+def _refused(host: str, port: int) -> bool:
+    """A TCP connection to ``host:port`` is refused at once (nothing listens there); False
+    when it opens, or for a silent or unreachable address (the Client's timeout decides)."""
+    try:
+        with socket.create_connection((host, port), timeout=1.0):
+            return False
+    except ConnectionRefusedError:
+        return True
+    except OSError:
+        return False
 
 
 def quiet_dask_logs() -> None:
