@@ -81,6 +81,13 @@ class CompiledRates:
         return dx
 
 
+def _same_bits(kept: np.ndarray, a) -> bool:
+    """``a`` has the shape and the very bits of the float array ``kept`` (what a reuse at a
+    state needs; 10x cheaper than ``np.array_equal``, and stricter: -0.0 is not 0.0)."""
+    a = np.asarray(a, dtype=float)
+    return a.shape == kept.shape and a.tobytes() == kept.tobytes()
+
+
 def gust_amplitudes(system, x, w):
     """q1g w (N,): the modal velocity of the gust intensities ``w`` (n_gust,) [m/s] at the
     deformed shape of the state ``x`` (``system.gust_matrix(...)[0] @ w``) by the compiled
@@ -92,7 +99,7 @@ def gust_amplitudes(system, x, w):
     if not d.gust_compiled or np.shape(w) != d.gust_code.shape:
         return None
     last = _LAST_GUST.get(system)  # a step that ended at x evaluated them with its rate there
-    if last is not None and np.array_equal(last[0], x) and np.array_equal(last[1], w):
+    if last is not None and _same_bits(last[0], x) and _same_bits(last[1], w):
         return last[2].copy()
     arguments = _GUST_ARGUMENTS.get(system)
     if arguments is None:  # built once per system: the envelope asks after every step
@@ -227,8 +234,8 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
         shape = _NO_SHAPE
         if fx is None and acts and w_start.any():  # the envelope's gust term at x left its deformed shape
             last = _LAST_SHAPE.get(system)
-            if last is not None and np.array_equal(last[0], x[:data.size]):
-                shape = (*last[2], last[3] if np.array_equal(last[1], w_start) else _NOT_ASKED)
+            if last is not None and _same_bits(last[0], x[:data.size]):
+                shape = (*last[2], last[3] if _same_bits(last[1], w_start) else _NOT_ASKED)
         status, x1, theta, eta_new, counts, f1 = trbdf2_step(x, _NOT_ASKED if fx is None else fx, float(h), float(eta),
                                                              float(kappa), int(max_iter), float(rtol), float(atol), u,
                                                              w_start, w_gamma, w_end, rhs_args, loop, solve.arrays,
