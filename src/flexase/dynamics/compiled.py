@@ -202,15 +202,15 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
     u = np.ascontiguousarray(u, dtype=float)
     arguments = _ARGUMENTS.get(system)
     if arguments is None:  # built once per system: a plant builds a step per do_step
-        arguments = _ARGUMENTS[system] = (data.gust_rhs_arguments(), loop_arguments(data))
-    rhs_args = arguments[0]
-    loop = arguments[1] if loop is None else loop
-    size = data.size + loop[7].shape[0]
+        own = loop_arguments(data)
+        arguments = _ARGUMENTS[system] = (data.gust_rhs_arguments(), own, np.zeros(data.size + own[7].shape[0]),
+                                          np.zeros(len(data.gust_code) if data.gust_compiled else 0))
+    rhs_args, calm = arguments[0], arguments[3]  # calm: no gust at any time (read only)
+    loop, held = (arguments[1], arguments[2]) if loop is None else (loop, np.zeros(data.size + loop[7].shape[0]))
+    size = held.shape[0]  # held: the predictors' input terms of a step with the inputs held (read only)
     acts = gust is not None and data.gust
-    n_gust = len(data.gust_code) if data.gust_compiled else 0
-    calm = np.zeros(n_gust)
+    n_gust = calm.shape[0]
     n_modes = data.n_modes
-    held = np.zeros(size)  # the predictors' input terms of a step with the inputs held (read only)
     trbdf2_step, ok = loaded.step.trbdf2_step, loaded.step.OK
 
     def step(t, x, fx, h, solve, eta, kappa, max_iter, rtol, atol, p1=None, p2=None):

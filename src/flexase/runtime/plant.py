@@ -296,9 +296,8 @@ class AircraftPlant:
 
     def system_inputs(self) -> tuple[np.ndarray, float]:
         """(u for the system [rad, N], external gust intensity [m/s])."""
-        u = self._u[:-1].copy()
-        u[:self._nc] = np.radians(u[:self._nc])
-        return u, float(self._u[-1])
+        values, nc = self._u.tolist(), self._nc  # scalar degrees to radians: math.radians is np.radians
+        return np.array([*map(math.radians, values[:nc]), *values[nc:-1]], dtype=float), values[-1]
 
     def gust_intensity(self, t: float) -> float:
         """Total gust intensity [m/s] at time ``t`` [s] (DARPA gust or von Karman turbulence,
