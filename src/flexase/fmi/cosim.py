@@ -419,7 +419,6 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
                  **{n: variable_unit(ctrl.vars[n]) or variable_unit(plant.vars[n]) for n in ctrl_out}}
         if has_flag:
             origin["diverged"], units["diverged"] = "flag", ""
-        col = {n: j for j, n in enumerate(columns)}
         rows = RowWriter(None if out is None else out / "cosim.csv", [f"{n} [{units.get(n, '')}]" for n in columns])
         status = "completed"
         operating_point: dict[str, float] = {}
@@ -428,20 +427,14 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
         def w(t: float) -> np.ndarray:
             return np.array([signals[n](t) for n in exo], dtype=float)
 
-        ctrl_cols, exo_cols = [col[n] for n in ctrl_out], [col[n] for n in exo]
+        missing = {"y": np.full(len(plant_out), np.nan), "u": np.full(len(ctrl_out), np.nan),
+                   "w": np.full(len(exo), np.nan)}
+        flag_part = [float("nan")] * has_flag
 
-        def record(t: float, y=None, u=None, wt=None, flag=None) -> None:
-            row = np.full(len(columns), np.nan)
-            row[0] = t
-            if y is not None:
-                row[1:1 + len(plant_out)] = y
-            if u is not None:
-                row[ctrl_cols] = u
-            if wt is not None and exo:
-                row[exo_cols] = wt
-            if flag is not None and has_flag:
-                row[col["diverged"]] = float(flag)
-            rows.write(row)
+        def record(t: float, y=None, u=None, wt=None, flag=None) -> None:  # columns: time, y, u, w, flag
+            rows.write(np.concatenate(([t], missing["y"] if y is None else y, missing["u"] if u is None else u,
+                                       missing["w"] if wt is None or not exo else wt,
+                                       flag_part if flag is None else [float(flag)] * has_flag)))
 
         # ---- initialisation (handshake, see module docstring) ----------------------
         try:
