@@ -83,7 +83,7 @@ class CompiledRates:
 
 def _same_bits(kept: np.ndarray, a) -> bool:
     """``a`` has the shape and the very bits of the float array ``kept`` (what a reuse at a
-    state needs; 10x cheaper than ``np.array_equal``, and stricter: -0.0 is not 0.0)."""
+    state needs; cheaper than ``np.array_equal``, and stricter: -0.0 is not 0.0)."""
     a = np.asarray(a, dtype=float)
     return a.shape == kept.shape and a.tobytes() == kept.tobytes()
 
