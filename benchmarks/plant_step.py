@@ -14,8 +14,8 @@ trims the aircraft and times 0.01 s communication steps (CPU time):
 and, for each, the FMU side (built once into a temporary folder with
 :mod:`flexase.fmi.build`): the plant FMU through fmpy (plant scenarios, in
 alternating blocks with the in-process plant) or the plant and controller FMUs
-through :func:`flexase.fmi.cosim.cosimulate` (closed-loop scenarios: three runs, each after
-an in-process one; the ratio is the median of the three pairs').  The step cost is the
+through :func:`flexase.fmi.cosim.cosimulate` (closed-loop scenarios: ``ROUNDS`` = 5 runs, each
+after an in-process one; the ratio is the median of the five pairs').  The step cost is the
 median over blocks of 40 steps of their mean.  Prints per case the CPU ms per step, the real-time factor (0.01 s over the
 step's CPU time), right-hand sides and linear solves per step, the trim's CPU
 seconds (plant scenarios) and the FMU's step and its ratio to the in-process one.
@@ -61,7 +61,7 @@ STEPS_PER_BLOCK = 40
 SCENARIOS = ("flap", "gust", "closed_loop", "closed_loop_gust")
 GUST_U_G_M_S, GUST_T_G_S = 2.0, 5.0
 CLOSED_LOOP_T_S = 0.05 + BLOCKS * STEPS_PER_BLOCK * STEP_S  # a few warm-up steps, then the blocks
-ROUNDS = 3
+ROUNDS = 5
 """Alternating runs of the in-process loop and the FMU pair per closed-loop case."""
 
 
