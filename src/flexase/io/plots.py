@@ -411,6 +411,7 @@ def plot_cosim_result(result, out_dir: str | PathLike | None = None, *, prefix: 
                 ax.plot(t, drawable(result[name]), marker="." if len(t) < 3 else None)
                 unit = result.units.get(name, "")
                 ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+                ax.ticklabel_format(axis="y", useOffset=False)  # 37.34547, not 1e-5 + 3.7345e1
                 ax.grid(True, alpha=0.3)
             axes[-1].set_xlabel("time [s]")
             fig.suptitle(f"{origin}s -- {result.status}", fontsize=10)
