@@ -279,12 +279,11 @@ class FlexibleAircraft(CheckedSlave):
                          "of attack within 15 deg, pitch and roll within 60 deg, rotation-induced "
                          "speed at most the airspeed); every later doStep is then refused"),
             getter=lambda: bool(me._plant is not None and me._plant.diverged)))
-        # value reference -> position in the plant's output values, or input name; and the
-        # value references a host reads or writes together -> those (CheckedSlave.planned)
+        # value reference -> position in the plant's output values, or input name (the tables
+        # of CheckedSlave.planned)
         self._output_vrs = {v.value_reference: self._output_names.index(v.name) for v in self.vars.values()
                             if v.name in self._output_names}
         self._input_vrs = {v.value_reference: v.name for v in self.vars.values() if v.name in self._inputs}
-        self._read_plans, self._write_plans = {}, {}
         for name, (_, description) in self._limit_info.items():
             self.register_variable(Real(
                 name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,

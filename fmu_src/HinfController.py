@@ -329,12 +329,10 @@ class HinfController(CheckedSlave):
             "nz", causality=Fmi2Causality.calculatedParameter, variability=Fmi2Variability.fixed,
             initial=Fmi2Initial.calculated, description="number of controller states",
         ))
-        # value reference -> index of a measurement or a command; the value references a host
-        # reads or writes together -> those (CheckedSlave.planned)
+        # value reference -> index of a measurement or a command (the tables of CheckedSlave.planned)
         vr = {v.name: v.value_reference for v in self.vars.values()}
         self._input_index = {vr[n]: i for i, n in enumerate(self._input_names)}
         self._output_index = {vr[n]: i for i, n in enumerate(self._output_names)}
-        self._read_plans, self._write_plans = {}, {}
 
     # ---- signal handling ------------------------------------------------------------
     def _set_vector(self, vector: np.ndarray, i: int, value, name: str) -> None:

@@ -86,6 +86,9 @@ class CheckedSlave(Fmi2Slave):
         self._refusal: str | None = None  # set by an invalid fmi2SetFMUstate
         # FMI type -> ({vr: variable}, {vr: variable a host may set}), filled by register_variable
         self._typed = {kind: ({}, {}) for kind in _ACCESS}
+        # the value references a host reads / writes together -> what they map to (planned)
+        self._read_plans: dict[tuple, list] = {}
+        self._write_plans: dict[tuple, list] = {}
 
     def register_variable(self, var, nested: bool = True):
         """pythonfmu's, with the default getter and setter (an attribute of the same name)

@@ -538,7 +538,7 @@ class AircraftPlant:
 
     def outputs(self) -> dict:
         """Outputs of the current state (see the module docstring), plus ``diverged``."""
-        return {**dict(zip(self.output_names, self.output_values())), "diverged": bool(self.diverged)}
+        return dict(zip(self.output_names, self.output_values()), diverged=bool(self.diverged))
 
     def output_values(self) -> list[float]:
         """The values of :attr:`output_names` at the current state, in that order (kept
