@@ -15,7 +15,8 @@ fresh folder with ``workers = 1`` and ``workers = 2``, alternately,
   campaign given ``[fmu]`` files uses them, so the runs time the cases alone;
 * CPU: the workers' CPU seconds per case and the share of their wall time that was CPU
   (below 1 when the machine's other processes take the cores), and this process's CPU
-  seconds (it reads the spec and writes rows: it does not build, trim or simulate).
+  seconds (it reads the spec and writes rows: it does not build, trim or simulate);
+* the machine's speed before and after the runs (``probe_s``, ``benchmarks/machine_probe.py``).
 
     python benchmarks/campaign.py [--repeat 2] [--t-end 3] [--cases 6] [--n-modes 16] [--step 0.05]
                                   [--route in-process|fmu] [--json]
@@ -73,6 +74,10 @@ def markdown(records) -> str:
             lines.append(f"| {r['route']} | {r['n_modes']} | {r['t_end_s']:g} | {r['step_s']:g} | {w} | "
                          f"{b['cases_per_min']:.2f} | {b['worker_cpu_s']:.1f} | {b['simulation_s']:.1f} | "
                          f"{b['cpu_share']:.2f} | {r['speedup_2_workers']:.2f}x |")
+    probes = [f"{r['route']} {r['probe_s']['before']:.2f} / {r['probe_s']['after']:.2f} s" for r in records
+              if "probe_s" in r]
+    if probes:
+        lines += ["", f"Machine probe before / after (`benchmarks/machine_probe.py`): {'; '.join(probes)}."]
     return "\n".join(lines) + "\n"
 
 
@@ -110,6 +115,8 @@ def main() -> None:
         print(table, end="")
         return
 
+    from machine_probe import probe_s
+
     from flexase.analyses.campaign import spec_from_dict
     from flexase.analyses.design import design_controller_file
 
@@ -135,6 +142,7 @@ def main() -> None:
         print(f"{len(spec.cases())} cases of {args.t_end:g} s ({args.n_modes} modes, step {args.step:g} s, route "
               f"{args.route}); {os.cpu_count()} cores, "
               f"load average {os.getloadavg()[0]:.1f}")
+        probe_before = probe_s()
         runs = {1: [], 2: []}
         for _ in range(args.repeat):
             for workers in (1, 2):
@@ -156,6 +164,8 @@ def main() -> None:
                                 ("worker CPU / worker wall", "cpu_share", "{:12.2f}"),
                                 ("this process's CPU [s]", "parent_cpu_s", "{:12.2f}")):
             print(f"{label:32s}" + "".join(fmt.format(best[w][key]) for w in (1, 2)))
+        probes = {"before": probe_before, "after": probe_s()}
+        print(f"{'machine probe before / after [s]':32s}{probes['before']:12.2f}{probes['after']:12.2f}")
         ratio = best[2]["cases_per_min"] / best[1]["cases_per_min"]
         cpu_bound = min(2.0, best[2]["cpu_share"] * 2 / max(best[1]["cpu_share"], 1e-9))
         print(f"\n2 workers / 1 worker: {ratio:.2f}x cases per minute (target >= 1.7x on 2 idle cores); "
@@ -163,7 +173,7 @@ def main() -> None:
         if args.json:
             print(json.dumps({"n_modes": args.n_modes, "t_end_s": args.t_end, "step_s": args.step,
                               "route": args.route, "speedup_2_workers": ratio, "cpu_bound_speedup": cpu_bound,
-                              "fmu_build_s": build_s,
+                              "fmu_build_s": build_s, "probe_s": probes,
                               "best": {str(w): best[w] for w in best}}))
     finally:
         shutil.rmtree(folder, ignore_errors=True)

@@ -74,16 +74,20 @@ def case(n: int) -> dict:
 
 def markdown(records) -> str:
     """``(code, record)`` pairs of ``--json`` outputs as a markdown table."""
+    probes = [f"{code}: {r['probe_s']['before']:.2f} / {r['probe_s']['after']:.2f} s" for code, r in records
+              if "probe_s" in r]
     lines = ["CPU ms per 0.01 s step (best / median of 8 alternating blocks of 25 steps), flying wing at trim,",
-             "1 deg flap; gust: DARPA 2 m/s, t_g 5 s.", "",
+             "1 deg flap; gust: DARPA 2 m/s, t_g 5 s." + (f"  Machine probe before / after "
+                                                          f"(`benchmarks/machine_probe.py`): {'; '.join(probes)}."
+                                                          if probes else ""), "",
              "| code | modes | flap ms | gust ms | gust / flap (best) | gust / flap (median) | gust / flap (paired) "
              "| rhs/step flap | rhs/step gust |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for code, record in records:
         for c in record["cases"]:
             lines.append(f"| {code} | {c['n_modes']} | {c['flap']['best_ms']:.3f} / {c['flap']['median_ms']:.3f} | "
                          f"{c['gust']['best_ms']:.3f} / {c['gust']['median_ms']:.3f} | {c['ratio_best']:.2f} | "
-                         f"{c['ratio_median']:.2f} | {c.get('ratio_paired', float('nan')):.2f} | {c['flap']['rhs_per_step']:.2f} | "
-                         f"{c['gust']['rhs_per_step']:.2f} |")
+                         f"{c['ratio_median']:.2f} | {c.get('ratio_paired', float('nan')):.2f} | "
+                         f"{c['flap']['rhs_per_step']:.2f} | {c['gust']['rhs_per_step']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -112,10 +116,13 @@ def main(argv=None) -> int:
         print(table, end="")
         return 0
     import threadpoolctl
+    from machine_probe import probe_s
 
+    before = probe_s()
     record = {"cases": [case(n) for n in args.modes],
               "blas_threads": max((p["num_threads"] for p in threadpoolctl.threadpool_info()
-                                   if p["user_api"] == "blas"), default=None)}
+                                   if p["user_api"] == "blas"), default=None),
+              "probe_s": {"before": before, "after": probe_s()}}
     if args.json:
         print(json.dumps(record))
     else:

@@ -16,9 +16,10 @@ and, for each, the FMU side (built once into a temporary folder with
 alternating blocks with the in-process plant) or the plant and controller FMUs
 through :func:`flexase.fmi.cosim.cosimulate` (closed-loop scenarios: ``ROUNDS`` = 5 runs, each
 after an in-process one; the ratio is the median of the five pairs').  The step cost is the
-median over blocks of 40 steps of their mean.  Prints per case the CPU ms per step, the real-time factor (0.01 s over the
-step's CPU time), right-hand sides and linear solves per step, the trim's CPU
-seconds (plant scenarios) and the FMU's step and its ratio to the in-process one.
+median over blocks of 40 steps of their mean.  Prints per case the CPU ms per step, the
+real-time factor (0.01 s over the step's CPU time), right-hand sides and linear solves per
+step, the trim's CPU seconds (plant scenarios) and the FMU's step and its ratio to the
+in-process one.
 
     python benchmarks/plant_step.py [--modes 30 150 300] [--scenarios flap gust ...]
                                     [--json] [--markdown FILE] [--no-fmu]
@@ -28,7 +29,8 @@ seconds (plant scenarios) and the FMU's step and its ratio to the in-process one
 JSON: ``{"cases": [{"n_modes", "scenario", "step_ms", "realtime_factor", "rhs_per_step",
 "solves_per_step", "trim_s", "fmu_step_ms", "fmu_ratio"} or {"n_modes", "scenario", "skipped"}
 (a closed loop whose controller design fails on that basis), ...], "blas_threads",
-"kernels"}`` (``kernels``: ``"numba"`` or ``"numpy"``, see
+"kernels", "probe_s"}`` (``probe_s``: the machine's speed before and after, see
+``benchmarks/machine_probe.py``; ``kernels``: ``"numba"`` or ``"numpy"``, see
 :mod:`flexase.dynamics.kernels`; ``FLEXASE_NUMBA=0`` forces numpy).  ``--markdown FILE``
 also writes the table of those cases as markdown: between the markers of
 docs/performance.md when the file has them, else the whole file; ``--tabulate`` makes that
@@ -222,11 +224,20 @@ def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
     return cases
 
 
+def _probe_words(record) -> str:
+    """The machine probe(s) of a record (``benchmarks/machine_probe.py``), in words."""
+    probes = record.get("probes", [record["probe_s"]] if "probe_s" in record else [])
+    if not probes:
+        return ""
+    runs = "; ".join(f"{p['before']:.2f} / {p['after']:.2f} s" for p in probes)
+    return f"  Machine probe before / after (`benchmarks/machine_probe.py`): {runs}."
+
+
 def markdown(record) -> str:
     """The cases of a JSON record as a markdown table (docs/performance.md)."""
     lines = [f"CPU ms per 0.01 s step, BLAS threads {record['blas_threads']}, kernels {record['kernels']},",
              "flying wing at trim; FMU: the plant FMU (plant scenarios) or the plant and controller",
-             "FMUs (closed-loop scenarios) through fmpy.", "",
+             "FMUs (closed-loop scenarios) through fmpy." + _probe_words(record), "",
              "| code | modes | scenario | step ms | x real time | rhs/step | solves/step | FMU step ms "
              "| FMU / in-process |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
@@ -296,7 +307,8 @@ def main(argv=None) -> int:
             name, _, code = item.partition("=")
             record = json.loads(Path(name).read_text().strip().splitlines()[-1])
             records.append({**record, "cases": [{**c, "code": code or "this"} for c in record["cases"]]})
-        merged = {**records[0], "cases": [c for r in records for c in r["cases"]]}
+        merged = {**records[0], "cases": [c for r in records for c in r["cases"]],
+                  "probes": [r["probe_s"] for r in records if "probe_s" in r]}
         table = markdown(merged)
         if args.markdown:
             write_markdown(Path(args.markdown), table, args.block)
@@ -316,6 +328,9 @@ def main(argv=None) -> int:
             def compiled():
                 return None
 
+    from machine_probe import probe_s
+
+    before = probe_s()
     if args.no_fmu:
         cases = run(args.modes, None, args.scenarios)
     else:
@@ -326,7 +341,8 @@ def main(argv=None) -> int:
             cases = run(args.modes, fmu_path, args.scenarios)
     threads = max((p["num_threads"] for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas"), default=None)
     backend = "numba" if compiled() is not None else "numpy"
-    record = {"cases": cases, "blas_threads": threads, "kernels": backend}
+    record = {"cases": cases, "blas_threads": threads, "kernels": backend,
+              "probe_s": {"before": before, "after": probe_s()}}
     if args.markdown:
         write_markdown(Path(args.markdown), markdown(record))
     if args.json:

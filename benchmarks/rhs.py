@@ -66,7 +66,7 @@ def run(mode_counts, repeat: int) -> list[dict]:
         reference = tensor.rhs(x, u, w)
         diffs = {name: float(np.abs(s.rhs(x, u, w) - reference).max() / np.abs(reference).max())
                  for name, s in systems.items()}
-        times = cpu_times({"tensor": lambda: tensor.rhs(x, u, w),
+        times = cpu_times({"tensor": lambda t=tensor: t.rhs(x, u, w),
                            **{name: (lambda s=s: s.rhs(x, u, w)) for name, s in systems.items()}}, repeat)
         compiled = times.get("compiled")
         records.append({
