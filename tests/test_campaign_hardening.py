@@ -502,7 +502,8 @@ def test_a_preparation_task_s_own_error_is_not_a_cluster_fault(monkeypatch):
     with pytest.raises(ClusterError, match="waiting for the FMUs: FutureCancelledError"):
         engine._result(None, Failing(FutureCancelledError("build-1", "scheduler-connection-lost")), "the FMUs")
     with pytest.raises(ClusterError, match="died on every retry"):
-        engine._result(None, Failing(KilledWorker("build-1", type("Worker", (), {"address": "tcp://127.0.0.1:1"})(), 3)), "the FMUs")
+        worker = type("Worker", (), {"address": "tcp://127.0.0.1:1"})()
+        engine._result(None, Failing(KilledWorker("build-1", worker, 3)), "the FMUs")
 
 
 def test_every_command_reports_a_cluster_fault_in_one_line_with_exit_75(monkeypatch, capsys):

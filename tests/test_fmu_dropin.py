@@ -225,7 +225,6 @@ def test_versions_outside_the_range_refuse_instantiation(small_controller_fmu, t
     import zipfile
 
     from fmpy import extract
-    from fmpy.fmi2 import FMU2Slave
 
     folder = Path(extract(str(small_controller_fmu)))
     record_file = folder / "resources" / "python_env.json"

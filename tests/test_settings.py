@@ -110,8 +110,8 @@ def test_the_fmu_slaves_read_only_their_variables():
 
 
 def test_every_variable_mentioned_is_listed():
-    files = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), *_modules(REPO / "src"), *_modules(REPO / "fmu_src"),
-             *_modules(REPO / "benchmarks")]
+    files = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), *_modules(REPO / "src"),
+             *_modules(REPO / "fmu_src"), *_modules(REPO / "benchmarks")]
     mentioned = {}
     for path in files:
         for name in MENTION.findall(path.read_text()):

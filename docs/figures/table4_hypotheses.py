@@ -3,8 +3,10 @@
 Run from the repository root: python docs/figures/table4_hypotheses.py CONTROLLER.npz OUT.json
 (CONTROLLER.npz: the design/controller.npz of a `flexase reproduce` run).
 """
-import json, sys, time
-import numpy as np
+import json
+import sys
+import time
+
 from flexase.aero.gust import darpa_intensity, GustShape
 from flexase.analyses.contributions import _time_rms
 from flexase.model import load_model
@@ -70,7 +72,8 @@ def case(name, n_modes=150, shape="cosine", u_g=2.0, t_end=60.0, windows=(20.0,)
     print(f"   ({name}: {time.process_time() - c0:.1f} s CPU)", flush=True)
 
 
-case("baseline (eq. 45 cosine, u_g 2)", windows=(5.0, 10.0, 20.0, 40.0, 60.0), readings=("change", "total", "deviation"))
+case("baseline (eq. 45 cosine, u_g 2)", windows=(5.0, 10.0, 20.0, 40.0, 60.0),
+     readings=("change", "total", "deviation"))
 case("no 1/2 in the spanwise factor (u_g 4 with eq. 45 cosine)", u_g=4.0, t_end=20.0)
 case("spanwise 1-cos, peak 1 (one_minus_cos)", shape="one_minus_cos", t_end=20.0)
 case("spanwise uniform, peak 1", shape="uniform", t_end=20.0)

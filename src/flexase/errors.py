@@ -38,8 +38,9 @@ only fail through a bug in flexase (an internal invariant) raises ``RuntimeError
 
 from __future__ import annotations
 
-__all__ = ["BasisError", "ClusterError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FileError", "FlexaseError",
-           "InputError", "ModelError", "PlantError", "ResourceError", "SolverError", "SpecError", "TrimFailed"]
+__all__ = ["BasisError", "ClusterError", "ControllerFileError", "DesignFailed", "DesignSpecError", "FileError",
+           "FlexaseError", "InputError", "ModelError", "PlantError", "ResourceError", "SolverError", "SpecError",
+           "TrimFailed"]
 
 
 class FlexaseError(ValueError):

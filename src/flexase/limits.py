@@ -42,8 +42,8 @@ from dataclasses import dataclass
 from flexase import settings
 from flexase.errors import ResourceError
 
-__all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "MIN_TIME_S", "Limit", "basis_bytes", "check_count", "check_memory",
-           "check_run", "history_bytes", "machine_memory_bytes", "run_steps", "structure_bytes"]
+__all__ = ["FILE_SIZE", "MEMORY", "NODES", "POINTS", "STEPS", "MIN_TIME_S", "Limit", "basis_bytes", "check_count",
+           "check_memory", "check_run", "history_bytes", "machine_memory_bytes", "run_steps", "structure_bytes"]
 
 _MIB = 2 ** 20
 

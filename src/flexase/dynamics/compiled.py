@@ -158,7 +158,8 @@ def loop_arguments(data, rows_q1=None, offsets=None, rows_q2=None, psi_comp=None
                 np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)),
                 np.zeros((0, 0)), np.zeros(0), np.zeros(nu), np.zeros((nu, 0)), np.zeros(nu), np.zeros(nu),
                 int(data.i_q2), int(data.i_quat))
-    f = (lambda v: c_(v, dtype=float))
+    def f(v):
+        return c_(v, dtype=float)
     return (int(data.size), f(rows_q1), f(offsets), f(rows_q2), c_(psi_comp, dtype=np.int64), f(psi_ref), f(y0),
             f(a), f(b), f(c), f(d), f(u0), f(held), f(command_map), f(lower), f(upper), int(data.i_q2),
             int(data.i_quat))

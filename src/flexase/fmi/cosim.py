@@ -507,7 +507,8 @@ def _run(plant_fmu, controller_fmu, step, t_end, n_steps, gust, input_csv, start
         k = 0
         exo_port, y_port, u_port = plant.port(exo), plant.port(plant_out), plant.port(ctrl_out)
         flag_port = plant.port(["diverged"] if has_flag else [], "Boolean")
-        y_ctrl, ctrl_y_port, ctrl_u_port = [plant_out.index(n) for n in ctrl_in], ctrl.port(ctrl_in), ctrl.port(ctrl_out)
+        y_ctrl = [plant_out.index(n) for n in ctrl_in]
+        ctrl_y_port, ctrl_u_port = ctrl.port(ctrl_in), ctrl.port(ctrl_out)
         while status == "completed" and k < n_steps:
             t0, t1 = k * step, (k + 1) * step
             try:

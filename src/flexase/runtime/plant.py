@@ -476,7 +476,8 @@ class AircraftPlant:
             envelope = self.envelope
 
             def outside(time, s):  # Watch's check of the state at the step's end
-                return envelope is not None and violation(system, s, np.asarray(gust(time), float), envelope) is not None
+                return (envelope is not None
+                        and violation(system, s, np.asarray(gust(time), float), envelope) is not None)
 
             x1 = carried_step(t, t + h, self.x, packed, self._jacobian_cache, fast, bound, outside,
                               self.statistics, rtol=AEROELASTIC_RTOL, atol=AEROELASTIC_ATOL, inputs_held=steady)

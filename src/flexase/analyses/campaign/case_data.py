@@ -22,7 +22,8 @@ from flexase.model import flight_override, load_model, with_payload
 from flexase.params import GUST_KINDS, Gust
 
 __all__ = ["CAMPAIGN_GUST_KINDS", "CASE_STATUSES", "CaseParameters", "CaseResult", "CaseSettings", "GUST_KINDS",
-           "OUTCOMES", "SETTLE_WINDOW", "TURBULENCE_FIELDS", "actuator_limits", "attitude_change_deg", "bending_moment_name", "case_model",
+           "OUTCOMES", "SETTLE_WINDOW", "TURBULENCE_FIELDS", "actuator_limits", "attitude_change_deg",
+           "bending_moment_name", "case_model",
            "classify", "limits_option", "peak", "settle_ratio", "station_loads"]
 
 CASE_STATUSES = ("completed", "diverged", "error")

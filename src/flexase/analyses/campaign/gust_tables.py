@@ -76,8 +76,9 @@ class GustAxes:
             return [{"u_g_m_s": u, "gradient_length_m": h} for u, h in product(self.u_g_m_s, self.gradient_length_m)]
         if self.kind == "tuned_one_minus_cosine":
             return [{"u_g_m_s": u, "gradient_length_m": h} for u, h in zip(self.u_g_m_s, self.gradient_length_m)]
-        return [{"u_g_m_s": 0.0, "t_g_s": self.t_g_s[0], "sigma_m_s": s, "scale_length_m": l, "seed": k,
-                 "fade_in_s": self.fade_in_s} for s, l, k in product(self.sigma_m_s, self.scale_length_m, self.seeds)]
+        return [{"u_g_m_s": 0.0, "t_g_s": self.t_g_s[0], "sigma_m_s": s, "scale_length_m": length, "seed": k,
+                 "fade_in_s": self.fade_in_s}
+                for s, length, k in product(self.sigma_m_s, self.scale_length_m, self.seeds)]
 
 
 def _length(value) -> int:
