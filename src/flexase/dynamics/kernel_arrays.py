@@ -61,7 +61,8 @@ class KernelArrays:
     lag_rates : (n_lag,) [1/s]; ``kappa_phi`` (Na, S); ``control_map`` (n_controls, S).
     no_inputs : (n_inputs,) zeros.
     strip_rotation : (S, 3, 3) strip axes in the nodal frame (``layout_strips.rotation``).
-    gust_fit : (N, 3 S) least-squares fit of the strips' relative velocities (eq. 32) on q1.
+    gust_fit : (N, 2 S) least-squares fit of the strips' relative velocities (eq. 32) on q1, on
+        their v2 and v3 (the fit's v1 columns are zero: the strips use v2, v3 and w1).
     gust_code, gust_y0, gust_length : (n_gust,) int, [m], [m]
         The spanwise shapes (:data:`flexase.params.GUST_SHAPE_CODES`, centre, length);
         empty without ``gust_compiled``.
@@ -192,7 +193,10 @@ def _gust_arrays(system, gust_fit) -> dict:
     if system.layout_strips is None or gust_fit is None or not shapes or any(g.spanwise is None for g in shapes):
         return {}
     c = np.ascontiguousarray
+    fit = np.asarray(gust_fit, float).reshape(len(gust_fit), -1, 3)  # (N, S, v1 v2 v3)
+    assert not fit[:, :, 0].any(), "the gust fit's v1 columns are zero (AeroelasticSystem)"
     return dict(gust_compiled=True, strip_rotation=c(system.layout_strips.rotation, dtype=float),
-                gust_fit=c(gust_fit, dtype=float), gust_code=np.array([g.spanwise[0] for g in shapes], np.int64),
+                gust_fit=c(fit[:, :, 1:].reshape(len(fit), -1)),
+                gust_code=np.array([g.spanwise[0] for g in shapes], np.int64),
                 gust_y0=np.array([g.spanwise[1] for g in shapes], float),
                 gust_length=np.array([g.spanwise[2] for g in shapes], float))

@@ -356,20 +356,20 @@ def spanwise_factor(code, y, y0, length):
 
 @jit()
 def gust_amplitudes(w, pos, rot, ref, s_nodes, strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
-    """q1g w (N,): the modal velocity of the gust field of intensities ``w`` (n_gust,) [m/s]
-    at the strips of the deformed shape (pos, rot) (``AeroelasticSystem.gust_matrix`` @ w)."""
+    """q1g w (N,): the modal velocity of the gust field of intensities ``w`` (n_gust,) [m/s] at the strips
+    of the deformed shape (pos, rot) (``gust_matrix`` @ w; ``gust_fit`` (N, 2 S) on their v2, v3)."""
     n_strips = s_nodes.shape[0]
-    local = np.empty(3 * n_strips)
+    local = np.empty(2 * n_strips)
     for st in range(n_strips):
         node = s_nodes[st]
         y = pos[node, 1] - pos[ref, 1]
         vertical = 0.0
         for g in range(w.shape[0]):
             vertical += w[g] * spanwise_factor(gust_code[g], y, gust_y0[g], gust_length[g])
-        for i in range(3):  # -T^T v_g, T = rot[node] @ strip_rotation^T: row 2 of T
+        for i in range(1, 3):  # -T^T v_g, T = rot[node] @ strip_rotation^T: row 2 of T; v2 and v3
             t2i = (rot[node, 2, 0] * strip_rotation[st, i, 0] + rot[node, 2, 1] * strip_rotation[st, i, 1]
                    + rot[node, 2, 2] * strip_rotation[st, i, 2])
-            local[3 * st + i] = -t2i * vertical
+            local[2 * st + i - 1] = -t2i * vertical
     return np.dot(gust_fit, local)
 
 
@@ -380,7 +380,7 @@ def rhs_gust_kernel(x, u, w, amplitudes, n_controls, airspeed, freestream, phi1,
                     norm_gain, ref, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
                     i_q2, i_qa, i_quat, strip_rotation, gust_fit, gust_code, gust_y0, gust_length):
     """dx/dt of eq. 34 with the gust intensities ``w`` (n_gust,) [m/s] of compiled shapes (the
-    arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit`` (N, 3 S), the
+    arguments of :func:`rhs_kernel`, then ``strip_rotation`` (S, 3, 3), ``gust_fit`` (N, 2 S), the
     shapes' ``gust_code``, ``gust_y0``, ``gust_length`` (n_gust,)): :func:`rhs_kernel` without a
     gust.  ``amplitudes`` (N,) receives q1g w at the deformed shape ((0,): not asked for)."""
     gusting = False
