@@ -573,3 +573,28 @@ def test_an_extreme_input_diverges_and_still_plots_and_reports(plant_fmu, contro
     figures = plot_cosim_result(CosimResult(data=data, units={}, origin={"x1": "plant output"}, status="x",
                                             step=1.0, t_end=2.0), tmp_path)
     assert (tmp_path / "cosim_plant_outputs.png").stat().st_size > 0 and len(figures) == 1
+
+
+def test_ssp_units_are_the_fmus_own(plant_fmu, controller_fmu, tmp_path):
+    """The SSD's unit definitions are those the FMUs' model descriptions give (one parser of
+    unit symbols, pyfmu_checks.base_unit, for both), for every unit a connector carries."""
+    from xml.etree.ElementTree import fromstring
+
+    ssp = build_ssp(plant_fmu, controller_fmu, tmp_path / "ClosedLoop.ssp")
+    with zipfile.ZipFile(ssp) as zf:
+        ssd = fromstring(zf.read("SystemStructure.ssd").decode())
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+    in_ssd = {u.get("name"): dict(u.find("ssc:BaseUnit", ns).attrib) for u in ssd.iterfind("ssd:Units/ssc:Unit", ns)}
+    carried = {r.get("unit") for r in ssd.iterfind(".//ssd:Connector/ssc:Real", ns)} - {None}
+    assert set(in_ssd) == carried and {"m", "m/s", "N"} <= carried
+    assert in_ssd["m/s"] == {"m": "1", "s": "-1"} and in_ssd["N"] == {"kg": "1", "m": "1", "s": "-2"}
+    compared = set()
+    for fmu in (plant_fmu, controller_fmu):  # the test plant's units have no BaseUnit; the controller's do
+        with zipfile.ZipFile(fmu) as zf:
+            md = fromstring(zf.read("modelDescription.xml").decode())
+        for unit in md.iterfind("UnitDefinitions/Unit"):
+            if unit.get("name") in in_ssd and unit.find("BaseUnit") is not None:
+                assert dict(unit.find("BaseUnit").attrib) == in_ssd[unit.get("name")], unit.get("name")
+                compared.add(unit.get("name"))
+    assert "N" in compared

@@ -7,7 +7,6 @@ same name (:func:`flexase.fmi.connect.connect_by_name`).
 
 from __future__ import annotations
 
-import re
 from os import PathLike
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
@@ -15,6 +14,7 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 from flexase.errors import InputError
 from flexase.fmi.archive import write_deterministic_zip
 from flexase.fmi.connect import connect_by_name
+from flexase.fmi.slaves.pyfmu_checks import base_unit  # the FMUs' own unit parser
 
 __all__ = ["SSP_NAME", "build_ssp", "default_experiment"]
 
@@ -22,41 +22,6 @@ SSP_NAME = "ClosedLoop.ssp"
 FALLBACK_EXPERIMENT = (0.0, 10.0, 0.01)
 """(start, stop, step) [s] when neither FMU's DefaultExperiment gives them."""
 _OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-# SI exponents (kg, m, s, A, K, mol, cd, rad) and factor of the unit symbols understood.
-_SI = {
-    "1": ((0, 0, 0, 0, 0, 0, 0, 0), 1.0), "kg": ((1, 0, 0, 0, 0, 0, 0, 0), 1.0),
-    "g": ((1, 0, 0, 0, 0, 0, 0, 0), 1e-3), "m": ((0, 1, 0, 0, 0, 0, 0, 0), 1.0),
-    "mm": ((0, 1, 0, 0, 0, 0, 0, 0), 1e-3), "km": ((0, 1, 0, 0, 0, 0, 0, 0), 1e3),
-    "s": ((0, 0, 1, 0, 0, 0, 0, 0), 1.0), "A": ((0, 0, 0, 1, 0, 0, 0, 0), 1.0),
-    "K": ((0, 0, 0, 0, 1, 0, 0, 0), 1.0), "mol": ((0, 0, 0, 0, 0, 1, 0, 0), 1.0),
-    "cd": ((0, 0, 0, 0, 0, 0, 1, 0), 1.0), "rad": ((0, 0, 0, 0, 0, 0, 0, 1), 1.0),
-    "deg": ((0, 0, 0, 0, 0, 0, 0, 1), 0.017453292519943295),
-    "N": ((1, 1, -2, 0, 0, 0, 0, 0), 1.0), "Pa": ((1, -1, -2, 0, 0, 0, 0, 0), 1.0),
-    "J": ((1, 2, -2, 0, 0, 0, 0, 0), 1.0), "W": ((1, 2, -3, 0, 0, 0, 0, 0), 1.0),
-    "Hz": ((0, 0, -1, 0, 0, 0, 0, 0), 1.0),
-}
-_SI_NAMES = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-
-
-def _si_unit(unit: str) -> tuple[tuple[int, ...], float] | None:
-    """Parse ``"N.m"``, ``"m/s2"``, ``"rad/s"``, ``"kg*m^2"`` ... into SI exponents."""
-    m = re.fullmatch(r"\s*([^/]*?)\s*(?:/\s*(.+?)\s*)?", unit)
-    if not m or not unit.strip():
-        return None
-    exps = [0] * 8
-    factor = 1.0
-    for part, sign in ((m.group(1), 1), (m.group(2) or "", -1)):
-        if part == "" or (part == "1" and sign == 1):
-            continue
-        for token in re.split(r"[.*\s]+|/", part.strip("()")):
-            t = re.fullmatch(r"([A-Za-z]+)\^?(-?\d+)?", token)
-            if not t or t.group(1) not in _SI:
-                return None
-            power = sign * int(t.group(2) or 1)
-            base, f = _SI[t.group(1)]
-            exps = [e + power * b for e, b in zip(exps, base)]
-            factor *= f ** power
-    return tuple(exps), factor
 
 
 def default_experiment(plant_md, controller_md) -> tuple[float, float, float]:
@@ -137,15 +102,15 @@ def build_ssp(
         "description": f"{pname} and {cname} in closed loop, signals connected by name",
     })
     elements = SubElement(system, "ssd:Elements")
-    used_units: dict[str, tuple[tuple[int, ...], float]] = {}
+    used_units: dict[str, dict[str, str]] = {}  # unit -> its BaseUnit attributes
 
     def connector(parent: Element, cname_: str, kind: str, vtype: str, unit: str | None) -> None:
         c = SubElement(parent, "ssd:Connector", {"name": cname_, "kind": kind})
         attrs = {}
         if vtype == "Real" and unit:
-            si = _si_unit(unit)
-            if si is not None:
-                used_units[unit] = si
+            base = base_unit(unit)
+            if base is not None:
+                used_units[unit] = base
                 attrs["unit"] = unit
         SubElement(c, f"ssc:{vtype}", attrs)
 
@@ -178,12 +143,7 @@ def build_ssp(
     if used_units:
         units = SubElement(root, "ssd:Units")
         for unit in sorted(used_units):
-            exps, factor = used_units[unit]
-            u = SubElement(units, "ssc:Unit", {"name": unit})
-            base = {n: str(e) for n, e in zip(_SI_NAMES, exps) if e}
-            if factor != 1.0:
-                base["factor"] = repr(factor)
-            SubElement(u, "ssc:BaseUnit", base)
+            SubElement(SubElement(units, "ssc:Unit", {"name": unit}), "ssc:BaseUnit", used_units[unit])
     start_s, stop_s, step_s = default_experiment(pmd, cmd)
     experiment = SubElement(root, "ssd:DefaultExperiment", {"startTime": repr(start_s), "stopTime": repr(stop_s)})
     annotation = SubElement(SubElement(experiment, "ssd:Annotations"), "ssc:Annotation",
