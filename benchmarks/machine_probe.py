@@ -3,9 +3,10 @@
 The benchmarks record it before and after their runs (``probe_s`` in their JSON), so a
 reader can tell a quiet machine from a loaded one: the ratios measured side by side are
 the figures to read, and the probe says how far the absolute ones are from a quiet
-machine's (on the project's 2-core machine it reads about 0.45 s when a 300-mode flap
-step takes 0.85 ms, and more under other load; CPU time grows with the load because the
-cores' caches and memory are shared).
+machine's, roughly: on the project's 2-core machine it read 0.42-0.43 s when a 300-mode
+flap step took 0.84-0.89 ms, and up to 0.73 s under other load (CPU time grows with the
+load because the cores' caches and memory are shared), but it is a small compute-bound
+workload and follows the memory-bound steps' slowdown only loosely.
 
     python benchmarks/machine_probe.py      # prints the probe [s]
 """
