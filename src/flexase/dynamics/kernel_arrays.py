@@ -194,7 +194,8 @@ def _gust_arrays(system, gust_fit) -> dict:
         return {}
     c = np.ascontiguousarray
     fit = np.asarray(gust_fit, float).reshape(len(gust_fit), -1, 3)  # (N, S, v1 v2 v3)
-    assert not fit[:, :, 0].any(), "the gust fit's v1 columns are zero (AeroelasticSystem)"
+    if fit[:, :, 0].any():  # AeroelasticSystem fits v2, v3, w1 only: a bug if not
+        raise RuntimeError("the gust fit has non-zero v1 columns, which the compiled gust term leaves out")
     return dict(gust_compiled=True, strip_rotation=c(system.layout_strips.rotation, dtype=float),
                 gust_fit=c(fit[:, :, 1:].reshape(len(fit), -1)),
                 gust_code=np.array([g.spanwise[0] for g in shapes], np.int64),
