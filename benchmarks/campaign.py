@@ -74,10 +74,11 @@ def markdown(records) -> str:
             lines.append(f"| {r['route']} | {r['n_modes']} | {r['t_end_s']:g} | {r['step_s']:g} | {w} | "
                          f"{b['cases_per_min']:.2f} | {b['worker_cpu_s']:.1f} | {b['simulation_s']:.1f} | "
                          f"{b['cpu_share']:.2f} | {r['speedup_2_workers']:.2f}x |")
-    probes = [f"{r['route']} {r['probe_s']['before']:.2f} / {r['probe_s']['after']:.2f} s" for r in records
-              if "probe_s" in r]
+    from machine_probe import words
+
+    probes = words((r["route"], r["probe_s"]) for r in records if "probe_s" in r)
     if probes:
-        lines += ["", f"Machine probe before / after (`benchmarks/machine_probe.py`): {'; '.join(probes)}."]
+        lines += ["", probes]
     return "\n".join(lines) + "\n"
 
 

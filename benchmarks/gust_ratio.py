@@ -74,12 +74,11 @@ def case(n: int) -> dict:
 
 def markdown(records) -> str:
     """``(code, record)`` pairs of ``--json`` outputs as a markdown table."""
-    probes = [f"{code}: {r['probe_s']['before']:.2f} / {r['probe_s']['after']:.2f} s" for code, r in records
-              if "probe_s" in r]
+    from machine_probe import words
+
+    probes = words((code, r["probe_s"]) for code, r in records if "probe_s" in r)
     lines = ["CPU ms per 0.01 s step (best / median of 8 alternating blocks of 25 steps), flying wing at trim,",
-             "1 deg flap; gust: DARPA 2 m/s, t_g 5 s." + (f"  Machine probe before / after "
-                                                          f"(`benchmarks/machine_probe.py`): {'; '.join(probes)}."
-                                                          if probes else ""), "",
+             "1 deg flap; gust: DARPA 2 m/s, t_g 5 s." + (f"  {probes}" if probes else ""), "",
              "| code | modes | flap ms | gust ms | gust / flap (best) | gust / flap (median) | gust / flap (paired) "
              "| rhs/step flap | rhs/step gust |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for code, record in records:

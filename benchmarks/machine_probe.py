@@ -39,5 +39,12 @@ def probe_s() -> float:
     return best
 
 
+def words(probes) -> str:
+    """``(label, {"before": s, "after": s})`` pairs as the sentence the benchmarks' tables end
+    their heading with ("" without any); a label may be empty."""
+    runs = "; ".join(f"{label + ': ' if label else ''}{p['before']:.2f} / {p['after']:.2f} s" for label, p in probes)
+    return f"Machine probe before / after (`benchmarks/machine_probe.py`): {runs}." if runs else ""
+
+
 if __name__ == "__main__":
     print(f"{probe_s():.3f}")

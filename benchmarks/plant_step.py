@@ -224,20 +224,14 @@ def run(mode_counts, fmu_path: Path | None, scenarios=SCENARIOS):
     return cases
 
 
-def _probe_words(record) -> str:
-    """The machine probe(s) of a record (``benchmarks/machine_probe.py``), in words."""
-    probes = record.get("probes", [record["probe_s"]] if "probe_s" in record else [])
-    if not probes:
-        return ""
-    runs = "; ".join(f"{p['before']:.2f} / {p['after']:.2f} s" for p in probes)
-    return f"  Machine probe before / after (`benchmarks/machine_probe.py`): {runs}."
-
-
 def markdown(record) -> str:
     """The cases of a JSON record as a markdown table (docs/performance.md)."""
+    from machine_probe import words
+
+    probes = words(("", p) for p in record.get("probes", [record["probe_s"]] if "probe_s" in record else []))
     lines = [f"CPU ms per 0.01 s step, BLAS threads {record['blas_threads']}, kernels {record['kernels']},",
              "flying wing at trim; FMU: the plant FMU (plant scenarios) or the plant and controller",
-             "FMUs (closed-loop scenarios) through fmpy." + _probe_words(record), "",
+             "FMUs (closed-loop scenarios) through fmpy." + (f"  {probes}" if probes else ""), "",
              "| code | modes | scenario | step ms | x real time | rhs/step | solves/step | FMU step ms "
              "| FMU / in-process |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
