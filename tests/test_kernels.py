@@ -86,6 +86,28 @@ def test_shapes_match_numpy(flying_wing):
     assert _relative(derivatives.dpsi_dq2, reference.shape(x, derivatives=True).dpsi_dq2) <= 1e-12
 
 
+def test_node_offsets_of_many_states_match_the_numpy_shapes(flying_wing):
+    """The campaign's tip heights of a whole run (one compiled call, ``node_offsets``) against
+    the numpy path's deformed shape of each state, rotated into the reference node's axes."""
+    from flexase.analyses.campaign.case import tip_height, tip_heights
+    from flexase.dynamics.compiled import node_offsets
+
+    compiled, reference = _pair(flying_wing, 40)
+    states = np.array([_random_state(compiled, seed)[0] for seed in range(7)])
+    ref, tip = compiled.reference_node, flying_wing.mesh.n_nodes - 1
+    offsets = node_offsets(compiled, states, tip, chunk=3)  # chunks of 3, 3 and 1
+    assert node_offsets(reference, states, tip) is None
+    for x, offset in zip(states, offsets):
+        shape = reference.shape(x)
+        turn = kin.matrix_from_quat(x[compiled.layout.quat])
+        expected = turn.T @ (shape.positions[tip] - shape.positions[ref])
+        assert np.abs(expected).max() > 1.0 and np.abs(offset - expected).max() <= 1e-12 * np.abs(expected).max()
+    heights = tip_heights(compiled, states, tip)
+    assert np.ptp(heights) > 0.1  # states far apart
+    np.testing.assert_allclose(heights, [tip_height(reference, x, tip) for x in states], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(tip_heights(reference, states, tip), [tip_height(reference, x, tip) for x in states])
+
+
 @pytest.mark.parametrize("case", ["flap", "gust"])
 def test_trajectories_match_numpy(flying_wing, case):
     """1 s of TR-BDF2 from the trim through a flap pulse or a DARPA gust."""

@@ -20,7 +20,8 @@ from flexase.dynamics.iteration_matrix import CondensedSolver
 from flexase.dynamics.trbdf2 import GAMMA
 from flexase.structure.recovery import DeformedShape
 
-__all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments", "measurement_values"]
+__all__ = ["CompiledRates", "fast_step", "gust_amplitudes", "loop_arguments", "measurement_values",
+           "node_offsets"]
 
 _ARGUMENTS = weakref.WeakKeyDictionary()  # system -> (rhs_gust_kernel arguments, loop of a plant alone)
 _GUST_ARGUMENTS = weakref.WeakKeyDictionary()  # system -> the arguments of state_gust_amplitudes after (x, w)
@@ -249,3 +250,20 @@ def fast_step(system, u, gust=None, loop=None, rate_at_end=False):
                 f1 if rate_at_end else None)
 
     return step
+
+
+def node_offsets(system, states: np.ndarray, node: int, chunk: int = 512) -> np.ndarray | None:
+    """Position of ``node`` relative to the system's reference node, in the reference node's
+    deformed axes [m], for each row of ``states`` (n_states, n_x): (n_states, 3), by the
+    compiled shape kernel ``chunk`` states at a time; None without the compiled kernels."""
+    kernels = kernel_cache.load()
+    if kernels is None or not system.compiled:
+        return None
+    d = system.kernel_arrays
+    q2s = np.asarray(states, float)[:, system.layout.q2]
+    out = np.empty((len(q2s), 3))
+    for start in range(0, len(q2s), chunk):
+        kernels.rhs.node_offsets_kernel(np.ascontiguousarray(q2s[start:start + chunk]), d.phi2, d.compliance,
+                                        d.lengths, *d.path(), d.reference_node, d.n_nodes, int(node),
+                                        out[start:start + chunk])
+    return out

@@ -1,48 +1,31 @@
 """Compiled right-hand side of eq. 34 (optional numba accelerator).
 
-:class:`~flexase.dynamics.system.AeroelasticSystem` evaluates its right-hand
-side either by numpy (the vectorised nodal path of ``system.py``,
-``structure/recovery.py``, ``modal/couplings.py`` and ``aero/pointwise.py``)
-or, when numba is installed, by the loops of this module, compiled once
-and cached on disk:
+The numpy path of :class:`~flexase.dynamics.system.AeroelasticSystem` (``system.py``,
+``structure/recovery.py``, ``modal/couplings.py``, ``aero/pointwise.py``) as loops that
+numba compiles once and caches on disk:
 
-* :func:`shape_kernel`: x2 and the strains at the Gauss points of q2, and the
-  deformed shape by integrating the element-mean strains along the tree from
-  the reference node (eq. 5, closed-form SO(3) exponential per element, one
-  pass over the nodes in breadth-first order);
-* :func:`rates_kernel`: the nodal loads (gravity, Gamma1, Gamma2 returned
-  from the Gauss points to the nodes, strip loads of eq. 16), the Gauss-point
-  integrand of Gamma3, their projections on the modes, and the rates of
-  q1, q2, the lag states, the quaternion and the position;
+* :func:`shape_kernel`: x2 and the Gauss-point strains of q2, and the deformed shape
+  (eq. 5 along the tree from the reference node, closed-form SO(3) exponential per
+  element); :func:`node_offsets_kernel`: one node's offset for many states;
+* :func:`rates_kernel`: the nodal loads (gravity, Gamma1, Gamma2, strip loads of eq. 16),
+  the Gauss-point integrand of Gamma3, their modal projections and the rates of q1, q2,
+  the lag states, the quaternion and the position;
 * :func:`rhs_kernel`: both for a state without gust, from the state vector;
 * :func:`rhs_gust_kernel`: the same with the gust intensities of the spanwise shapes of
   :mod:`flexase.aero.gust` (:func:`gust_amplitudes`: eq. 31-32 at the deformed strips).
 
-Each right-hand side reads the mode shapes four times (x1 = q1 phi1, x2 =
-q2 phi2, and the projections of the nodal loads and of the Gamma3 integrand),
-each a BLAS product; with a gust the two products with phi1 (structure and
-air) are one pass over phi1.  (Rebuilding x2 from the velocity modes, phi2 = recovery phi1 /
-omega, would read half as much but loses digits: the shear resultant is the
-stiffness times a small difference of large nodal terms, and the remainder
-checks of tests/test_contributions.py and the finite-difference Jacobian of
-tests/test_system.py see that noise.)
+What a right-hand side reads of the modes, and why x2 is not rebuilt from phi1:
+docs/performance.md ("Memory traffic of a right-hand side").
 
 They compute the same quantities as the numpy path with the same formulas
 point by point; only the order of the floating-point sums differs
 (tests/test_kernels.py compares the two paths to 1e-12).  The Jacobian and the
 shape derivatives stay in numpy, as does a gust field of any other shape.
 
-Switch: ``FLEXASE_NUMBA=0`` forces the numpy path (as does a Python without
-numba); read through :func:`flexase.settings.numba_enabled` when this module is
-first imported.  Cache: numba's own (``cache=True``).  The compiled code is
-loaded through :mod:`flexase.dynamics.kernel_cache`, which imports this file
-under a name of its own (:data:`LOADED`), from a copy in a folder keyed by the
-content of the kernel sources, so that a
-package unpacked anywhere (an FMU's resources, freshly extracted by each host)
-finds the code compiled by an earlier run.  :mod:`flexase.dynamics.step_kernel`
-imports this module and the TR-BDF2 coefficients (:mod:`flexase.dynamics.trbdf2`)
-relatively, and the three import nothing else of flexase but its settings, so
-that the copy is self-contained.
+Switch: ``FLEXASE_NUMBA=0`` (:func:`flexase.settings.numba_enabled`) forces the numpy
+path.  Compiled code is loaded and cached by :mod:`flexase.dynamics.kernel_cache` (a copy
+of this file, :mod:`~flexase.dynamics.step_kernel` and :mod:`~flexase.dynamics.trbdf2`,
+keyed by their content: they import nothing else of flexase but its settings).
 """
 
 from __future__ import annotations
@@ -66,9 +49,8 @@ def _load_numba():
 
 
 LOADED = __name__ != "flexase.dynamics.kernels"
-"""True in the copy :func:`flexase.dynamics.kernel_cache.load` imports, whose kernels
-numba compiles; the package's own module (``flexase.dynamics.kernels``, imported
-for its names) keeps them plain Python functions and costs no numba set-up."""
+"""True in the copy :func:`flexase.dynamics.kernel_cache.load` imports, whose kernels numba
+compiles; the package's own module keeps them plain Python and costs no numba set-up."""
 _numba = _load_numba() if LOADED else None
 
 
@@ -246,6 +228,23 @@ def shape_kernel(q2, phi2, compliance, lengths, nodes, parents, element, reverse
     _gauss_forces(q2, phi2, x2g)
     _shape_from_forces(x2g, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset, root,
                        quat, p_root, strain, pos, rot)
+
+
+@jit()
+def node_offsets_kernel(q2s, phi2, compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
+                        root, n_nodes, node, out):
+    """Position of ``node`` relative to ``root`` in the root's axes (out (T, 3) [m]) for each
+    row of q2s (T, Ne): :func:`shape_kernel` of T states, their x2 by one product."""
+    n_el = lengths.shape[0]
+    x2g = np.zeros((q2s.shape[0], n_el, 2, 6))
+    if q2s.shape[1]:
+        x2g[:] = np.dot(q2s, phi2).reshape(x2g.shape)
+    strain, pos, rot = np.empty((n_el, 2, 6)), np.empty((n_nodes, 3)), np.empty((n_nodes, 3, 3))
+    identity, origin = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+    for t in range(q2s.shape[0]):
+        _shape_from_forces(x2g[t], compliance, lengths, nodes, parents, element, reverse, rel_a, rel_b, offset,
+                           root, identity, origin, strain, pos, rot)
+        out[t] = pos[node] - pos[root]
 
 
 @jit()

@@ -59,6 +59,7 @@ from flexase.analyses.campaign.case_data import (SETTLE_WINDOW, CaseParameters, 
 from flexase.analyses.loads.stations import LoadOperator, stations_of
 from flexase.analyses.campaign.worker import WORKER, digest
 from flexase.dynamics import kinematics as kin
+from flexase.dynamics.compiled import node_offsets
 from flexase.dynamics.measurements import MeasurementSet, alpha_deg
 from flexase.errors import InputError
 from flexase.fmi.controller_file import load_controller
@@ -67,7 +68,7 @@ from flexase.solvers.trim import trimmed_aircraft
 from flexase.structure import build_structure
 from flexase.synthesis.closed_loop import ClosedLoop
 
-__all__ = ["plant_key", "run_case", "tip_height", "trim_commands"]
+__all__ = ["plant_key", "run_case", "tip_height", "tip_heights", "trim_commands"]
 
 
 # -- the in-process route -----------------------------------------------------------------
@@ -128,6 +129,15 @@ def tip_height(system, x: np.ndarray, tip: int) -> float:
     return float((turn.T @ (shape.positions[tip] - shape.positions[ref]))[2])
 
 
+def tip_heights(system, states: np.ndarray, tip: int) -> np.ndarray:
+    """:func:`tip_height` of each row of ``states`` (n_states, n_x) [m]: (n_states,), by one
+    compiled call for all (:func:`flexase.dynamics.compiled.node_offsets`) when it can."""
+    offsets = node_offsets(system, states, tip)
+    if offsets is None:
+        return np.array([tip_height(system, x, tip) for x in states])
+    return offsets @ system.structure.mesh.node_frames[system.reference_node][2]
+
+
 def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant) -> CaseResult:
     loop = plant.loop
     system = loop.system
@@ -147,8 +157,8 @@ def _run_in_process(case: CaseParameters, settings: CaseSettings, plant: _Plant)
         np.array([next(iter(plant.bending_moment.evaluate(x, loop.x_trim).values())) for x in states])
     tip = math.nan
     if plant.tip_node is not None:
-        heights = np.array([tip_height(system, x, plant.tip_node) for x in states])
-        tip = peak(heights - tip_height(system, loop.x_trim, plant.tip_node))
+        heights = tip_heights(system, np.vstack([loop.x_trim[:loop.n_plant], states]), plant.tip_node)
+        tip = peak(heights[1:] - heights[0])
     completed = run.status == "completed"
     ratio = settle_ratio(run.t, sim.outputs - loop.controller.y0, SETTLE_WINDOW) if completed else math.nan
     status, outcome = classify(completed, run.success, float(attitude.max()), ratio, settings)
