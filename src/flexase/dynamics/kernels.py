@@ -73,17 +73,21 @@ def jit(**options):
 # ----------------------------------------------------------------------------
 @jit()
 def _structure_and_air(q1a, qstar, phi1, x1n, x1s):
-    """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1 (a fused loop: at 150
-    modes a third of the time of a two-row BLAS product, which numba makes a gemm)."""
-    x1n[:] = 0.0
-    x1s[:] = 0.0
-    for i in range(phi1.shape[0]):
-        a = q1a[i]
-        b = qstar[i]
-        for j in range(phi1.shape[1]):
-            v = phi1[i, j]
-            x1n[j] += a * v
-            x1s[j] += b * v
+    """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1, four rows at a time (at
+    150 modes as fast as one BLAS product; a two-row BLAS product, a gemm, takes 3x longer)."""
+    n, m = phi1.shape
+    x1n[:], x1s[:] = 0.0, 0.0
+    for i in range(0, n - 3, 4):
+        a0, a1, a2, a3 = q1a[i], q1a[i + 1], q1a[i + 2], q1a[i + 3]
+        b0, b1, b2, b3 = qstar[i], qstar[i + 1], qstar[i + 2], qstar[i + 3]
+        for j in range(m):
+            v0, v1, v2, v3 = phi1[i, j], phi1[i + 1, j], phi1[i + 2, j], phi1[i + 3, j]
+            x1n[j] += a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
+            x1s[j] += b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
+    for i in range(n - n % 4, n):
+        for j in range(m):
+            x1n[j] += q1a[i] * phi1[i, j]
+            x1s[j] += qstar[i] * phi1[i, j]
 
 
 @jit()
@@ -252,9 +256,8 @@ def rates_kernel(q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n,
                  phi1_ref, thrust, nodal_mass, mass_translation, g0, weights, ends, element_turn,
                  gauss_shape, s_nodes, turn, quadratic, control, lag, lag_weights, lag_rates, kappa_phi,
                  control_map, norm_gain, ref, x2g, strain, rot, dx, i_q2, i_qa, i_quat):
-    """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``,
-    for a shape already computed by :func:`shape_kernel` and the air moving
-    relative to the structure (a gust; without one :func:`rhs_kernel` does both).
+    """dx/dt of eq. 34 (the numpy path: ``AeroelasticSystem._evaluate``) into ``dx``, for a shape
+    from :func:`shape_kernel` and the air moving relative to the structure (a gust).
 
     Parameters
     ----------
@@ -275,9 +278,8 @@ def rates_kernel(q1a, qstar, q2, qa, quat, u_controls, u_engines, phi1, phi2, n,
     gauss_shape : (2, 2)
         Weight of node k in the linear interpolation to Gauss point g.
     kappa_phi : (Na, S), control_map : (n_controls, S)
-        Lag-state input and flap deflection of every strip; the other
-        arguments as in :class:`flexase.dynamics.system.AeroelasticSystem`
-        (no strips: empty).
+        Lag-state input and flap deflection of every strip; the others as in
+        :class:`flexase.dynamics.system.AeroelasticSystem` (no strips: empty).
     x2g, strain : (E, 2, 6)
         From :func:`shape_kernel`; ``rot`` its orientations.
     dx : out
@@ -297,8 +299,8 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, e
                nodal_mass, mass_translation, g0, weights, ends, element_turn, gauss_shape, s_nodes, turn, quadratic,
                control, lag, lag_weights, lag_rates, kappa_phi, control_map, norm_gain, ref, compliance, lengths,
                nodes, parents, element, reverse, rel_a, rel_b, offset, i_q2, i_qa, i_quat):
-    """dx/dt (size of x,) of eq. 34 without gust, shape included: :func:`shape_kernel`
-    and :func:`rates_kernel` in one call, from the state vector.
+    """dx/dt (size of x,) of eq. 34 without gust from the state vector: :func:`shape_kernel`
+    and :func:`rates_kernel` in one call.
 
     Parameters
     ----------
@@ -308,8 +310,7 @@ def rhs_kernel(x, u, n_controls, airspeed, freestream, phi1, phi2, n, omega_e, e
     u : (n_controls + n_engines,)
         Control deflections [rad] then engine thrusts [N].
     airspeed : float [m/s], freestream : bool
-        With ``freestream`` the last row of phi1 is the freestream mode, of
-        amplitude ``airspeed``.
+        With ``freestream`` the last row of phi1 is the freestream mode, of amplitude ``airspeed``.
     The others as in :func:`shape_kernel` and :func:`rates_kernel`.
     """
     ne = omega_e.shape[0]
