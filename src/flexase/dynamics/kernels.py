@@ -74,7 +74,7 @@ def jit(**options):
 @jit()
 def _structure_and_air(q1a, qstar, phi1, x1n, x1s):
     """x1n = q1a @ phi1 and x1s = qstar @ phi1 in one pass over phi1, four rows at a time (at
-    150 modes as fast as one BLAS product; a two-row BLAS product, a gemm, takes 3x longer)."""
+    150 modes about one BLAS product's time; row by row 1.5x it, a two-row BLAS gemm 4-5x)."""
     n, m = phi1.shape
     x1n[:], x1s[:] = 0.0, 0.0
     for i in range(0, n - 3, 4):
