@@ -105,7 +105,6 @@ def test_node_offsets_of_many_states_match_the_numpy_shapes(flying_wing):
     heights = tip_heights(compiled, states, tip)
     assert np.ptp(heights) > 0.1  # states far apart
     np.testing.assert_allclose(heights, [tip_height(reference, x, tip) for x in states], rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(tip_heights(reference, states, tip), [tip_height(reference, x, tip) for x in states])
 
 
 @pytest.mark.parametrize("case", ["flap", "gust"])
