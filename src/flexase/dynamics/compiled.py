@@ -256,9 +256,9 @@ def node_offsets(system, states: np.ndarray, node: int, chunk: int = 512) -> np.
     """Position of ``node`` relative to the system's reference node, in the reference node's
     deformed axes [m], for each row of ``states`` (n_states, n_x): (n_states, 3), by the
     compiled shape kernel ``chunk`` states at a time; None without the compiled kernels."""
-    kernels = kernel_cache.load()
-    if kernels is None or not system.compiled:
+    if not system.compiled:  # a compiled system has the kernels loaded
         return None
+    kernels = kernel_cache.load()
     d = system.kernel_arrays
     q2s = np.asarray(states, float)[:, system.layout.q2]
     out = np.empty((len(q2s), 3))
